@@ -1,5 +1,5 @@
 """jcbp.task — geometric primitives, constraints e(q, p, t), linearisation by autodiff, references
-and bounds, trajectory profiles (thesis Ch. 2-3, Sec. 4.3.2). Work in progress (issue 3)."""
+and bounds, trajectory profiles, and the Tab. 4.1 mapping of priority levels to solver problems (thesis Ch. 2-3, Sec. 4.3.2-4.3.3)."""
 
 from .constraints import (
     EQUALITY,
@@ -26,6 +26,7 @@ from .constraints import (
     second_order,
     signed_distance,
 )
+from .levels import CONTROLS, Gains, system_dynamics, to_problem
 from .geometry import Cylinder, Line, Plane, Point, Segment, Sphere, resolve
 from .paths import circle_path, segment_path, star_path
 from .profiles import sinusoidal, trapezoidal, trapezoidal_duration

@@ -1,0 +1,119 @@
+"""Per-solve time of the eSNS solvers against the per-level QP route (quadprog, proxsuite).
+
+(a) iiwa7 star of 4.3.5-A: one level, 6-row pose task + 7 joint rows shaped by (4.9) + elbow
+    y-velocity row, velocity level. (b) the 17-DoF mobile dual arm, three levels of Tab. 4.6.
+S states along the path are built by jcbp.task (Tab. 4.1), then solved inside one jitted
+`lax.scan` so dispatch is amortised; the time per solve is the median of repeats / S. The QP
+route solves the same problems level by level with (4.38) (big-M = 1e6) through qpsolvers, in a
+Python loop (its own overhead included, as a user would run it). Prints a table and appends it to
+BENCHMARKS.md. Run on one core: `taskset -c 0 python benchmarks/esns_solve.py`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jcbp import esns, kin, task  # noqa: E402
+from jcbp.cases import iiwa_star, mobile_dual  # noqa: E402
+
+
+def build(case, S):
+    sys_ = case.system()
+    robot = sys_.robots[0]
+    q0 = np.asarray(kin.home(robot))
+    levels, overrides = case.task_levels(sys_, q0)
+    ts = np.linspace(0.0, 8.0, S)
+    states = [case.state(sys_, t, seed=i) for i, t in enumerate(ts)]
+    Q = jnp.asarray(np.stack([s[0] for s in states]))
+    QD = jnp.asarray(np.stack([s[1] for s in states]))
+    T = jnp.asarray(ts)
+    make = jax.jit(jax.vmap(lambda q, qd, t: task.to_problem(sys_, levels, q, qd, t, control="velocity",
+                                                             overrides=overrides)))
+    return make(Q, QD, T)
+
+
+def time_scan(problems, method, repeats):
+    def run(ps):
+        def step(carry, p):
+            sol = esns.solve(p, method=method)
+            return carry + sol.iterations.sum().astype(carry.dtype), (sol.u, sol.scales)
+        return jax.lax.scan(step, jnp.zeros((), jnp.int32), ps)
+
+    f = jax.jit(run)
+    t0 = time.perf_counter()
+    its, out = f(problems)
+    jax.block_until_ready(out)
+    compile_s = time.perf_counter() - t0
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(problems))
+        times.append(time.perf_counter() - t0)
+    S = problems.metric.shape[0]
+    return np.median(times) / S * 1e6, compile_s, int(its) / S, jax.tree.map(np.asarray, out)
+
+
+def time_qp(problems, solver, count):
+    from jcbp.esns import reference as ref
+
+    S = problems.metric.shape[0]
+    idx = np.linspace(0, S - 1, count).astype(int)
+    singles = [jax.tree.map(lambda x: np.asarray(x[i]), problems) for i in idx]
+    singles = [esns.Problem(levels=p.levels, metric=p.metric, u_ref=p.u_ref) for p in singles]
+    out = []
+    t0 = time.perf_counter()
+    for p in singles:
+        out.append(ref.solve_hierarchy(p, big_m=1e6, solver=solver))
+    return (time.perf_counter() - t0) / count * 1e6, idx, out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--states", type=int, default=1000)
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--qp-count", type=int, default=300)
+    ap.add_argument("--no-append", action="store_true")
+    args = ap.parse_args()
+    rows = []
+    for name, case in (("(a) iiwa7 star, 1 level", iiwa_star), ("(b) mobile dual arm, 3 levels", mobile_dual)):
+        probs = build(case, args.states)
+        res = {m: time_scan(probs, m, args.repeats) for m in esns.METHODS}
+        qp = {s: time_qp(probs, s, args.qp_count) for s in ("quadprog", "proxqp")}
+        u_fast = res["fast"][3][0]
+        _, idx, qp_out = qp["quadprog"]
+        scale_gap = np.mean([np.mean(o[1]) for o in qp_out]) - np.mean(res["opt"][3][1][idx])
+        for m in esns.METHODS:
+            us, comp, its, _ = res[m]
+            rows.append((name, m, us, comp, its, qp["quadprog"][0] / us, qp["proxqp"][0] / us))
+        print(f"{name}: mean scale QP(4.38) − Opt-eSNS = {scale_gap:+.3g}; |u_fast| max {np.abs(u_fast).max():.3g}")
+        rows.append((name, "QP quadprog", qp["quadprog"][0], 0.0, 0.0, 1.0, np.nan))
+        rows.append((name, "QP proxsuite (proxqp)", qp["proxqp"][0], 0.0, 0.0, np.nan, 1.0))
+    dev = jax.devices()[0]
+    head = (f"## esns_solve — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores visible, "
+            f"{dev.platform}: {dev.device_kind}), float64, {args.states} states per scan, jax {jax.__version__}\n\n"
+            "| case | solver | µs / solve | compile [s] | iterations / solve | quadprog / this | proxsuite / this |\n"
+            "|---|---|---|---|---|---|---|\n")
+    body = "".join(f"| {c} | {m} | {us:.2f} | {comp:.1f} | {its:.2f} | {r1:.1f} | {r2:.1f} |\n"
+                   for c, m, us, comp, its, r1, r2 in rows)
+    print(head + body)
+    if not args.no_append:
+        with open(os.path.join(os.path.dirname(__file__), "..", "BENCHMARKS.md"), "a") as fh:
+            fh.write("\n" + head + body)
+    out = os.environ.get("OUT")
+    if out:
+        with open(os.path.join(out, "esns_solve.md"), "w") as fh:
+            fh.write(head + body)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,57 @@
+"""Sec. 4.3.5-C, Tab. 4.6: the 17-DoF mobile dual-arm system, three priority levels.
+
+1: joint position and velocity limits (17 rows) | base y trajectory (1 row)
+2: left elbow y position limits (Tab. 4.5)       | left TCP on the star (3 rows, 8 s, 1 s per ray)
+3: right elbow y position limits (Tab. 4.5)      | right TCP on the circle c0, r0 = 0.15 m (3 rows, 8 s)
+
+Tab. 4.6 lists the left elbow on level 3; the text under it says the right elbow, which we use.
+The base y trajectory is not given in the text: ours goes 0 → 0.5 m along a sinusoidal profile in 8 s.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from .. import kin, task
+from ..task.constraints import Constraint
+
+ROBOT = "mobile_dual_iiwa"
+C0 = np.array([1.0496, -0.6635, 1.0690])  # [m] circle centre, 4.3.5-C
+R0 = 0.15  # [m]
+LEFT_ELBOW_Y = (0.6, 0.85)  # [m], Tab. 4.5
+RIGHT_ELBOW_Y = (-0.75, -0.5)
+
+
+def system():
+    return kin.System((kin.load(ROBOT),))
+
+
+def task_levels(sys_: kin.System, q0):
+    q0 = jnp.asarray(q0)
+    left0, _ = kin.system_frame_pose(sys_, q0, ROBOT, "left_tcp")
+    star = task.star_path(np.asarray(left0), ray_time=1.0)
+    circle = task.circle_path(C0, R0, 8.0)
+    poc_base = (ROBOT, "base_centre")
+
+    def base_y(poses, q, t):
+        s, _, _ = task.sinusoidal(jnp.clip(t, 0.0, 8.0), 8.0)
+        return jnp.atleast_1d(poses[poc_base][0][1] - 0.5 * s)
+
+    base = Constraint(base_y, 1, (poc_base,), name="base_y")
+    left = task.coincident(task.Point(np.zeros(3), poc=(ROBOT, "left_tcp")), task.Point(np.zeros(3), motion=lambda t: star(t)[0]))
+    right = task.coincident(task.Point(np.zeros(3), poc=(ROBOT, "right_tcp")),
+                            task.Point(np.zeros(3), motion=lambda t: circle(t)[0]))
+    joints = task.joint_position_limits(sys_, ROBOT)
+    r = sys_.robot(ROBOT)
+    left_elbow = task.link_position((ROBOT, "left_elbow"), [0, 1, 0], *LEFT_ELBOW_Y)
+    right_elbow = task.link_position((ROBOT, "right_elbow"), [0, 1, 0], *RIGHT_ELBOW_Y)
+    overrides = {joints.name: task.Gains(K=10.0, D=20.0, v_max=np.asarray(r.qd_max), a_max=np.asarray(r.qdd_max)),
+                 "link_position": task.Gains(K=10.0, D=20.0, v_max=0.5, a_max=5.0)}
+    return [(joints, base), (left_elbow, left), (right_elbow, right)], overrides
+
+
+def state(sys_: kin.System, t: float, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    q0 = np.asarray(kin.home(sys_.robot(ROBOT)))
+    return q0 + 0.02 * rng.normal(size=q0.shape), 0.1 * rng.normal(size=q0.shape), t

@@ -1,0 +1,13 @@
+"""jcbp.esns — the extended Saturation in the Null Space solver family (thesis Sec. 4.3).
+
+`Level`, `Problem` describe the generalised prioritised problem (4.22)-(4.23) built by Tab. 4.1;
+`solve(problem, method="basic" | "fast" | "opt")` returns a `Solution` with status fields.
+`sns_problem` builds Flacco's SNS as the special case H = I, u_r = 0, joint box at top priority.
+The QP route used by tests and benchmarks lives in `jcbp.esns.reference` (needs the test extra).
+"""
+
+from .problem import INFEASIBLE, INVALID, OK, SCALED, STATUS_NAMES, Level, Problem, Solution, WarmStart
+from .sns import sns_problem
+from .solver import METHODS, Tolerances, solve, tolerances
+
+__all__ = [name for name in dir() if not name.startswith("_")]

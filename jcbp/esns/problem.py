@@ -1,0 +1,242 @@
+"""Problem and solution types of the generalised control problem (thesis Sec. 4.3.3, Tab. 4.1-4.2).
+
+A priority level holds equality rows A u = s b' − b'' (b' = `b` is scaled by the task scale s,
+b'' = `drift` is not, Tab. 4.2) and inequality rows lower ≤ C u ≤ upper (4.18). Row counts are
+static; `eq_mask` / `iq_mask` switch rows off without changing shapes, so problems of different
+sizes share one compiled solver (pad with zero rows / zero columns and mask them).
+
+All types are immutable pytrees. Leading batch dimensions are allowed on every array (common to
+all of them); `esns.solve` maps over them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+# Level status codes (Solution.status, one per level).
+OK = 0  # all rows of the level met without task scaling
+SCALED = 1  # b' of the level was scaled by s < 1 to meet the inequalities
+INFEASIBLE = 2  # no admissible solution: the level was dropped (scale 0), lower levels still solved
+INVALID = 3  # non-finite input or non-SPD metric in this problem: u is NaN
+STATUS_NAMES = {OK: "ok", SCALED: "scaled", INFEASIBLE: "infeasible (dropped)", INVALID: "invalid input"}
+
+
+def _is_concrete(x):
+    return isinstance(x, (np.ndarray, np.generic)) or (isinstance(x, jax.Array) and not isinstance(x, jax.core.Tracer))
+
+
+def _as_array(x):
+    """Lists and Python numbers become arrays; arrays, tracers and pytree placeholders pass through."""
+    if isinstance(x, (list, tuple, int, float)):
+        return np.asarray(x)
+    return x
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Level:
+    """One priority level (4.23): A u = s·b − drift (equalities), lower ≤ C u ≤ upper (inequalities).
+
+    A: (m, n), b: (m,) the scaled part b', drift: (m,) the unscaled part b''; C: (l, n),
+    lower/upper: (l,) with ±inf allowed. m = 0 or l = 0 make a pure inequality or pure equality
+    level; pass None (or omit) for an empty part. eq_mask (m,) / iq_mask (l,): False switches a row off.
+    """
+
+    A: jax.Array | None = None
+    b: jax.Array | None = None
+    drift: jax.Array | None = None
+    C: jax.Array | None = None
+    lower: jax.Array | None = None
+    upper: jax.Array | None = None
+    eq_mask: jax.Array | None = None
+    iq_mask: jax.Array | None = None
+
+    def __post_init__(self):
+        for name in ("A", "b", "drift", "C", "lower", "upper", "eq_mask", "iq_mask"):
+            object.__setattr__(self, name, _as_array(getattr(self, name)))
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Problem:
+    """min ½(u − u_ref)ᵀ H (u − u_ref) over the hierarchy `levels` (4.22)-(4.23).
+
+    levels: tuple of Level, highest priority first. metric: H (n, n) SPD (default I).
+    u_ref: (n,) (default 0), pursued in the null space of the whole hierarchy (u''' = P̂_N u_r).
+    Construction fills empty parts with (0, n) arrays and checks shapes, SPD-ness and
+    lower ≤ upper (values only when the arrays are concrete, i.e. outside jit).
+    """
+
+    levels: tuple
+    metric: jax.Array | None = None
+    u_ref: jax.Array | None = None
+    n: int = field(default=0, metadata=dict(static=True))
+
+    def __post_init__(self):
+        levels = tuple(self.levels)
+        object.__setattr__(self, "levels", levels)
+        if not levels:
+            raise ValueError("Problem needs at least one Level")
+        leaves = [self.metric, self.u_ref] + [getattr(l, k) for l in levels for k in ("A", "C")]
+        if any(x is not None and not hasattr(x, "shape") for x in leaves):
+            return  # pytree machinery rebuilding with placeholders: nothing to check
+        metric, u_ref = _as_array(self.metric), _as_array(self.u_ref)
+        n = _infer_n(levels, metric, u_ref)
+        batch = _batch_shape(levels, metric, u_ref)
+        dtype = _dtype(levels, metric, u_ref)
+        if metric is None:
+            metric = np.broadcast_to(np.eye(n, dtype=dtype), batch + (n, n))
+        if u_ref is None:
+            u_ref = np.zeros(batch + (n,), dtype=dtype)
+        _check_shape("metric", metric, batch + (n, n))
+        _check_shape("u_ref", u_ref, batch + (n,))
+        levels = tuple(_complete_level(i + 1, l, n, batch, dtype) for i, l in enumerate(levels))
+        object.__setattr__(self, "levels", levels)
+        object.__setattr__(self, "metric", metric)
+        object.__setattr__(self, "u_ref", u_ref)
+        object.__setattr__(self, "n", n)
+        _check_values(self)
+
+    @property
+    def batch_shape(self):
+        return tuple(self.metric.shape[:-2])
+
+    @property
+    def n_inequalities(self):
+        return sum(int(l.C.shape[-2]) for l in self.levels)
+
+
+def _infer_n(levels, metric, u_ref):
+    if metric is not None:
+        return int(metric.shape[-1])
+    if u_ref is not None:
+        return int(u_ref.shape[-1])
+    for l in levels:
+        for x in (l.A, l.C):
+            if x is not None:
+                return int(x.shape[-1])
+    raise ValueError("Problem: cannot infer the number of variables n (give metric, u_ref or a non-empty level)")
+
+
+def _batch_shape(levels, metric, u_ref):
+    if metric is not None:
+        return tuple(metric.shape[:-2])
+    if u_ref is not None:
+        return tuple(u_ref.shape[:-1])
+    for l in levels:
+        for x in (l.A, l.C):
+            if x is not None:
+                return tuple(x.shape[:-2])
+    return ()
+
+
+def _dtype(levels, metric, u_ref):
+    for x in [metric, u_ref] + [getattr(l, k) for l in levels for k in ("A", "b", "C", "lower")]:
+        if x is not None and jnp.issubdtype(x.dtype, jnp.floating):
+            return x.dtype
+    return jnp.result_type(float)
+
+
+def _check_shape(what, x, shape):
+    if tuple(x.shape) != tuple(shape):
+        raise ValueError(f"{what} has shape {tuple(x.shape)}, expected {tuple(shape)}")
+
+
+def _complete_level(k, lvl, n, batch, dtype):
+    if lvl.A is None and (lvl.b is not None or lvl.drift is not None):
+        raise ValueError(f"Level {k}: b or drift given without A")
+    if lvl.C is None and (lvl.lower is not None or lvl.upper is not None):
+        raise ValueError(f"Level {k}: lower/upper given without C")
+    m = 0 if lvl.A is None else int(lvl.A.shape[-2])
+    l = 0 if lvl.C is None else int(lvl.C.shape[-2])
+    A = np.zeros(batch + (0, n), dtype) if lvl.A is None else lvl.A
+    C = np.zeros(batch + (0, n), dtype) if lvl.C is None else lvl.C
+    if A.ndim != len(batch) + 2 or A.shape[-1] != n:
+        raise ValueError(f"Level {k}: A has shape {tuple(A.shape)}, expected {batch + (m, n)} (n = {n} variables)")
+    if C.ndim != len(batch) + 2 or C.shape[-1] != n:
+        raise ValueError(f"Level {k}: C has {C.shape[-1] if C.ndim else '?'} columns (shape {tuple(C.shape)}), "
+                         f"the problem has n = {n} variables")
+    b = np.zeros(batch + (m,), dtype) if lvl.b is None else lvl.b
+    drift = np.zeros(batch + (m,), dtype) if lvl.drift is None else lvl.drift
+    lower = np.full(batch + (l,), -np.inf, dtype) if lvl.lower is None else lvl.lower
+    upper = np.full(batch + (l,), np.inf, dtype) if lvl.upper is None else lvl.upper
+    eq_mask = np.ones(batch + (m,), bool) if lvl.eq_mask is None else lvl.eq_mask
+    iq_mask = np.ones(batch + (l,), bool) if lvl.iq_mask is None else lvl.iq_mask
+    for name, x, shape in (("A", A, batch + (m, n)), ("b", b, batch + (m,)), ("drift", drift, batch + (m,)),
+                           ("C", C, batch + (l, n)), ("lower", lower, batch + (l,)), ("upper", upper, batch + (l,)),
+                           ("eq_mask", eq_mask, batch + (m,)), ("iq_mask", iq_mask, batch + (l,))):
+        if tuple(x.shape) != shape:
+            raise ValueError(f"Level {k}: {name} has shape {tuple(x.shape)}, expected {shape}")
+    return Level(A=A, b=b, drift=drift, C=C, lower=lower, upper=upper, eq_mask=eq_mask, iq_mask=iq_mask)
+
+
+def _check_values(p: Problem):
+    """Value checks for concrete inputs (skipped under tracing: the solver then reports INVALID)."""
+    H = p.metric
+    if _is_concrete(H):
+        Hn = np.asarray(H, dtype=np.float64)
+        if not np.all(np.isfinite(Hn)):
+            raise ValueError("metric H has non-finite entries")
+        asym = np.max(np.abs(Hn - np.swapaxes(Hn, -1, -2)), initial=0.0)
+        if asym > 1e-9 * max(1.0, np.max(np.abs(Hn), initial=0.0)):
+            raise ValueError(f"metric H is not symmetric (max |H − Hᵀ| = {asym:.3g})")
+        try:
+            np.linalg.cholesky(Hn)
+        except np.linalg.LinAlgError:
+            raise ValueError("metric H is not positive definite (Cholesky failed); use a SPD weighting") from None
+    for k, lvl in enumerate(p.levels, start=1):
+        if _is_concrete(lvl.lower) and _is_concrete(lvl.upper) and _is_concrete(lvl.iq_mask):
+            lo, hi, on = np.asarray(lvl.lower), np.asarray(lvl.upper), np.asarray(lvl.iq_mask, bool)
+            bad = on & (np.isnan(lo) | np.isnan(hi) | (lo > hi) | (lo == np.inf) | (hi == -np.inf))
+            if np.any(bad):
+                i = np.argwhere(bad)[0]
+                raise ValueError(f"Level {k}: inequality row {tuple(int(x) for x in i)} has lower {lo[tuple(i)]} "
+                                 f"> upper {hi[tuple(i)]} (or NaN / an infinite bound on the wrong side)")
+        for name in ("A", "b", "drift", "C"):
+            x = getattr(lvl, name)
+            if _is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):
+                raise ValueError(f"Level {k}: {name} has non-finite entries")
+    if _is_concrete(p.u_ref) and not np.all(np.isfinite(np.asarray(p.u_ref))):
+        raise ValueError("u_ref has non-finite entries")
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class WarmStart:
+    """Saturation sets of a previous solve (Alg. 4.3 lines 3-4): saturated (N, L) bool, side (N, L)
+    −1 (at lower) / +1 (at upper) / 0, over the stacked inequality rows of all levels."""
+
+    saturated: jax.Array
+    side: jax.Array
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Solution:
+    """Result of `esns.solve`.
+
+    u: (n,). scales: (N,) task scales s_k ∈ [0, 1] (1 for a level without equality rows that is
+    met). status: (N,) codes OK / SCALED / INFEASIBLE / INVALID. saturated, side: (N, L) the
+    saturation set of each level over the stacked inequality rows C_{1→N} (side −1 lower, +1
+    upper). iterations: (N,) loop iterations per level; cap_hit: (N,) the iteration cap ended the
+    level. converged: () every level ended by its own rule (no cap, valid input). cost: () ½(u − u_ref)ᵀH(u − u_ref).
+    """
+
+    u: jax.Array
+    scales: jax.Array
+    status: jax.Array
+    saturated: jax.Array
+    side: jax.Array
+    iterations: jax.Array
+    cap_hit: jax.Array
+    converged: jax.Array
+    cost: jax.Array
+
+    @property
+    def warm(self) -> WarmStart:
+        """The saturation sets to pass as `warm=` to the next solve (Opt-eSNS warm start)."""
+        return WarmStart(saturated=self.saturated, side=self.side)

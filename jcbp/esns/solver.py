@@ -1,0 +1,471 @@
+"""The eSNS solver family (thesis Sec. 4.3.4): basic (Alg. 4.1 + 4.2), Fast (4.34)-(4.37), Opt (Alg. 4.3).
+
+One code path for velocity, acceleration and torque problems: Tab. 4.1 builds (A, b', b'', C, d̲, d̄)
+and the solver never knows which it solves. Everything is traced once per shape: levels are a
+Python loop (their count is static), each level's saturation loop is a `lax.while_loop` with a
+static iteration cap and a `done` flag, so `vmap` over a batch gives every problem the answer it
+gets alone.
+
+Where the printed algorithms leave a case open, this transcription decides as follows (each is
+covered by a test in tests/esns/):
+
+* Alg. 4.2 runs over the rows that are active and not saturated (saturated rows hold by
+  construction, their computed ρ is ~1e-10, not 0). A row with |ρ| below the feasibility
+  tolerance cannot be moved by scaling: it gives (−∞, ∞) if it holds and an empty interval if it
+  does not. Bounds are widened by half the tolerance of the violation test, so a row that holds
+  within tolerance is not declared infeasible and a scaled solution is not left on the edge.
+* The most critical constraint is Alg. 4.2's argmin s̄, taken over the *violated* rows only: over
+  all rows it can pick a row that is not violated, for which line 22 has no saturation value
+  (and the loop of Flacco's SNS, whose Alg. 2 has the same argmin, need not end). Rows that no
+  scale moves come first, the largest violation first.
+* The rank test compares rank(A_k P̂_{k-1}) with rank(A_k P_{k-1}) (the task's own rank at this
+  level) instead of m_k, so a rank-deficient task is not scaled to zero at once; a saturation
+  row that is linearly dependent on the saturation set (projected by P_{k-1}) fails it too,
+  since saturating it would not enforce it.
+* The best solution is stored whenever Alg. 4.2 finds a feasible scale above the stored one, or
+  the first feasible one (Alg. 4.1 stores only s > s* with s* = 0, leaving line 28 undefined
+  when every scale is 0). A level that never finds a feasible scale is INFEASIBLE: it is dropped
+  (u_k = u_{k-1}, P_k = P_{k-1}, its inequality rows leave the cumulative set of lower levels).
+* u_r is pursued at the last level that has an active row (u_{r,k} of (4.26)), so padding a
+  problem with empty levels does not change its solution.
+* Opt-eSNS checks the multipliers (4.47)/(4.49) when the current solution is admissible and
+  removes the one saturated row with the most negative multiplier (a standard active-set step;
+  Alg. 4.3 removes every wrong-signed row at once, which can cycle).
+
+Basic and Opt work in u-space with the H-weighted pseudo-inverse of the thesis. Fast works in the
+whitened coordinates v = Lᵀu (H = L Lᵀ), where X^{†H} = L^{-T}(X L^{-T})⁺ and every weighted
+projector becomes an orthogonal one; the update vector χ of (4.36) is then r/‖r‖² with
+r = P̂_k c_j, and (4.37) is a rank-one downdate of P̂_k.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .problem import INFEASIBLE, INVALID, OK, SCALED, Problem, Solution, WarmStart
+
+METHODS = ("basic", "fast", "opt")
+
+
+class Tolerances(NamedTuple):
+    """Named tolerances, all relative. feas: a row is violated when it exceeds its bound by more than
+    feas·(1 + |bound|). rank: singular values (of row-equilibrated matrices) and residual norms
+    below rank (relative to the row norm) count as zero. mu: multipliers (4.47) of the wrong sign
+    smaller than mu·(1 + max|μ̃|) are ignored."""
+
+    feas: float
+    rank: float
+    mu: float
+
+
+def tolerances(dtype) -> Tolerances:
+    if jnp.finfo(dtype).bits >= 64:
+        return Tolerances(feas=1e-10, rank=1e-8, mu=1e-9)
+    return Tolerances(feas=2e-5, rank=1e-4, mu=1e-4)
+
+
+def _svd_reduce(X, D, rank_tol):
+    """Thresholded SVD of the row-equilibrated X (r, n): D X = U S Vᵀ, singular values below rank_tol dropped.
+
+    Returns the pseudo-inverse X⁺ = (D X)⁺ D (n, r), the rank, and the reduction W = S⁻¹Uᵀ D
+    (min(r, n), r) that maps the rows of X onto an orthonormal basis of its row space (zero rows
+    for the dropped directions): W X = V_rᵀ. Masked or zero rows (D = 0) never need damping.
+    Used once per level, outside the saturation loop.
+    """
+    r, n = X.shape
+    k = min(r, n)
+    if r == 0:
+        return jnp.zeros((n, 0), X.dtype), jnp.zeros((), jnp.int32), jnp.zeros((0, 0), X.dtype), jnp.zeros((0,), bool)
+    U, S, Vt = jnp.linalg.svd(D[:, None] * X, full_matrices=False)
+    keep = S > rank_tol
+    s_inv = jnp.where(keep, 1.0 / jnp.where(keep, S, 1.0), 0.0)
+    W = (s_inv[:, None] * U.T) * D[None, :]
+    return Vt.T @ W, jnp.sum(keep).astype(jnp.int32), W, keep[:k]
+
+
+def _gs_pinv(X, on, ref, rank_tol):
+    """Pseudo-inverse of the rows `on` of X (r, n) by Gram-Schmidt (CGS2), in pure array ops.
+
+    Rows are orthogonalised in order; row i counts as independent when its residual exceeds
+    rank_tol·ref[i] (ref: the norm of the row before any projection, so a row that a projector
+    has nearly annihilated is not blown up). Dependent or switched-off rows get zero columns.
+    Returns X⁺ (n, r) (exact when every `on` row is independent) and whether they all are.
+    Inside the saturation loop only: LAPACK custom calls inside a batched while_loop deadlock the
+    XLA CPU runtime at batch sizes around 300 (jaxlib 0.10.2, seen here), so none are used there.
+    """
+    r, n = X.shape
+    if r == 0:
+        return jnp.zeros((n, 0), X.dtype), jnp.ones((), bool)
+    eye_r = jnp.eye(r, dtype=X.dtype)
+
+    def step(i, carry):
+        Q, G, all_ok = carry
+        x = jnp.where(on[i], X[i], 0.0)
+        c1 = Q @ x
+        y = x - c1 @ Q
+        c2 = Q @ y
+        y = y - c2 @ Q
+        coeff = c1 + c2
+        nrm = jnp.linalg.norm(y)
+        ok = on[i] & (nrm > rank_tol * ref[i])
+        inv = jnp.where(ok, 1.0 / jnp.where(ok, nrm, 1.0), 0.0)
+        Q = Q.at[i].set(y * inv)
+        G = G.at[i].set(jnp.where(ok, (eye_r[i] - coeff @ G) * inv, 0.0))  # rows of L⁻¹, X = L Q
+        return Q, G, all_ok & (ok | ~on[i])
+
+    Q, G, all_ok = jax.lax.fori_loop(0, r, step, (jnp.zeros((r, n), X.dtype), jnp.zeros((r, r), X.dtype),
+                                                  jnp.ones((), bool)))
+    return Q.T @ G, all_ok
+
+
+def _row_scale(X_whitened, on):
+    """1/‖row‖ for active non-zero rows of the whitened matrix, 0 otherwise."""
+    nrm = jnp.linalg.norm(X_whitened, axis=-1)
+    good = on & (nrm > 0)
+    return jnp.where(good, 1.0 / jnp.where(good, nrm, 1.0), 0.0)
+
+
+class _Terms(NamedTuple):
+    sat: jax.Array  # u_sat
+    task: jax.Array  # u'  (scaled by s)
+    drift: jax.Array  # u''
+    ref: jax.Array  # u'''
+
+    def total(self, scale=1.0):
+        return self.sat + scale * self.task + self.drift + self.ref
+
+
+def _select(pred, a, b):
+    return jax.tree.map(lambda x, y: jnp.where(pred, x, y), a, b)
+
+
+@functools.partial(jax.jit, static_argnames=("method", "max_iter"))
+def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int | None) -> Solution:
+    n = problem.n
+    levels = problem.levels
+    N = len(levels)
+    dtype = jnp.result_type(problem.metric.dtype, jnp.float32)
+    if not jnp.issubdtype(dtype, jnp.floating):
+        dtype = jnp.result_type(float)
+    tol = tolerances(dtype)
+    f = lambda x: jnp.asarray(x, dtype)  # noqa: E731
+
+    # --- stack, validate, sanitise -------------------------------------------------------------
+    l_sizes = [int(lvl.C.shape[0]) for lvl in levels]
+    L = sum(l_sizes)
+    row_level = np.repeat(np.arange(N), l_sizes)
+    H, u_r = f(problem.metric), f(problem.u_ref)
+    eq_on = [jnp.asarray(lvl.eq_mask, bool) for lvl in levels]
+    A = [jnp.where(on[:, None], f(lvl.A), 0.0) for lvl, on in zip(levels, eq_on)]
+    bp = [jnp.where(on, f(lvl.b), 0.0) for lvl, on in zip(levels, eq_on)]
+    bpp = [jnp.where(on, f(lvl.drift), 0.0) for lvl, on in zip(levels, eq_on)]
+    if L:
+        iq_on = jnp.concatenate([jnp.asarray(lvl.iq_mask, bool) for lvl in levels])
+        C = jnp.where(iq_on[:, None], jnp.concatenate([f(lvl.C) for lvl in levels]), 0.0)
+        lo = jnp.concatenate([f(lvl.lower) for lvl in levels])
+        hi = jnp.concatenate([f(lvl.upper) for lvl in levels])
+    else:
+        iq_on = jnp.zeros((0,), bool)
+        C, lo, hi = jnp.zeros((0, n), dtype), jnp.zeros((0,), dtype), jnp.zeros((0,), dtype)
+    lo = jnp.where(iq_on, lo, -jnp.inf)
+    hi = jnp.where(iq_on, hi, jnp.inf)
+
+    Lc = jnp.linalg.cholesky(H)
+    finite = lambda x: jnp.all(jnp.isfinite(x))  # noqa: E731
+    valid = finite(Lc) & finite(u_r) & finite(C)
+    for a, b1, b2 in zip(A, bp, bpp):
+        valid = valid & finite(a) & finite(b1) & finite(b2)
+    valid = valid & ~jnp.any(jnp.isnan(lo) | jnp.isnan(hi) | (lo > hi) | (lo == jnp.inf) | (hi == -jnp.inf))
+    eye = jnp.eye(n, dtype=dtype)
+    Lc = jnp.where(valid, Lc, eye)
+    H = jnp.where(valid, H, eye)
+    u_r = jnp.where(valid, u_r, 0.0)
+    A = [jnp.where(valid, a, 0.0) for a in A]
+    bp = [jnp.where(valid, b, 0.0) for b in bp]
+    bpp = [jnp.where(valid, b, 0.0) for b in bpp]
+    eq_on = [on & valid for on in eq_on]
+    iq_on = iq_on & valid
+    C = jnp.where(valid, C, 0.0)
+    lo = jnp.where(iq_on, lo, -jnp.inf)
+    hi = jnp.where(iq_on, hi, jnp.inf)
+
+    LinvT = jax.scipy.linalg.solve_triangular(Lc, eye, lower=True).T  # L^{-T}
+    A_w = [a @ LinvT for a in A]
+    C_w = C @ LinvT
+    D_A = [_row_scale(a, on) for a, on in zip(A_w, eq_on)]
+    D_C = _row_scale(C_w, iq_on)
+    fin = lambda x: jnp.where(jnp.isfinite(x), jnp.abs(x), 0.0)  # noqa: E731
+    tol_lo = tol.feas * (1.0 + fin(lo))
+    tol_hi = tol.feas * (1.0 + fin(hi))
+    tol_row = jnp.maximum(tol_lo, tol_hi)
+    lo_t, hi_t = lo - tol_lo, hi + tol_hi
+
+    # u_{r,k}: pursued at the last level that has an active row
+    has_rows = jnp.stack([jnp.any(eq_on[k]) | jnp.any(iq_on[row_level == k]) for k in range(N)])
+    last_active = jnp.where(jnp.any(has_rows), N - 1 - jnp.argmax(has_rows[::-1]), N - 1)
+
+    # --- method space: basic/opt in u-space with H-weighted pinv, fast whitened --------------
+    whitened = method == "fast"
+    if whitened:
+        Am, Cm, ur_m = A_w, C_w, Lc.T @ u_r
+        to_w, from_w = (lambda X: X), (lambda X: X)  # noqa: E731
+    else:
+        Am, Cm, ur_m = A, C, u_r
+        to_w, from_w = (lambda X: X @ LinvT), (lambda X: LinvT @ X)  # noqa: E731
+    C_ref = jnp.linalg.norm(C_w, axis=-1)
+
+    def gs_pinv(X, on, ref):
+        """H-weighted pseudo-inverse (thresholded) of the rows `on` of X, in the method's space."""
+        Xp, ok = _gs_pinv(to_w(X), on, ref, tol.rank)
+        return from_w(Xp), ok
+
+    if warm is not None and method != "opt":
+        raise ValueError("warm= is only used by method='opt' (Opt-eSNS, Alg. 4.3)")
+
+    # --- one priority level ------------------------------------------------------------------
+    def run_level(k, u_prev, P, enabled):
+        Ak, bk, dk, DAk = Am[k], bp[k], bpp[k], D_A[k]
+        rows_k = jnp.asarray(row_level <= k)
+        active = iq_on & enabled & rows_k
+        urk = jnp.where(last_active == k, ur_m, 0.0)
+        At = Ak @ P
+        Xp, r_k, W, keep = _svd_reduce(to_w(At), DAk, tol.rank)
+        Atp = from_w(Xp)
+        P_k = P - Atp @ At  # (4.25)
+        # the level's task reduced to r_k orthonormal rows (same solutions while rank(A P̂) = r_k)
+        Tk, bT, dT = W @ Ak, W @ bk, W @ dk
+        T_ref = jnp.ones(Tk.shape[:1], dtype)
+        cap = max_iter if max_iter is not None else (
+            int(np.sum(row_level <= k)) + 1 if method != "opt" else 3 * (int(np.sum(row_level <= k)) + 1))
+
+        def scratch(sat, sat_d):
+            """Terms (4.31) for a given saturation set, rank test, and the pinvs (4.47) needs."""
+            CsP = jnp.where(sat[:, None], Cm, 0.0) @ P
+            Csp, ok_s = gs_pinv(CsP, sat, C_ref)
+            Ph_prev = P - Csp @ CsP
+            TP = Tk @ Ph_prev
+            Tp, ok_t = gs_pinv(TP, keep, T_ref)
+            Ph = Ph_prev - Tp @ TP
+            u_sat = Csp @ jnp.where(sat, sat_d - Cm @ u_prev, 0.0)
+            terms = _Terms(u_sat, Tp @ bT, Tp @ (-dT - Tk @ (u_prev + u_sat)), Ph @ urk)
+            return terms, ok_s & ok_t, Tp, Csp
+
+        def rank_one(terms, Ph, j, d_j):
+            """Fast-eSNS: append row j to the augmented task by (4.36)-(4.37), whitened."""
+            c = Cm[j]
+            r = Ph @ c
+            nr2 = r @ r
+            ok = jnp.sqrt(nr2) > tol.rank * jnp.linalg.norm(c)
+            chi = r / jnp.where(ok, nr2, 1.0)
+            u_sat = terms.sat + chi * (d_j - c @ (u_prev + terms.sat))
+            task = terms.task - chi * (c @ terms.task)
+            drift = terms.drift - chi * (c @ terms.drift)
+            Ph_new = Ph - jnp.outer(chi, r)
+            return _Terms(u_sat, task, drift, Ph_new @ urk), Ph_new, ok
+
+        def alg42(rho, sigma, cand):
+            """Task scaling factor (Alg. 4.2) and each row's own feasible scale range."""
+            tiny = jnp.abs(rho) <= tol_row
+            rho_s = jnp.where(tiny, 1.0, rho)
+            # bounds widened by half the tolerance: a scaled solution lands inside the band the
+            # violation test accepts, not on its edge (where rounding would re-trigger it)
+            a, b = (lo - 0.5 * tol_lo - sigma) / rho_s, (hi + 0.5 * tol_hi - sigma) / rho_s
+            s_lo, s_hi = jnp.minimum(a, b), jnp.maximum(a, b)
+            inside = (sigma >= lo_t) & (sigma <= hi_t)
+            s_lo = jnp.where(tiny, jnp.where(inside, -jnp.inf, jnp.inf), s_lo)
+            s_hi = jnp.where(tiny, jnp.where(inside, jnp.inf, -jnp.inf), s_hi)
+            s_lo = jnp.where(cand, s_lo, -jnp.inf)
+            s_hi = jnp.where(cand, s_hi, jnp.inf)
+            s_max, s_min = jnp.min(s_hi, initial=jnp.inf), jnp.max(s_lo, initial=-jnp.inf)
+            feasible = ~((s_min > s_max) | (s_max < 0) | (s_min > 1))
+            return jnp.where(feasible, jnp.clip(s_max, 0.0, 1.0), 0.0), feasible, s_lo, s_hi
+
+        zeros_n = jnp.zeros((n,), dtype)
+        empty = jnp.zeros((L,), bool)
+        terms0, _, Ahp0, Csp0 = scratch(empty, jnp.zeros((L,), dtype)) if not whitened else (
+            _Terms(zeros_n, Atp @ bk, Atp @ (-dk - Ak @ u_prev), P_k @ urk), None, None, None)
+        sat0, satd0, side0 = empty, jnp.zeros((L,), dtype), jnp.zeros((L,), jnp.int32)
+        if warm is not None:
+            w_sat = jnp.asarray(warm.saturated[k], bool) & active
+            w_side = jnp.where(w_sat, jnp.sign(jnp.asarray(warm.side[k])).astype(jnp.int32), 0)
+            w_sat = w_sat & (w_side != 0)
+            w_d = jnp.where(w_side > 0, hi, lo)
+            w_d = jnp.where(w_sat, w_d, 0.0)
+            w_terms, w_ok, w_Ahp, w_Csp = scratch(w_sat, w_d)
+            use = w_ok & jnp.any(w_sat)
+            terms0, Ahp0, Csp0 = _select(use, (w_terms, w_Ahp, w_Csp), (terms0, Ahp0, Csp0))
+            sat0, satd0, side0 = _select(use, (w_sat, w_d, w_side), (sat0, satd0, side0))
+
+        if L == 0:  # equalities only: (4.26) in one step
+            st = dict(it=jnp.zeros((), jnp.int32), out_u=u_prev + terms0.total(), out_s=jnp.ones((), dtype),
+                      out_status=jnp.asarray(OK, jnp.int32), out_sat=empty, out_side=side0,
+                      cap_hit=jnp.zeros((), bool))
+            return st["out_u"], P_k, enabled, st
+
+        state = dict(
+            it=jnp.zeros((), jnp.int32), done=jnp.zeros((), bool), sat=sat0, sat_d=satd0, side=side0,
+            terms=terms0, Ph=P_k if whitened else jnp.zeros((0,), dtype),
+            Ahp=Ahp0 if method == "opt" else jnp.zeros((0,), dtype),
+            Csp=Csp0 if method == "opt" else jnp.zeros((0,), dtype),
+            best_s=jnp.zeros((), dtype), have_best=jnp.zeros((), bool), best_terms=terms0,
+            best_sat=sat0, best_side=side0,
+            out_u=u_prev, out_s=jnp.zeros((), dtype), out_status=jnp.asarray(INFEASIBLE, jnp.int32),
+            out_sat=empty, out_side=side0, cap_hit=jnp.zeros((), bool),
+        )
+
+        def body(st):
+            terms = st["terms"]
+            u_k = u_prev + terms.total()
+            rho = Cm @ terms.task
+            phi = Cm @ u_k
+            sigma = phi - rho
+            cand = active & ~st["sat"]
+            v_lo = cand & (phi < lo_t)
+            v_hi = cand & (phi > hi_t)
+            viol = v_lo | v_hi
+            any_v = jnp.any(viol)
+            scale, feasible, s_lo, s_hi = alg42(rho, sigma, cand)
+            better = any_v & feasible & ((scale > st["best_s"]) | ~st["have_best"])
+            best_s = jnp.where(better, scale, st["best_s"])
+            have_best = st["have_best"] | better
+            best_terms = _select(better, terms, st["best_terms"])
+            best_sat = jnp.where(better, st["sat"], st["best_sat"])
+            best_side = jnp.where(better, st["side"], st["best_side"])
+
+            # most critical: argmin s̄ of Alg. 4.2 over the violated rows; rows that no scale can
+            # move (s̄ = −∞) first, the largest violation among them first
+            amount = jnp.where(v_lo, (lo_t - phi) / (1.0 + fin(lo)), (phi - hi_t) / (1.0 + fin(hi)))
+            key = jnp.where(s_hi == -jnp.inf, -1e30 * (1.0 + amount), s_hi)
+            # s̄ = +∞ (a one-sided row violated at its finite side, which only s > 1 would fix): last,
+            # but always below the +∞ that marks rows that are not violated
+            key = jnp.where(key == jnp.inf, 1e30 / (1.0 + amount), key)
+            j = jnp.argmin(jnp.where(viol, key, jnp.inf))
+            at_lo = v_lo[j]
+            d_j = jnp.where(at_lo, lo[j], hi[j])
+            side_j = jnp.where(at_lo, -1, 1).astype(jnp.int32)
+            sat_add = st["sat"].at[j].set(True)
+            satd_add = st["sat_d"].at[j].set(d_j)
+            side_add = st["side"].at[j].set(side_j)
+
+            new = dict(st)
+            if whitened:
+                add_terms, Ph_add, ok = rank_one(terms, st["Ph"], j, d_j)
+                new["Ph"] = jnp.where(any_v & ok, Ph_add, st["Ph"])
+            else:
+                add_terms, ok, Ahp_add, Csp_add = scratch(sat_add, satd_add)
+
+            commit_add = any_v & ok
+            finish_scaled = any_v & ~ok
+            next_terms = _select(commit_add, add_terms, terms)
+            next_sat = jnp.where(commit_add, sat_add, st["sat"])
+            next_satd = jnp.where(commit_add, satd_add, st["sat_d"])
+            next_side = jnp.where(commit_add, side_add, st["side"])
+            finish_ok = ~any_v
+
+            if method == "opt":
+                new["Ahp"] = jnp.where(commit_add, Ahp_add, st["Ahp"])
+                new["Csp"] = jnp.where(commit_add, Csp_add, st["Csp"])
+                # multipliers (4.47) of the saturated rows; μ = −μ̃ at a lower bound, +μ̃ at an upper one (4.49)
+                grad = H @ (u_k - urk)
+                proj = grad - Tk.T @ (st["Ahp"].T @ grad)  # (I − Â†A)ᵀ H (u − u_r)
+                mu_t = -(st["Csp"].T @ proj)
+                wrong = jnp.where(st["sat"], jnp.where(st["side"] < 0, mu_t, -mu_t), -jnp.inf)
+                mu_tol = tol.mu * (1.0 + jnp.max(jnp.where(st["sat"], jnp.abs(mu_t), 0.0), initial=0.0))
+                j_rm = jnp.argmax(wrong)
+                remove = finish_ok & (wrong[j_rm] > mu_tol)
+                sat_rm = st["sat"].at[j_rm].set(False)
+                rm_terms, _, Ahp_rm, Csp_rm = scratch(sat_rm, st["sat_d"])
+                next_terms = _select(remove, rm_terms, next_terms)
+                next_sat = jnp.where(remove, sat_rm, next_sat)
+                next_side = jnp.where(remove, st["side"].at[j_rm].set(0), next_side)
+                new["Ahp"] = jnp.where(remove, Ahp_rm, new["Ahp"])
+                new["Csp"] = jnp.where(remove, Csp_rm, new["Csp"])
+                finish_ok = finish_ok & ~remove
+
+            it = st["it"] + 1
+            finished = finish_ok | finish_scaled
+            at_cap = ~finished & (it >= cap)
+            # at the cap: keep an admissible current solution, else the best scaled one, else drop
+            cur_ok = finish_ok | (at_cap & ~any_v)
+            use_best = ~cur_ok & (finish_scaled | at_cap) & have_best
+            out_u = jnp.where(cur_ok, u_k, jnp.where(use_best, u_prev + best_terms.total(best_s), u_prev))
+            out_s = jnp.where(cur_ok, 1.0, jnp.where(use_best, best_s, 0.0))
+            out_status = jnp.where(cur_ok, OK, jnp.where(use_best, jnp.where(best_s < 1, SCALED, OK), INFEASIBLE))
+            out_sat = jnp.where(cur_ok, st["sat"], jnp.where(use_best, best_sat, empty))
+            out_side = jnp.where(cur_ok, st["side"], jnp.where(use_best, best_side, 0))
+            new.update(it=it, done=finished | at_cap, sat=next_sat, sat_d=next_satd, side=next_side, terms=next_terms,
+                       best_s=best_s, have_best=have_best, best_terms=best_terms, best_sat=best_sat,
+                       best_side=best_side, out_u=out_u, out_s=out_s, out_status=out_status.astype(jnp.int32),
+                       out_sat=out_sat, out_side=out_side.astype(jnp.int32), cap_hit=at_cap)
+            return new
+
+        st = jax.lax.while_loop(lambda s: ~s["done"], body, state)
+        dropped = st["out_status"] == INFEASIBLE
+        u_k = jnp.where(dropped, u_prev, st["out_u"])
+        P_next = jnp.where(dropped, P, P_k)
+        enabled = jnp.where(dropped & (jnp.asarray(row_level) == k), False, enabled)
+        return u_k, P_next, enabled, st
+
+    u = jnp.zeros((n,), dtype)
+    P = eye
+    enabled = jnp.ones((L,), bool)
+    outs = []
+    for k in range(N):
+        u, P, enabled, st = run_level(k, u, P, enabled)
+        outs.append(st)
+
+    if whitened:
+        u = LinvT @ u
+    stack = lambda key: jnp.stack([o[key] for o in outs])  # noqa: E731
+    status = jnp.where(valid, stack("out_status"), INVALID).astype(jnp.int32)
+    cap_hit = stack("cap_hit")
+    u = jnp.where(valid, u, jnp.nan)
+    du = u - problem.u_ref.astype(dtype)
+    return Solution(
+        u=u,
+        scales=jnp.where(valid, stack("out_s"), 0.0),
+        status=status,
+        saturated=stack("out_sat") & valid,
+        side=jnp.where(valid, stack("out_side"), 0).astype(jnp.int32),
+        iterations=stack("it"),
+        cap_hit=cap_hit,
+        converged=valid & ~jnp.any(cap_hit),
+        cost=0.5 * du @ (problem.metric.astype(dtype) @ du),
+    )
+
+
+def solve(problem: Problem, method: str = "fast", max_iter: int | None = None, warm: WarmStart | None = None) -> Solution:
+    """Solve the prioritised problem (4.22)-(4.23) with eSNS.
+
+    method: "basic" (Alg. 4.1 + 4.2), "fast" (QR/rank-one Fast-eSNS, same result to rounding) or
+    "opt" (Opt-eSNS, Alg. 4.3, optimal when no scaling occurs; accepts `warm=` from a previous
+    solution's `.warm`). max_iter: per-level iteration cap (default: stacked inequality rows + 1,
+    three times that for opt); `Solution.cap_hit` says where it ended a level. A problem with
+    leading batch dimensions is solved for every element (vmap); each gets the answer it gets alone.
+    Never raises under jit: non-finite inputs or a non-SPD metric give status INVALID and u = NaN.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if max_iter is not None and (int(max_iter) != max_iter or max_iter < 1):
+        raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
+    if not isinstance(problem, Problem):
+        raise TypeError(f"solve expects an esns.Problem, got {type(problem).__name__}")
+    nb = len(problem.batch_shape)
+    if warm is not None and method != "opt":
+        raise ValueError("warm= is only used by method='opt' (Opt-eSNS, Alg. 4.3)")
+    if nb == 0:
+        return _solve(problem, warm, method=method, max_iter=max_iter)
+    return _batched(nb, method, max_iter, warm is not None)(problem, warm)
+
+
+@functools.lru_cache(maxsize=None)
+def _batched(nb, method, max_iter, has_warm):
+    fn = lambda p, w: _solve(p, w, method=method, max_iter=max_iter)  # noqa: E731
+    for _ in range(nb):
+        fn = jax.vmap(fn, in_axes=(0, 0 if has_warm else None))
+    return jax.jit(fn)

@@ -1,0 +1,135 @@
+"""eSNS on 2000 hypothesis-drawn prioritised problems (3..17 DoF, 1..4 levels, random ranks, metrics,
+bounds, zero rows, rows with ρ ≈ 0, contradictory rows), all padded to one shape and solved in
+one batch per method.
+
+What we found (checked below; numbers from the 2000-problem draw):
+* Invariants hold for every method: no NaN, scales in [0, 1], every equality of a level that was
+  kept holds to 1e-9 wherever the stacked equalities have full row rank, every inequality of a
+  kept level holds.
+* Fast-eSNS equals basic eSNS to ~1e-12 (same saturation sets, scales and statuses).
+* Opt-eSNS equals quadprog's solution of (4.46) on every single-level problem solved without
+  scaling, and its cost is never above basic's when both solve every level unscaled — including
+  multi-level problems, where the thesis's optimality argument (4.38)-(4.49) is per level only.
+* The thesis's claim that eSNS finds an admissible solution whenever one exists does not hold in
+  general: basic eSNS never removes a saturated row, so the greedy order can exhaust the DoFs
+  and declare a level infeasible that a QP (4.38) solves. This happened for ~2 % of levels here
+  (mostly pure inequality levels with dependent rows); Opt-eSNS has the same limitation since it
+  only removes rows from an admissible point. Its add/drop steps can also cycle until the cap.
+"""
+
+import jax
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+from jcbp import esns
+from jcbp.esns import reference as ref
+
+from . import problems as pr
+
+N_PROBLEMS = 2000
+EQ_RTOL = 1e-9
+IQ_RTOL = 1e-9
+FAST_BASIC_RTOL = 1e-10
+OPT_QP_RTOL = 1e-8
+
+
+def _draw_specs(n):
+    out = []
+
+    @settings(max_examples=n, deadline=None, database=None, derandomize=True, suppress_health_check=list(HealthCheck))
+    @given(pr.specs())
+    def collect(spec):
+        out.append(spec)
+
+    collect()
+    return out
+
+
+@pytest.fixture(scope="module")
+def specs():
+    return _draw_specs(N_PROBLEMS)
+
+
+@pytest.fixture(scope="module")
+def solutions(specs):
+    P = pr.stacked_problem(specs)
+    return {m: jax.tree.map(np.asarray, esns.solve(P, method=m)) for m in esns.METHODS}
+
+
+def _tol(x, rtol):
+    return rtol * (1.0 + np.where(np.isfinite(x), np.abs(x), 0.0))
+
+
+@pytest.mark.parametrize("method", esns.METHODS)
+def test_invariants_hold_on_2000_random_problems(specs, solutions, method):
+    sol = solutions[method]
+    assert len(specs) == N_PROBLEMS
+    assert not np.any(np.isnan(sol.u))
+    assert np.all((sol.scales >= 0) & (sol.scales <= 1))
+    assert set(np.unique(sol.status)) <= {esns.OK, esns.SCALED, esns.INFEASIBLE}
+    checked_eq = 0
+    for i, spec in enumerate(specs):
+        raw = pr.build(spec)
+        u = sol.u[i, : spec.n]
+        assert np.all(sol.u[i, spec.n:] == 0.0), "padded DoFs must stay exactly zero"
+        A_kept = []
+        for k, lv in enumerate(raw["levels"]):
+            if sol.status[i, k] == esns.INFEASIBLE:
+                continue
+            if len(lv["b"]):
+                A_kept.append(lv["A"])
+                stacked = np.concatenate(A_kept)
+                if np.linalg.matrix_rank(stacked, tol=1e-8 * np.abs(stacked).max()) == stacked.shape[0]:
+                    r = lv["A"] @ u - (sol.scales[i, k] * lv["b"] - lv["drift"])
+                    scale = 1 + np.abs(lv["b"]).max() + np.abs(lv["drift"]).max() + np.abs(lv["A"]).max() * np.abs(u).max()
+                    assert np.abs(r).max() <= EQ_RTOL * scale, (i, k)
+                    checked_eq += 1
+            c = lv["C"] @ u
+            assert np.all(c >= lv["lower"] - _tol(lv["lower"], IQ_RTOL)), (i, k)
+            assert np.all(c <= lv["upper"] + _tol(lv["upper"], IQ_RTOL)), (i, k)
+    assert checked_eq > 1000
+
+
+def test_fast_equals_basic_to_rounding(solutions):
+    b, f = solutions["basic"], solutions["fast"]
+    np.testing.assert_array_equal(f.status, b.status)
+    np.testing.assert_array_equal(f.saturated, b.saturated)
+    du = np.abs(f.u - b.u).max(axis=1) / (1 + np.abs(b.u).max(axis=1))
+    assert du.max() <= FAST_BASIC_RTOL
+    np.testing.assert_allclose(f.scales, b.scales, atol=FAST_BASIC_RTOL)
+
+
+def test_opt_matches_quadprog_when_single_level_unscaled_and_never_costs_more_than_basic(specs, solutions):
+    b, o = solutions["basic"], solutions["opt"]
+    compared = 0
+    for i, spec in enumerate(specs):
+        nl = len(spec.levels)
+        if (o.status[i, :nl] == esns.OK).all() and (b.status[i, :nl] == esns.OK).all():
+            assert o.cost[i] <= b.cost[i] * (1 + 1e-9) + 1e-12, i
+        if nl == 1 and o.status[i, 0] == esns.OK and not o.cap_hit[i].any():
+            u_qp, _ = ref.level_qp(pr.problem_of(pr.build(spec)), 0, [], scale=1.0)
+            assert u_qp is not None, i
+            u = o.u[i, : spec.n]
+            assert np.abs(u - u_qp).max() <= OPT_QP_RTOL * (1 + np.abs(u_qp).max()), i
+            compared += 1
+    assert compared >= 300
+
+
+def test_dropped_levels_are_rarely_feasible_for_a_qp(specs, solutions):
+    """Finding (module docstring): greedy saturation can miss a feasible point; measure how often."""
+    sol = solutions["basic"]
+    missed = dropped = levels = 0
+    for i, spec in enumerate(specs):
+        prob = pr.problem_of(pr.build(spec))
+        enabled = [s != esns.INFEASIBLE for s in sol.status[i, : len(spec.levels)]]
+        levels += len(spec.levels)
+        for k, ok in enumerate(enabled):
+            if ok:
+                continue
+            dropped += 1
+            trial = enabled[:k] + [True] + enabled[k + 1:]
+            u, _ = ref.level_qp(prob, k, list(sol.scales[i]), big_m=1e6, enabled=trial)
+            missed += u is not None
+    assert dropped > 0
+    assert missed / levels < 0.04, (missed, dropped, levels)
