@@ -36,6 +36,7 @@ test-all: $(STAMP_TEST)
 
 bench: $(STAMP_TEST)
 	$(BIN)/python benchmarks/kin_fk_jacobian.py
+	taskset -c 0 $(BIN)/python benchmarks/esns_solve.py
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache
