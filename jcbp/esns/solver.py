@@ -224,9 +224,6 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
         Xp, ok = _gs_pinv(to_w(X), on, ref, tol.rank)
         return from_w(Xp), ok
 
-    if warm is not None and method != "opt":
-        raise ValueError("warm= is only used by method='opt' (Opt-eSNS, Alg. 4.3)")
-
     # --- one priority level ------------------------------------------------------------------
     def run_level(k, u_prev, P, enabled):
         Ak, bk, dk, DAk = Am[k], bp[k], bpp[k], D_A[k]
