@@ -10,6 +10,7 @@ from .constraints import (
     cartesian_pose,
     check_against,
     coincident,
+    coincident_frames,
     equal_distances,
     evaluate,
     inside_sphere,
@@ -27,7 +28,7 @@ from .constraints import (
     signed_distance,
 )
 from .levels import CONTROLS, Gains, system_dynamics, to_problem
-from .geometry import Cylinder, Line, Plane, Point, Segment, Sphere, resolve
+from .geometry import Cylinder, Frame, Line, Plane, Point, Segment, Sphere, resolve
 from .paths import circle_path, segment_path, star_path
 from .profiles import sinusoidal, trapezoidal, trapezoidal_duration
 from .references import (

@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import kin
 from ..kin.quat import T_prime, pose_error
-from .geometry import Cylinder, Line, Plane, Point, Segment, Sphere, pocs_of, resolve
+from .geometry import Cylinder, Frame, Line, Plane, Point, Segment, Sphere, pocs_of, resolve
 
 EQUALITY = "equality"
 INEQUALITY = "inequality"
@@ -152,14 +152,26 @@ def equal_distances(points, centre: Point) -> Constraint:
     return Constraint(fn, len(points) - 1, pocs_of(*points, centre), name="equal_distances")
 
 
-def cartesian_pose(poc: tuple, pos_d: Callable, quat_d: Callable) -> Constraint:
-    """Classic IK as a constraint (3.3.2): e = pose_error(p, p_d(t)) (6,), (4.54)-(4.55)."""
+def coincident_frames(frame: Frame, target: Frame) -> Constraint:
+    """Frame–frame coincidence: e = pose_error(frame, target) (6,) of (4.54)-(4.55), position error
+    then the orientation error of the quaternions (zero iff the frames coincide)."""
+    _require(frame, (Frame,), "coincident_frames", target)
+    _require(target, (Frame,), "coincident_frames", frame)
 
     def fn(poses, q, t):
-        pos, quat = poses[poc]
-        return pose_error(pos, quat, jnp.asarray(pos_d(t)), jnp.asarray(quat_d(t)))
+        pos, quat = resolve(frame, poses, t)
+        pos_d, quat_d = resolve(target, poses, t)
+        return pose_error(pos, quat, pos_d, quat_d)
 
-    return Constraint(fn, 6, (poc,), name="cartesian_pose")
+    return Constraint(fn, 6, pocs_of(frame, target), name="coincident_frames")
+
+
+def cartesian_pose(poc: tuple, pos_d: Callable, quat_d: Callable) -> Constraint:
+    """Classic IK as a constraint (3.3.2): the PoC frame coincides with the goal p_d(t), (4.54)-(4.55)."""
+    c = coincident_frames(Frame(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), poc=poc),
+                          Frame(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]),
+                                motion=lambda t: (jnp.asarray(pos_d(t)), jnp.asarray(quat_d(t)))))
+    return Constraint(c.fn, 6, (poc,), name="cartesian_pose")
 
 
 def joint_target(system: kin.System, robot: str, q_d: Callable) -> Constraint:

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..kin.quat import quat_to_mat
+from ..kin.quat import quat_mul, quat_to_mat
 
 
 def _static(default=None):
@@ -153,6 +153,28 @@ class Cylinder:
                 raise ValueError(f"Cylinder radius and height must be > 0, got {self.radius}, {self.height}")
 
 
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Frame:
+    """A frame: origin `pos` (3,) [m] and unit quaternion `quat` (4,) (w, x, y, z), in its PoC frame,
+    the world, or `motion(t)` → (pos (3,), quat (4,)) in the world (a goal pose, a tool frame)."""
+
+    pos: np.ndarray
+    quat: np.ndarray
+    poc: tuple | None = _static()
+    motion: Callable | None = _static()
+
+    def __post_init__(self):
+        _check_poc(self.poc)
+        if isinstance(self.quat, (np.ndarray, list, tuple)):
+            object.__setattr__(self, "pos", _vec3(self.pos, "Frame.pos"))
+            qa = np.asarray(self.quat, dtype=np.float64)
+            n = np.linalg.norm(qa)
+            if qa.shape != (4,) or not np.isfinite(n) or n < 1e-12:
+                raise ValueError(f"Frame.quat must be a finite non-zero quaternion (w, x, y, z), got {qa}")
+            object.__setattr__(self, "quat", qa / n)
+
+
 def _pose(poses, poc):
     if poc not in poses:
         raise KeyError(f"PoC {poc} has no pose; known: {list(poses)}")
@@ -177,10 +199,18 @@ def world_direction(local, poc, poses):
 
 
 def resolve(prim, poses, t):
-    """World coordinates of a primitive: Point → (3,); Line, Plane, Segment, Cylinder → two (3,)
+    """World coordinates of a primitive: Point → (3,); Frame → (position (3,), quaternion (4,)); Line, Plane, Segment, Cylinder → two (3,)
     vectors (origin/point/start/base and direction/normal/end/axis); Sphere → (centre, radius)."""
     if isinstance(prim, Point):
         return world_point(prim.pos, prim.poc, prim.motion, poses, t)
+    if isinstance(prim, Frame):
+        if prim.motion is not None:
+            o, quat = prim.motion(t)
+            return jnp.asarray(o), jnp.asarray(quat)
+        if prim.poc is None:
+            return jnp.asarray(prim.pos), jnp.asarray(prim.quat)
+        _, pquat = _pose(poses, prim.poc)
+        return world_point(prim.pos, prim.poc, None, poses, t), quat_mul(pquat, jnp.asarray(prim.quat))
     if isinstance(prim, Line):
         if prim.motion is not None:
             o, d = prim.motion(t)

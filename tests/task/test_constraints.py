@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jcbp import kin, task
+from jcbp import cases, kin, task
 
 H_Q = 1e-6  # central-difference step in q [rad | m]
 H_T = 1e-5  # central-difference step in t [s]
@@ -36,6 +36,7 @@ def _cases():
         task.coincident(tcp, moving),
         task.point_on_line(moving, beam),
         task.signed_distance(tcp, plane, 0.0, 0.5),
+        task.signed_distance(tcp, plane, 0.1, 0.1),
         task.inside_sphere(tcp, task.Sphere(np.zeros(3), 0.1, motion=_circle), radius=lambda t: 0.1 + 0.05 * jnp.sin(t)),
         task.angle_line_plane(beam, plane, np.pi / 3),
         task.cartesian_pose(("iiwa7", "flange"), lambda t: jnp.array([0.5, 0.0, 0.5 + 0.1 * t]),
@@ -61,6 +62,23 @@ def _cases():
         task.angle_line_plane(torch_axis, seam_plane, np.pi / 3),
         task.joint_position_limits(weld, "dkp400"),
     ]
+    agilus = kin.System((kin.load("kr6r900"),))
+    laser = task.Line([0, 0, 0], [0, 0, 1], poc=("kr6r900", "tcp"))
+    yield "kr6r900", agilus, [
+        task.point_on_line(task.Point([0.6, 0.1, 0.2]), laser),
+        task.coincident_frames(task.Frame([0.0, 0.0, 0.05], [0.9, 0.1, -0.2, 0.3], poc=("kr6r900", "flange")),
+                               task.Frame(np.zeros(3), np.array([1.0, 0, 0, 0]),
+                                          motion=lambda t: (_circle(t), jnp.array([jnp.cos(t), 0.0, jnp.sin(t), 0.0])))),
+        task.link_velocity(("kr6r900", "elbow"), [1, 0, 0], 0.5, -0.5),
+        task.joint_acceleration_limits(agilus, "kr6r900"),
+    ]
+    multi = cases.equal_distances.system()  # 3.4.1-B: 17 + 2 + 6 DoF
+    yield "3.4.1-B", multi, [
+        *cases.equal_distances.constraints(multi),
+        task.coincident_frames(task.Frame(np.zeros(3), [1.0, 0, 0, 0], poc=("mobile_dual_iiwa", "left_tcp")),
+                               task.Frame([0.0, 0.1, 0.0], [0.0, 1.0, 0, 0], poc=("kr6r900", "tcp"))),
+        task.joint_target(multi, "mobile_dual_iiwa", lambda t: jnp.full(17, jnp.sin(t))),
+    ]
     dual = kin.System((kin.load("mobile_dual_iiwa"), kin.load("dkp400", base_pos=[1.5, 0, 0]).renamed("table")))
     centre = task.Point(np.zeros(3), poc=("table", "table_centre"))
     yield "mobile_dual", dual, [
@@ -71,6 +89,19 @@ def _cases():
 
 
 CASES = list(_cases())
+
+
+BUILT_INS = {"coincident", "point_on_line", "signed_distance", "point_on_plane", "inside_sphere", "angle_line_plane",
+             "equal_distances", "cartesian_pose", "coincident_frames", "joint_target", "joint_position_limits",
+             "joint_velocity_limits", "joint_acceleration_limits", "link_velocity", "link_position", "parallel",
+             "tangent_eq", "tangent_iq"}
+
+
+def test_the_finite_difference_cases_cover_every_built_in_constraint():
+    covered = {c.name for _, _, cons in CASES for c in cons}
+    assert BUILT_INS <= covered, BUILT_INS - covered
+    systems = {label: sys_.dof for label, sys_, _ in CASES}
+    assert {"iiwa7": 7, "kr6r900": 6, "welding": 8, "3.4.1-B": 25}.items() <= systems.items()
 
 
 @pytest.mark.parametrize("label,system,constraints", CASES, ids=[c[0] for c in CASES])
@@ -118,6 +149,65 @@ def test_sphere_distance_matches_the_analytic_jacobian_341():
     Pd_dot = np.asarray(jax.jacfwd(_circle)(t))
     np.testing.assert_allclose(lin.J_c[0], u @ kin.jacobian(robot, q, "tcp")[:3], atol=1e-12)
     np.testing.assert_allclose(lin.e_t[0], -u @ Pd_dot - 0.05 * np.cos(t), atol=1e-12)
+
+
+def test_multi_robot_equal_distances_match_the_analytic_terms_of_341b():
+    """3.4.1-B: E_q2 = [1 0; 0 0; 0 0], E_p11 and E_p12 as printed after Fig. 3.8, and e_t.
+
+    Two of the printed expressions do not hold as written:
+    - E_p11's second row is printed as [x_p11 y_p11 z_p11]/‖P11 − P2‖; the derivative of
+      ‖P11 − P2‖ is (P11 − P2)ᵀ/‖P11 − P2‖, which equals the printed row only when P2 is the world
+      origin (likewise E_p12). Here P2 is not at the origin and the printed row is off.
+    - e_t is printed as [q̇_{2,1,d}; 0; 0], but e1 = q_{2,1} − q_{2,1,d}(t) gives ∂e1/∂t = −q̇_{2,1,d}.
+    """
+    mod = cases.equal_distances
+    system = mod.system()
+    cons = mod.constraints(system)
+    rng = np.random.default_rng(7)
+    lo = np.concatenate([r.q_min for r in system.robots])
+    hi = np.concatenate([r.q_max for r in system.robots])
+    q, t = rng.uniform(0.5 * lo, 0.5 * hi), 0.9
+    lin = task.linearise(system, cons, q, t)
+    i_table = system.slice("dkp400").start
+    E_q = np.zeros((3, system.dof))
+    E_q[0, i_table] = 1.0
+    np.testing.assert_allclose(lin.E_q, E_q, atol=1e-15)
+    P = {f: np.asarray(kin.system_frame_pose(system, q, r, f)[0])
+         for r, f in [("mobile_dual_iiwa", "left_tcp"), ("mobile_dual_iiwa", "right_tcp"), ("dkp400", "table_centre")]}
+    d11, d12 = P["left_tcp"] - P["table_centre"], P["right_tcp"] - P["table_centre"]
+    Ep11 = np.zeros((3, 6))
+    Ep11[1, :3] = d11 / np.linalg.norm(d11)
+    Ep12 = np.zeros((3, 6))
+    Ep12[1, :3], Ep12[2, :3] = -d12 / np.linalg.norm(d12), d12 / np.linalg.norm(d12)
+    np.testing.assert_allclose(lin.E_p[:, 0:6], Ep11, atol=1e-12)  # PoCs in first-seen order: p11, p12, p3, p2
+    np.testing.assert_allclose(lin.E_p[:, 6:12], Ep12, atol=1e-12)
+    printed_row = P["left_tcp"] / np.linalg.norm(d11)
+    assert np.linalg.norm(printed_row - Ep11[1, :3]) > 0.1
+    qd_d = float(jax.grad(mod.table_joint_target)(t))
+    np.testing.assert_allclose(lin.e_t, [-qd_d, 0.0, 0.0], atol=1e-12)
+    assert abs(qd_d) > 0.5  # so the printed sign is measurably wrong
+    np.testing.assert_allclose(lin.J_c, lin.E_q + lin.E_p @ lin.J, atol=1e-15)
+
+
+def test_frame_on_a_poc_composes_offset_and_rotation_and_rejects_bad_quaternions():
+    system = _iiwa_system()
+    robot = system.robots[0]
+    q = np.linspace(-0.4, 0.7, 7)
+    local_pos, local_quat = np.array([0.01, -0.02, 0.1]), np.array([0.8, 0.2, -0.3, 0.1]) / np.linalg.norm([0.8, 0.2, -0.3, 0.1])
+    pos, quat = kin.frame_pose(robot, q, "flange")
+    R = np.asarray(kin.quat_to_mat(quat))
+    want_pos = np.asarray(pos) + R @ local_pos
+    want_R = R @ np.asarray(kin.quat_to_mat(local_quat))
+    f = task.Frame(local_pos, local_quat, poc=("iiwa7", "flange"))
+    got_pos, got_quat = task.resolve(f, {("iiwa7", "flange"): (pos, quat)}, 0.0)
+    np.testing.assert_allclose(got_pos, want_pos, atol=1e-14)
+    np.testing.assert_allclose(kin.quat_to_mat(got_quat), want_R, atol=1e-14)
+    c = task.coincident_frames(f, task.Frame(want_pos, np.asarray(kin.mat_to_quat(want_R))))
+    np.testing.assert_allclose(task.evaluate(system, [c], q, 0.0), 0.0, atol=1e-12)
+    with pytest.raises(ValueError, match="quaternion"):
+        task.Frame(np.zeros(3), np.zeros(4))
+    with pytest.raises(TypeError, match="Frame"):
+        task.coincident_frames(task.Point(np.zeros(3)), f)
 
 
 def test_cartesian_pose_gives_E_q_zero_and_E_p_identity_for_position_half_for_orientation():
