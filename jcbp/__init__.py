@@ -1,7 +1,7 @@
 """jcbp — JAX constraint-based robot programming with the extended Saturation in the Null Space.
 
 Subpackages: `kin` (models, kinematics, dynamics), `task` (constraints, linearisation, bounds,
-Tab. 4.1 mapping), `esns` (the eSNS solver family). Simulation, search, analysis and pHRC layers
+Tab. 4.1 mapping), `esns` (the eSNS solver family), `sim` (closed-loop rollouts). Search, analysis and pHRC layers
 are being built (see the README's status table).
 """
 
@@ -9,7 +9,7 @@ from . import _xla
 
 _xla.configure()
 
-from . import esns, kin, task  # noqa: E402
+from . import esns, kin, sim, task  # noqa: E402
 
 __version__ = "0.1.0"
-__all__ = ["esns", "kin", "task"]
+__all__ = ["esns", "kin", "sim", "task"]

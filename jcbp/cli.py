@@ -1,4 +1,4 @@
-"""Command line: `jcbp demo` (the main job), `jcbp zoo` (the robot table)."""
+"""Command line: `jcbp demo` (the main job), `jcbp list`, `jcbp reproduce <case>`, `jcbp zoo`."""
 
 from __future__ import annotations
 
@@ -27,49 +27,157 @@ def zoo_table(robots) -> str:
     return "\n".join(lines)
 
 
-def demo(out: Path) -> int:
-    """The robot zoo: one figure per robot at its home configuration with its frames, and a limits table."""
+def _joined(logs):
+    """t and q of consecutive phase logs, end to end (what an animation needs)."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(t=np.concatenate([lg.t for lg in logs]), q=np.concatenate([lg.q for lg in logs]))
+
+
+def _figures(res, out: Path, stem: str, animation: bool = False, points=None):
+    """The thesis-style figures of a case run; returns the paths written."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from . import kin, plot
+    from . import plot
 
+    scen = res.scenario
+    written = []
+    for ph, log, us in zip(scen.phases, res.logs, res.us_per_cycle):
+        tag = f"{stem}_{ph.label}" if len(scen.phases) > 1 else stem
+        title = f"{scen.key} {ph.label}: {ph.rollout.control} level, {ph.rollout.method}"
+        figs = [("joints", plot.joints_figure(scen.system, log, title, acceleration=ph.rollout.control != "torque")),
+                ("task", plot.task_figure(ph.rollout, log, title)), ("solver", plot.solver_figure(log, us, title))]
+        for name, fig in figs:
+            path = out / f"{tag}_{name}.png"
+            fig.savefig(path, dpi=100)
+            plt.close(fig)
+            written.append(path)
+    if animation:
+        whole = _joined(res.logs)
+        written.append(plot.animate(scen.system, whole, out / f"{stem}.gif", points=points(whole) if points else None,
+                                    title=scen.key))
+    return written
+
+
+def reproduce(key: str, out: Path, method: str = "fast", short: bool = False, quiet: bool = False) -> dict:
+    """Run one thesis case, write its figures and `out/<case>.json`; returns the JSON's dict."""
+    from . import cases
+
+    mod = cases.get(key)
     out.mkdir(parents=True, exist_ok=True)
-    robots = [kin.load(name) for name in kin.ZOO]
-    summary = {}
-    for r in robots:
-        q = kin.home(r)
-        fig = plot.robot_figure(r, q, title=f"{r.name}: {r.dof} DoF at 'home'")
-        path = out / f"zoo_{r.name}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        frames = {}
-        P, Q = kin.frame_poses(r, q)
-        for fi, name in enumerate(r.frame_names):
-            if name not in r.body_names:
-                frames[name] = dict(pos=np.round(np.asarray(P[fi]), 6).tolist(), quat=np.round(np.asarray(Q[fi]), 6).tolist())
-        summary[r.name] = dict(dof=r.dof, home=q.tolist(), figure=str(path), frames=frames)
-        print(f"{r.name:>18}: {r.dof:2d} DoF, frames {sorted(frames)} -> {path}")
-    table = zoo_table(robots)
-    (out / "zoo_limits.md").write_text(table + "\n")
-    (out / "zoo.json").write_text(json.dumps(summary, indent=1))
-    print()
-    print(table)
-    print(f"\nfigures, zoo_limits.md and zoo.json in {out}/")
+    scen = mod.build(short=short, method=method)
+    res = cases.run(scen)
+    rep = cases.report(res)
+    rep["short"] = short
+    stem = key.replace(".", "_")
+    rep["figures"] = [str(p) for p in _figures(res, out, stem)]
+    (out / f"{key}.json").write_text(json.dumps(rep, indent=1))
+    if not quiet:
+        print(json.dumps({k: v for k, v in rep.items() if k not in ("figures", "assumptions")}, indent=1))
+        print(f"figures and {key}.json in {out}/")
+    return rep
+
+
+def demo(out: Path, short: bool = False) -> int:
+    """The main job: multi-robot welding (3.4.2-B) end to end through the KSMG pipeline — approach,
+    process, retreat — with figures, an animation and a one-screen summary."""
+    import time
+
+    from tqdm import tqdm
+
+    from . import cases, kin
+    from .cases import welding
+
+    t_start = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    scen = welding.build(short=short, pipeline=True)
+    bar = tqdm(total=len(scen.phases) + 2, desc="jcbp demo", unit="step")
+    bar.set_postfix_str("approach: compiling")
+
+    def done(ph):
+        bar.update(1)
+        bar.set_postfix_str(f"{ph.label} done")
+
+    res = cases.run(scen, progress=done)
+    rep = cases.report(res)
+    sys_ = scen.system
+    seam = scen.extra["seam"]
+
+    def points(log):
+        tip = np.stack([np.asarray(kin.system_frame_pose(sys_, q, welding.AGILUS, "tcp")[0]) for q in log.q])
+        return {"torch tip": tip}
+
+    bar.set_postfix_str("figures")
+    figs = _figures(res, out, "welding", animation=False)
+    bar.update(1)
+    bar.set_postfix_str("animation")
+    from . import plot
+
+    whole = _joined(res.logs)
+    figs.append(plot.animate(sys_, whole, out / "welding.gif", points=points(whole), title="3.4.2-B welding"))
+    bar.update(1)
+    bar.close()
+    rep["figures"] = [str(p) for p in figs]
+    rep["wall_s"] = round(time.perf_counter() - t_start, 1)
+    (out / "welding.json").write_text(json.dumps(rep, indent=1))
+    lines = [
+        "",
+        f"jcbp demo — {welding.TITLE}",
+        f"  system: {' + '.join(f'{r.name} ({r.dof} DoF)' for r in sys_.robots)}, cycle {welding.CYCLE * 1e3:g} ms, "
+        f"{rep['control']} level, {rep['method']}-eSNS",
+        "  phases: " + ", ".join(f"{ph.label} {ph.duration:g} s ({us:.0f} µs/cycle)"
+                                 for ph, us in zip(scen.phases, res.us_per_cycle)),
+        f"  torch angle: {rep['angle_deg_initial']:.1f}° at the start, ≥ 60° from t = {rep['t_angle_ok']:.2f} s on "
+        f"(thesis: ~2.2 s), min after that {rep['angle_deg_min_after_ok']:.2f}°",
+        f"  tip on target: max error after recovery {rep['max_tip_error_after_ok_m'] * 1e3:.3f} mm, "
+        f"final |e| {rep['max_abs_e_final']:.2e}",
+        f"  task scale min {min(rep['min_scale']):.3f}; joint limits exceeded by (normalised): "
+        + ", ".join(f"{k} {v:.3g}" for k, v in rep["max_limit_violation"].items()),
+        f"  solver iterations per cycle (mean, process): {rep['mean_iterations']:.2f}",
+        f"  outputs in {out}/: welding.json, {len(figs)} figures incl. welding.gif; wall time {rep['wall_s']} s",
+    ]
+    print("\n".join(lines))
     return 0
+
+
+def list_cases() -> str:
+    from . import cases
+
+    rows = ["| case | title |", "|---|---|"]
+    rows += [f"| {k} | {cases.get(k).TITLE} |" for k in cases.KEYS]
+    return "\n".join(rows)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="jcbp", description="JAX constraint-based robot programming")
     sub = parser.add_subparsers(dest="cmd", required=True)
-    p_demo = sub.add_parser("demo", help="the main job: the robot zoo (figures + limits table)")
+    p_demo = sub.add_parser("demo", help="the main job: multi-robot welding end to end (approach, process, retreat)")
     p_demo.add_argument("--out", type=Path, default=Path("demo_out"))
+    p_demo.add_argument("--short", action="store_true", help="short horizons (CI)")
+    sub.add_parser("list", help="the thesis cases `reproduce` knows")
+    p_rep = sub.add_parser("reproduce", help="run a thesis case: figures (PNG) and <case>.json")
+    p_rep.add_argument("case")
+    p_rep.add_argument("--out", type=Path, default=Path("reproduce_out"))
+    p_rep.add_argument("--method", default="fast", choices=("basic", "fast", "opt"))
+    p_rep.add_argument("--short", action="store_true", help="short horizons (CI)")
     sub.add_parser("zoo", help="print the zoo's DoF and limits table")
     args = parser.parse_args(argv)
     if args.cmd == "demo":
-        return demo(args.out)
+        return demo(args.out, short=args.short)
+    if args.cmd == "list":
+        print(list_cases())
+        return 0
+    if args.cmd == "reproduce":
+        from . import cases
+
+        if args.case not in cases.KEYS:
+            print(f"unknown case {args.case!r}; known: {', '.join(cases.KEYS)}", file=sys.stderr)
+            return 2
+        reproduce(args.case, args.out, method=args.method, short=args.short)
+        return 0
     if args.cmd == "zoo":
         from . import kin
 

@@ -1,4 +1,6 @@
-"""Figures: a robot at a configuration, with its kinematic chain, collision capsules and named frames."""
+"""Figures: a robot at a configuration (kinematic chain, geoms, named frames); the thesis-style rollout
+plots (normalised joint position/velocity/acceleration with ±1 bands, task function components,
+task scales per level, iterations and time per cycle); an animation of the robots and task geometry."""
 
 from __future__ import annotations
 
@@ -23,9 +25,10 @@ def _geom_segments(robot, q):
     d = mujoco.MjData(m)
     d.qpos[:] = np.asarray(q)
     mujoco.mj_kinematics(m, d)
+    Rb, pb = np.asarray(kin.quat_to_mat(robot.base_quat)), np.asarray(robot.base_pos)  # the robot's placement
     out = []
     for g in range(m.ngeom):
-        pos, R = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3)
+        pos, R = pb + Rb @ d.geom_xpos[g], Rb @ d.geom_xmat[g].reshape(3, 3)
         size, t = m.geom_size[g], int(m.geom_type[g])
         rgba = m.geom_rgba[g]
         if t in (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER)):
@@ -73,3 +76,121 @@ def robot_figure(robot, q, title: str | None = None):
     ax.set_title(title or f"{robot.name} ({robot.dof} DoF)")
     fig.tight_layout()
     return fig
+
+
+# ---- rollout figures -------------------------------------------------------------------------
+
+def _limits(system):
+    cat = lambda f: np.concatenate([getattr(r, f) for r in system.robots])  # noqa: E731
+    return cat("q_min"), cat("q_max"), cat("qd_max"), cat("qdd_max")
+
+
+def normalised_joints(system, log):
+    """(position, velocity, acceleration) (S, n) mapped so each allowed range is [−1, 1]."""
+    lo, hi, vmax, amax = _limits(system)
+    mid, half = (hi + lo) / 2, (hi - lo) / 2
+    half = np.where(np.isfinite(half) & (half > 0), half, np.inf)
+    pos = np.where(np.isfinite(half), (log.q - np.where(np.isfinite(mid), mid, 0.0)) / half, np.nan)
+    return pos, log.qd / vmax, log.qdd / amax
+
+
+def joints_figure(system, log, title="", acceleration=True):
+    """Fig. 4.3 style: normalised joint position, velocity (and acceleration) with the ±1 band."""
+    import matplotlib.pyplot as plt
+
+    parts = normalised_joints(system, log)
+    names = ["position", "velocity", "acceleration"][: 3 if acceleration else 2]
+    fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.2 * len(names) + 0.6), sharex=True)
+    labels = [f"{r.name}:{j}" for r in system.robots for j in r.joint_names]
+    for ax, name, y in zip(np.atleast_1d(axes), names, parts):
+        ax.axhspan(-1, 1, color="0.92", zorder=0)
+        for b in (-1, 1):
+            ax.axhline(b, color="r", linewidth=0.8, linestyle="--")
+        ax.plot(log.t, y, linewidth=0.9)
+        ax.set_ylabel(f"norm. {name}")
+        ax.set_ylim(-1.6, 1.6)
+    np.atleast_1d(axes)[0].legend(labels, fontsize=6, ncol=min(len(labels), 6), loc="upper right")
+    np.atleast_1d(axes)[-1].set_xlabel("t [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def task_figure(rollout, log, title=""):
+    """Task function components e(t), one panel per constraint of the task."""
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in rollout.rows if not r[1].startswith(("joint_", "position_limits"))] or list(rollout.rows)
+    fig, axes = plt.subplots(len(rows), 1, figsize=(8, 1.8 * len(rows) + 0.6), sharex=True, squeeze=False)
+    by_name = {c.name: c for c in rollout.constraints}
+    for ax, (lvl, name, sl) in zip(axes[:, 0], rows):
+        ax.plot(log.t, log.e[:, sl], linewidth=1.0)
+        c = by_name[name]
+        if c.kind != "equality" and c.bound_on == "value":
+            for b in np.unique(np.concatenate([c.lower, c.upper])):
+                if np.isfinite(b):
+                    ax.axhline(b, color="r", linewidth=0.8, linestyle="--")
+        ax.set_ylabel(f"L{lvl + 1} {name}", fontsize=8)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def solver_figure(log, us_per_cycle=None, title=""):
+    """Task scales per level (Fig. 4.9/4.16) and iterations per cycle (Fig. 4.17)."""
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 4.6), sharex=True)
+    for k in range(log.scales.shape[1]):
+        a.plot(log.t, log.scales[:, k], label=f"level {k + 1}")
+    a.set_ylim(-0.05, 1.05)
+    a.set_ylabel("task scale s_k")
+    a.legend(fontsize=7)
+    b.plot(log.t, log.iterations.sum(axis=1), color="k", linewidth=0.8)
+    b.set_ylabel("iterations / cycle")
+    b.set_xlabel("t [s]")
+    if us_per_cycle is not None:
+        b.set_title(f"{us_per_cycle:.1f} µs per cycle (median, problem build + solve + step, this machine)", fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def _draw_system(ax, system, q, alpha=0.5):
+    pts = []
+    for r, qr in zip(system.robots, system.split(q)):
+        for a, b, rad, rgba in _geom_segments(r, qr):
+            ax.plot(*np.stack([a, b]).T, color=rgba[:3], alpha=alpha, linewidth=max(2.0, 120 * rad), solid_capstyle="round")
+            pts.append(np.stack([a, b]))
+    return np.concatenate(pts) if pts else np.zeros((1, 3))
+
+
+def animate(system, log, path, points=None, frames=60, title="", fps=12):
+    """GIF of the robots along the log (matplotlib 3-D). points: {label: (S, 3) array} drawn as
+    moving markers with their trail (targets, tool tips). Returns the path written."""
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    idx = np.unique(np.linspace(0, len(log.t) - 1, frames).astype(int))
+    fig = plt.figure(figsize=(5.5, 5.5))
+    ax = fig.add_subplot(projection="3d")
+    all_pts = np.concatenate([_draw_system(ax, system, log.q[i]) for i in idx[:: max(1, len(idx) // 4)]])
+    points = points or {}
+
+    def draw(i):
+        ax.cla()
+        _draw_system(ax, system, log.q[i])
+        for (label, P), c in zip(points.items(), "mcyk"):
+            ax.plot(*P[: i + 1].T, color=c, linewidth=1.0)
+            ax.scatter(*P[i], color=c, s=18, label=label)
+        _set_equal(ax, all_pts)
+        ax.set_title(f"{title}  t = {log.t[i]:.2f} s", fontsize=9)
+        if points:
+            ax.legend(fontsize=7, loc="upper left")
+        return []
+
+    anim = FuncAnimation(fig, draw, frames=list(idx), blit=False)
+    anim.save(str(path), writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return path

@@ -1,5 +1,21 @@
-"""The thesis's scenarios as data + builders (one module per case study). Work in progress (issue 5)."""
+"""The thesis's scenarios as data + builders, one module per case study. Each case module has KEY,
+TITLE and `build(short=False, method="fast") → Scenario`; `run` and `report` (from `_base`) execute
+it and compute the numbers `jcbp reproduce` writes."""
 
-from . import equal_distances, iiwa_star, mobile_dual
+from . import equal_distances, iiwa_star, mobile_dual, welding
+from ._base import Phase, Result, Scenario, limit_violation, report, run
 
-__all__ = ["equal_distances", "iiwa_star", "mobile_dual"]
+_MODULES = {m.KEY: m for m in (welding,)}
+KEYS = tuple(_MODULES)
+
+
+def get(key: str):
+    """The case module for a key such as '3.4.2-B'; KeyError listing the known keys."""
+    try:
+        return _MODULES[key]
+    except KeyError:
+        raise KeyError(f"unknown case {key!r}; known: {list(KEYS)}") from None
+
+
+__all__ = ["KEYS", "Phase", "Result", "Scenario", "equal_distances", "get", "iiwa_star", "limit_violation",
+           "mobile_dual", "report", "run", "welding"]

@@ -50,7 +50,12 @@ def mjx_model(robot: Robot, distance: bool = False):
     ids = np.array(roots) + 1  # MuJoCo body 0 is the world
     pos = mx.body_pos.at[ids].set(jnp.asarray(robot.base_pos) + mx.body_pos[ids] @ R.T)
     quat = mx.body_quat.at[ids].set(jax.vmap(lambda qb: quat_mul(base_q, qb))(mx.body_quat[ids]))
-    return mx.replace(body_pos=pos, body_quat=quat)
+    mx = mx.replace(body_pos=pos, body_quat=quat)
+    if robot.mass_scale is not None:
+        s = jnp.asarray(robot.mass_scale, dtype=mx.body_mass.dtype)
+        mx = mx.replace(body_mass=mx.body_mass.at[1:].multiply(s),
+                        body_inertia=mx.body_inertia.at[1:].multiply(s[:, None]))
+    return mx
 
 
 def _data(robot: Robot, mx, q, qd=None):

@@ -47,6 +47,8 @@ class Robot:
       base_pos (3,) [m], base_quat (4,): placement of the whole model in the world.
       q_min, q_max (n,) [rad | m]; qd_max (n,) [rad/s | m/s]; qdd_max (n,) [rad/s² | m/s²];
       tau_max (n,) [N·m | N]. Unknown limits are +inf (−inf for q_min).
+      mass_scale (nb,) or None: factors on each body's mass and inertia in the MJX dynamics (a
+      perturbed plant, `with_mass_scale`); None is the model's own.
     Static: names, body_parent (nb,) (−1 = world), body_joints (nb,) tuples of joint indices,
       joint_body (n,), joint_type (n,) (REVOLUTE/PRISMATIC), frame_body (nf,), mjcf_path.
     """
@@ -75,6 +77,7 @@ class Robot:
     joint_type: tuple = _static()
     frame_names: tuple = _static()
     frame_body: tuple = _static()
+    mass_scale: np.ndarray | None = None
 
     @property
     def dof(self) -> int:
@@ -115,6 +118,14 @@ class Robot:
         pos = self.base_pos if pos is None else _vec(pos, 3, "base pos")
         quat = self.base_quat if quat is None else _unit_quat(quat, "base quat")
         return dataclasses.replace(self, base_pos=pos, base_quat=quat)
+
+    def with_mass_scale(self, scale) -> "Robot":
+        """Same robot with every body's mass and inertia multiplied by `scale` (scalar or (nb,), > 0):
+        a perturbed model for the dynamics (e.g. masses +10 % as the plant of a torque-level rollout)."""
+        s = np.broadcast_to(np.asarray(scale, dtype=np.float64), (len(self.body_names),)).copy()
+        if not np.all(np.isfinite(s)) or np.any(s <= 0):
+            raise ValueError(f"robot {self.name!r}: mass scale must be finite and > 0, got {scale}")
+        return dataclasses.replace(self, mass_scale=s)
 
     def renamed(self, name: str) -> "Robot":
         return dataclasses.replace(self, name=name)

@@ -29,7 +29,7 @@ from .constraints import (
 )
 from .levels import CONTROLS, Gains, system_dynamics, to_problem
 from .geometry import Cylinder, Frame, Line, Plane, Point, Segment, Sphere, resolve
-from .paths import circle_path, segment_path, star_path
+from .paths import circle_path, polyline_path, segment_path, star_path
 from .profiles import sinusoidal, trapezoidal, trapezoidal_duration
 from .references import (
     acceleration_lower_bound,

@@ -3,7 +3,9 @@
 A primitive holds its numbers in local coordinates and says where they live:
 - `poc=None, motion=None`: fixed in the world;
 - `poc=(robot, frame)`: fixed on that frame of that robot (the Point of Control of (3.3));
-- `motion=f`: world coordinates given by a JAX function of time (moving targets).
+- `motion=f`: coordinates given by a JAX function of time (moving targets): world coordinates, or
+  coordinates in the PoC frame when `poc` is given too (Point only: a target moving on a seam that
+  the other robot carries).
 `resolve(prim, poses, t)` returns its world coordinates, where `poses` maps each PoC to its
 (position (3,), quaternion (4,)).
 """
@@ -182,9 +184,10 @@ def _pose(poses, poc):
 
 
 def world_point(local, poc, motion, poses, t):
-    """World coordinates of a point: local in its PoC frame, fixed in the world, or motion(t)."""
+    """World coordinates of a point: local in its PoC frame, fixed in the world, or motion(t) — in
+    the world, or in the PoC frame when the point has both (a seam point moving on a moving table)."""
     if motion is not None:
-        return jnp.asarray(motion(t))
+        local = motion(t)
     if poc is None:
         return jnp.asarray(local)
     pos, quat = _pose(poses, poc)

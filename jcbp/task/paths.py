@@ -13,6 +13,8 @@ def segment_path(start, end, acc, vel):
     """Straight segment with a trapezoidal profile (KSMG's `trapezoidal(time, acc, vel, length)`)."""
     a, b = np.asarray(start, float), np.asarray(end, float)
     length = float(np.linalg.norm(b - a))
+    if not length > 1e-12:
+        raise ValueError(f"segment_path: start and end coincide ({a})")
     u = (b - a) / length
 
     def path(t):
@@ -20,6 +22,29 @@ def segment_path(start, end, acc, vel):
         return jnp.asarray(a) + s * u, sd * u, sdd * u
 
     path.duration = trapezoidal_duration(acc, vel, length)
+    return path
+
+
+def polyline_path(points, acc, vel):
+    """Through `points` (k ≥ 2, 3) segment by segment, each with its own trapezoidal profile
+    (stopping at every corner, as a weld seam or a laser trace A → B → A)."""
+    pts = np.asarray(points, float)
+    if pts.ndim != 2 or pts.shape[0] < 2 or pts.shape[1] != 3:
+        raise ValueError(f"polyline_path needs (k ≥ 2, 3) points, got shape {pts.shape}")
+    segs = [segment_path(a, b, acc, vel) for a, b in zip(pts[:-1], pts[1:])]
+    ends = np.cumsum([sg.duration for sg in segs])
+    starts = np.concatenate([[0.0], ends[:-1]])
+
+    def path(t):
+        t = jnp.asarray(t)
+        P, V, A = segs[0](t - starts[0])
+        for sg, t0 in zip(segs[1:], starts[1:]):
+            on = (t >= t0)[..., None]
+            Pi, Vi, Ai = sg(t - t0)
+            P, V, A = jnp.where(on, Pi, P), jnp.where(on, Vi, V), jnp.where(on, Ai, A)
+        return P, V, A
+
+    path.duration = float(ends[-1])
     return path
 
 
