@@ -165,6 +165,9 @@ def main(argv=None) -> int:
     p_rep.add_argument("--short", action="store_true", help="short horizons (CI)")
     sub.add_parser("zoo", help="print the zoo's DoF and limits table")
     args = parser.parse_args(argv)
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # reproductions and the demo run in float64
     if args.cmd == "demo":
         return demo(args.out, short=args.short)
     if args.cmd == "list":

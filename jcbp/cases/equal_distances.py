@@ -12,7 +12,11 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from .. import kin, task
+from .. import kin, sim, task
+from ._base import Phase, Scenario, row_slice
+
+KEY = "3.4.1-B"
+TITLE = "mobile dual arm + DKP-400 + AGILUS: three tool tips equidistant from the table centre (3.42)-(3.44)"
 
 DUAL, TABLE, AGILUS = "mobile_dual_iiwa", "dkp400", "kr6r900"
 K = 2.0
@@ -50,3 +54,25 @@ def constraints(sys_: kin.System):
 def initial_state(sys_: kin.System):
     """q0: every robot at its home keyframe (the thesis starts with unequal distances, as this does)."""
     return np.concatenate([kin.home(r) for r in sys_.robots])
+
+
+def _claims(res):
+    log = res.log
+    ph = res.scenario.phases[0]
+    d = np.abs(log.e[:, row_slice(ph.rollout, "equal_distances")]).max(axis=1)
+    def settled(tol):
+        bad = np.nonzero(d >= tol)[0]
+        return float(log.t[bad[-1] + 1]) if bad.size and bad[-1] + 1 < len(d) else (0.0 if not bad.size else None)
+
+    j = np.abs(log.e[:, row_slice(ph.rollout, "table_joint_target")][:, 0])
+    return dict(t_distances_equal_1cm=settled(1e-2), t_distances_equal_1mm=settled(1e-3), distance_mismatch_initial_m=float(d[0]),
+                distance_mismatch_final_m=float(d[-1]), table_joint_error_final_rad=float(j[-1]),
+                thesis=dict(t_distances_equal=2.0))
+
+
+def build(short: bool = False, method: str = "fast") -> Scenario:
+    sys_ = system()
+    ro = sim.Rollout(sys_, [constraints(sys_)], T=CYCLE, method=method, gains=task.Gains(K=K))
+    return Scenario(KEY, TITLE, sys_, [Phase("process", ro, 3.0 if short else DURATION)], initial_state(sys_),
+                    claims=_claims, assumptions=("placement: table 1.3 m in front of the mobile base, AGILUS 0.9 m "
+                                                 "beyond it facing it", "q0: every robot at its home keyframe"))

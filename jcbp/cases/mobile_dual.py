@@ -5,7 +5,9 @@
 3: right elbow y position limits (Tab. 4.5)      | right TCP on the circle c0, r0 = 0.15 m (3 rows, 8 s)
 
 Tab. 4.6 lists the left elbow on level 3; the text under it says the right elbow, which we use.
-The base y trajectory is not given in the text: ours goes 0 → 0.5 m along a sinusoidal profile in 8 s.
+The base y trajectory goes 0 → 0.5 m with a trapezoidal profile in 8 s (the thesis gives no
+acceleration or cruise speed; ours: 0.08 m/s cruise, 8 s in all). H = I, u_r = 0, bounds (4.9)
+with K = 10, task references (4.5) with K = 100, T = 1 ms, basic eSNS in the thesis.
 """
 
 from __future__ import annotations
@@ -21,6 +23,11 @@ C0 = np.array([1.0496, -0.6635, 1.0690])  # [m] circle centre, 4.3.5-C
 R0 = 0.15  # [m]
 LEFT_ELBOW_Y = (0.6, 0.85)  # [m], Tab. 4.5
 RIGHT_ELBOW_Y = (-0.75, -0.5)
+BASE_VEL = 0.08  # [m/s]
+BASE_ACC = BASE_VEL / (8.0 - 0.5 / BASE_VEL)  # [m/s²]: 0.5 m in 8 s
+KEY = "4.3.5-C"
+TITLE = "mobile dual arm, 17 DoF, three priority levels (Tab. 4.6)"
+CYCLE = 0.001
 
 
 def system():
@@ -35,8 +42,8 @@ def task_levels(sys_: kin.System, q0):
     poc_base = (ROBOT, "base_centre")
 
     def base_y(poses, q, t):
-        s, _, _ = task.sinusoidal(jnp.clip(t, 0.0, 8.0), 8.0)
-        return jnp.atleast_1d(poses[poc_base][0][1] - 0.5 * s)
+        s, _, _ = task.trapezoidal(t, BASE_ACC, BASE_VEL, 0.5)
+        return jnp.atleast_1d(poses[poc_base][0][1] - s)
 
     base = Constraint(base_y, 1, (poc_base,), name="base_y")
     left = task.coincident(task.Point(np.zeros(3), poc=(ROBOT, "left_tcp")), task.Point(np.zeros(3), motion=lambda t: star(t)[0]))
@@ -55,3 +62,26 @@ def state(sys_: kin.System, t: float, seed: int = 0):
     rng = np.random.default_rng(seed)
     q0 = np.asarray(kin.home(sys_.robot(ROBOT)))
     return q0 + 0.02 * rng.normal(size=q0.shape), 0.1 * rng.normal(size=q0.shape), t
+
+
+def _claims(res):
+    log = res.log
+    below = {}
+    for k in range(log.scales.shape[1]):
+        idx = np.nonzero(log.scales[:, k] < 1 - 1e-9)[0]
+        below[f"level_{k + 1}"] = float(log.t[idx[0]]) if idx.size else None
+    return dict(t_scale_below_1=below, thesis=dict(t_scale_below_1={"level_1": None, "level_2": 5.86, "level_3": 5.634}))
+
+
+def build(short: bool = False, method: str = "basic"):
+    from .. import sim
+    from ._base import Phase, Scenario
+
+    sys_ = system()
+    q0 = np.asarray(kin.home(sys_.robot(ROBOT)))
+    levels, overrides = task_levels(sys_, q0)
+    ro = sim.Rollout(sys_, levels, T=CYCLE, method=method, gains=task.Gains(K=100.0), overrides=overrides)
+    return Scenario(KEY, TITLE, sys_, [Phase("process", ro, 1.0 if short else 8.0)], q0, claims=_claims,
+                    assumptions=("base y: trapezoidal 0 → 0.5 m in 8 s, cruise 0.08 m/s",
+                                 "circle c0: starts at c0 + r0·x̂, trapezoidal in arc length with 2 s acceleration phases",
+                                 "elbow rows shaped with K = 10, v̄ = 0.5 m/s"))
