@@ -69,12 +69,17 @@ class Problem:
     u_ref: (n,) (default 0), pursued in the null space of the whole hierarchy (u''' = P̂_N u_r).
     Construction fills empty parts with (0, n) arrays and checks shapes, SPD-ness and
     lower ≤ upper (values only when the arrays are concrete, i.e. outside jit).
+    metric_is_identity: static, set when the metric is omitted; H = I is then known before
+    tracing and the solver skips the Cholesky factor and the whitening products. It is part of
+    the pytree structure, so it survives jit, vmap and tree maps (which must then keep the metric
+    the identity); problems that differ only in it compile separately.
     """
 
     levels: tuple
     metric: jax.Array | None = None
     u_ref: jax.Array | None = None
     n: int = field(default=0, metadata=dict(static=True))
+    metric_is_identity: bool = field(default=False, metadata=dict(static=True))
 
     def __post_init__(self):
         levels = tuple(self.levels)
@@ -89,6 +94,7 @@ class Problem:
         batch = _batch_shape(levels, metric, u_ref)
         dtype = _dtype(levels, metric, u_ref)
         if metric is None:
+            object.__setattr__(self, "metric_is_identity", True)
             metric = np.broadcast_to(np.eye(n, dtype=dtype), batch + (n, n))
         if u_ref is None:
             u_ref = np.zeros(batch + (n,), dtype=dtype)

@@ -28,4 +28,4 @@ def sns_problem(tasks, lower, upper, drifts=None) -> Problem:
     for k, ((J, xd), dr) in enumerate(zip(tasks, drifts)):
         box = dict(C=np.eye(n), lower=lower, upper=upper) if k == 0 else {}
         levels.append(Level(A=np.asarray(J, float), b=np.asarray(xd, float), drift=dr, **box))
-    return Problem(levels=tuple(levels), metric=np.eye(n), u_ref=np.zeros(n))
+    return Problem(levels=tuple(levels), u_ref=np.zeros(n))  # H = I: metric omitted

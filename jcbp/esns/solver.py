@@ -35,7 +35,14 @@ covered by a test in tests/esns/):
 Basic and Opt work in u-space with the H-weighted pseudo-inverse of the thesis. Fast works in the
 whitened coordinates v = Lᵀu (H = L Lᵀ), where X^{†H} = L^{-T}(X L^{-T})⁺ and every weighted
 projector becomes an orthogonal one; the update vector χ of (4.36) is then r/‖r‖² with
-r = P̂_k c_j, and (4.37) is a rank-one downdate of P̂_k.
+r = P̂_k c_j, and (4.37) is a rank-one downdate of P̂_k. Since u_sat, u'' and u''' follow the same
+downdate, Fast carries their sum and the scaled part u' only.
+
+Cost (one core, small problems): the XLA CPU runtime spends most of a solve on per-op overhead,
+so the code avoids LAPACK where it can. Each level starts from the pseudo-inverse of A_k P_{k-1}
+by Gram-Schmidt in plain array ops, and calls the SVD (through `lax.cond`, so only when needed)
+when that task is rank-deficient or nearly so. A problem built without a metric
+(`Problem.metric_is_identity`) skips the Cholesky factor and every whitening product.
 """
 
 from __future__ import annotations
@@ -72,35 +79,48 @@ def tolerances(dtype) -> Tolerances:
 def _svd_reduce(X, D, rank_tol):
     """Thresholded SVD of the row-equilibrated X (r, n): D X = U S Vᵀ, singular values below rank_tol dropped.
 
-    Returns the pseudo-inverse X⁺ = (D X)⁺ D (n, r), the rank, and the reduction W = S⁻¹Uᵀ D
-    (min(r, n), r) that maps the rows of X onto an orthonormal basis of its row space (zero rows
-    for the dropped directions): W X = V_rᵀ. Masked or zero rows (D = 0) never need damping.
-    Used once per level, outside the saturation loop.
+    Returns the pseudo-inverse X⁺ = (D X)⁺ D (n, r), the reduction W = S⁻¹Uᵀ D (min(r, n), r)
+    that maps the rows of X onto an orthonormal basis of its row space (zero rows for the dropped
+    directions): W X = V_rᵀ, and which rows of W are kept. Masked or zero rows (D = 0) never need
+    damping. Only reached through `_level_reduce`, outside the saturation loop.
     """
-    r, n = X.shape
-    k = min(r, n)
-    if r == 0:
-        return jnp.zeros((n, 0), X.dtype), jnp.zeros((), jnp.int32), jnp.zeros((0, 0), X.dtype), jnp.zeros((0,), bool)
     U, S, Vt = jnp.linalg.svd(D[:, None] * X, full_matrices=False)
     keep = S > rank_tol
     s_inv = jnp.where(keep, 1.0 / jnp.where(keep, S, 1.0), 0.0)
     W = (s_inv[:, None] * U.T) * D[None, :]
-    return Vt.T @ W, jnp.sum(keep).astype(jnp.int32), W, keep[:k]
+    return Vt.T @ W, W, keep[: min(X.shape)]
 
 
-def _gs_pinv(X, on, ref, rank_tol):
-    """Pseudo-inverse of the rows `on` of X (r, n) by Gram-Schmidt (CGS2), in pure array ops.
+def _level_reduce(X, D, rank_tol):
+    """X⁺, W and kept rows as `_svd_reduce` returns them, by Gram-Schmidt where that gives the same.
 
-    Rows are orthogonalised in order; row i counts as independent when its residual exceeds
-    rank_tol·ref[i] (ref: the norm of the row before any projection, so a row that a projector
-    has nearly annihilated is not blown up). Dependent or switched-off rows get zero columns.
-    Returns X⁺ (n, r) (exact when every `on` row is independent) and whether they all are.
-    Inside the saturation loop only: LAPACK custom calls inside a batched while_loop deadlock the
-    XLA CPU runtime at batch sizes around 300 (jaxlib 0.10.2, seen here), so none are used there.
+    D X = L Q by CGS2 (`_gs`, rows with D = 0 left out): when σ_min(D X) ≥ 1/‖L⁻¹‖_F is above
+    twice rank_tol, the thresholded SVD would keep every row, X⁺ = Qᵀ L⁻¹ D is the same
+    pseudo-inverse to rounding and W = L⁻¹ D maps the rows onto another orthonormal basis of the
+    same row space (which is all its users need). Otherwise (rank-deficient or nearly so, or more
+    rows than columns) the SVD decides; `lax.cond` runs it only then (under vmap both run).
     """
     r, n = X.shape
     if r == 0:
-        return jnp.zeros((n, 0), X.dtype), jnp.ones((), bool)
+        return jnp.zeros((n, 0), X.dtype), jnp.zeros((0, 0), X.dtype), jnp.zeros((0,), bool)
+    if r > n:
+        return _svd_reduce(X, D, rank_tol)
+    on = D > 0
+    Q, G, ok = _gs(D[:, None] * X, on, jnp.ones((r,), X.dtype), rank_tol, unroll=True)
+    full = ok & (jnp.sum(G * G) * (2.0 * rank_tol) ** 2 < 1.0)
+    W = G * D[None, :]
+    return jax.lax.cond(full, lambda: (Q.T @ W, W, on), lambda: _svd_reduce(X, D, rank_tol))
+
+
+def _gs(X, on, ref, rank_tol, unroll=False):
+    """Gram-Schmidt (CGS2) of the rows `on` of X (r, n), in pure array ops: X_on = L Q.
+
+    Rows are orthogonalised in order; row i counts as independent when its residual exceeds
+    rank_tol·ref[i] (ref: the norm of the row before any projection, so a row that a projector
+    has nearly annihilated is not blown up). Dependent or switched-off rows get zero rows in Q
+    (r, n) and G = L⁻¹ (r, r). Returns Q, G and whether every `on` row is independent.
+    """
+    r, n = X.shape
     eye_r = jnp.eye(r, dtype=X.dtype)
 
     def step(i, carry):
@@ -118,8 +138,20 @@ def _gs_pinv(X, on, ref, rank_tol):
         G = G.at[i].set(jnp.where(ok, (eye_r[i] - coeff @ G) * inv, 0.0))  # rows of L⁻¹, X = L Q
         return Q, G, all_ok & (ok | ~on[i])
 
-    Q, G, all_ok = jax.lax.fori_loop(0, r, step, (jnp.zeros((r, n), X.dtype), jnp.zeros((r, r), X.dtype),
-                                                  jnp.ones((), bool)))
+    return jax.lax.fori_loop(0, r, step, (jnp.zeros((r, n), X.dtype), jnp.zeros((r, r), X.dtype),
+                                          jnp.ones((), bool)), unroll=unroll)
+
+
+def _gs_pinv(X, on, ref, rank_tol):
+    """Pseudo-inverse X⁺ (n, r) of the rows `on` of X (r, n) by `_gs` (exact when every `on` row is
+    independent; dependent or switched-off rows get zero columns) and whether they all are.
+    Inside the saturation loop only: LAPACK custom calls inside a batched while_loop deadlock the
+    XLA CPU runtime at batch sizes around 300 (jaxlib 0.10.2, seen here), so none are used there.
+    """
+    r, n = X.shape
+    if r == 0:
+        return jnp.zeros((n, 0), X.dtype), jnp.ones((), bool)
+    Q, G, all_ok = _gs(X, on, ref, rank_tol)
     return Q.T @ G, all_ok
 
 
@@ -131,13 +163,14 @@ def _row_scale(X_whitened, on):
 
 
 class _Terms(NamedTuple):
-    sat: jax.Array  # u_sat
-    task: jax.Array  # u'  (scaled by s)
-    drift: jax.Array  # u''
-    ref: jax.Array  # u'''
+    """A level's solution u_k = u_{k-1} + fixed + s·task, split as (4.31) needs it: task = u' (the
+    part scaled by s), fixed = u_sat + u'' + u''' (Fast-eSNS's downdates (4.36) act on their sum)."""
+
+    fixed: jax.Array
+    task: jax.Array
 
     def total(self, scale=1.0):
-        return self.sat + scale * self.task + self.drift + self.ref
+        return self.fixed + scale * self.task
 
 
 def _select(pred, a, b):
@@ -154,6 +187,7 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
         dtype = jnp.result_type(float)
     tol = tolerances(dtype)
     f = lambda x: jnp.asarray(x, dtype)  # noqa: E731
+    ident = problem.metric_is_identity  # static: H = I, no Cholesky factor, no whitening products
 
     # --- stack, validate, sanitise -------------------------------------------------------------
     l_sizes = [int(lvl.C.shape[0]) for lvl in levels]
@@ -172,18 +206,18 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     else:
         iq_on = jnp.zeros((0,), bool)
         C, lo, hi = jnp.zeros((0, n), dtype), jnp.zeros((0,), dtype), jnp.zeros((0,), dtype)
-    lo = jnp.where(iq_on, lo, -jnp.inf)
-    hi = jnp.where(iq_on, hi, jnp.inf)
 
-    Lc = jnp.linalg.cholesky(H)
+    eye = jnp.eye(n, dtype=dtype)
     finite = lambda x: jnp.all(jnp.isfinite(x))  # noqa: E731
-    valid = finite(Lc) & finite(u_r) & finite(C)
+    if ident:
+        valid = finite(H)
+    else:
+        Lc = jnp.linalg.cholesky(H)
+        valid = finite(Lc)
+    valid = valid & finite(u_r) & finite(C)
     for a, b1, b2 in zip(A, bp, bpp):
         valid = valid & finite(a) & finite(b1) & finite(b2)
-    valid = valid & ~jnp.any(jnp.isnan(lo) | jnp.isnan(hi) | (lo > hi) | (lo == jnp.inf) | (hi == -jnp.inf))
-    eye = jnp.eye(n, dtype=dtype)
-    Lc = jnp.where(valid, Lc, eye)
-    H = jnp.where(valid, H, eye)
+    valid = valid & ~jnp.any(iq_on & (jnp.isnan(lo) | jnp.isnan(hi) | (lo > hi) | (lo == jnp.inf) | (hi == -jnp.inf)))
     u_r = jnp.where(valid, u_r, 0.0)
     A = [jnp.where(valid, a, 0.0) for a in A]
     bp = [jnp.where(valid, b, 0.0) for b in bp]
@@ -194,11 +228,18 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     lo = jnp.where(iq_on, lo, -jnp.inf)
     hi = jnp.where(iq_on, hi, jnp.inf)
 
-    LinvT = jax.scipy.linalg.solve_triangular(Lc, eye, lower=True).T  # L^{-T}
-    A_w = [a @ LinvT for a in A]
-    C_w = C @ LinvT
+    if ident:
+        H = eye
+        LinvT = None
+        whiten = unwhiten = (lambda X: X)  # noqa: E731
+        A_w, C_w, ur_w = A, C, u_r
+    else:
+        Lc = jnp.where(valid, Lc, eye)
+        H = jnp.where(valid, H, eye)
+        LinvT = jax.scipy.linalg.solve_triangular(Lc, eye, lower=True).T  # L^{-T}
+        whiten, unwhiten = (lambda X: X @ LinvT), (lambda X: LinvT @ X)  # noqa: E731
+        A_w, C_w, ur_w = [a @ LinvT for a in A], C @ LinvT, Lc.T @ u_r
     D_A = [_row_scale(a, on) for a, on in zip(A_w, eq_on)]
-    D_C = _row_scale(C_w, iq_on)
     fin = lambda x: jnp.where(jnp.isfinite(x), jnp.abs(x), 0.0)  # noqa: E731
     tol_lo = tol.feas * (1.0 + fin(lo))
     tol_hi = tol.feas * (1.0 + fin(hi))
@@ -212,11 +253,11 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     # --- method space: basic/opt in u-space with H-weighted pinv, fast whitened --------------
     whitened = method == "fast"
     if whitened:
-        Am, Cm, ur_m = A_w, C_w, Lc.T @ u_r
-        to_w, from_w = (lambda X: X), (lambda X: X)  # noqa: E731
+        Am, Cm, ur_m = A_w, C_w, ur_w
+        to_w = from_w = (lambda X: X)  # noqa: E731
     else:
         Am, Cm, ur_m = A, C, u_r
-        to_w, from_w = (lambda X: X @ LinvT), (lambda X: LinvT @ X)  # noqa: E731
+        to_w, from_w = whiten, unwhiten
     C_ref = jnp.linalg.norm(C_w, axis=-1)
 
     def gs_pinv(X, on, ref):
@@ -226,15 +267,17 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
 
     # --- one priority level ------------------------------------------------------------------
     def run_level(k, u_prev, P, enabled):
+        """P: P_{k-1} in the method's space, None for the identity (first level)."""
         Ak, bk, dk, DAk = Am[k], bp[k], bpp[k], D_A[k]
         rows_k = jnp.asarray(row_level <= k)
         active = iq_on & enabled & rows_k
         urk = jnp.where(last_active == k, ur_m, 0.0)
-        At = Ak @ P
-        Xp, r_k, W, keep = _svd_reduce(to_w(At), DAk, tol.rank)
+        P_in = eye if P is None else P
+        At = Ak if P is None else Ak @ P
+        Xp, W, keep = _level_reduce(to_w(At), DAk, tol.rank)
         Atp = from_w(Xp)
-        P_k = P - Atp @ At  # (4.25)
-        # the level's task reduced to r_k orthonormal rows (same solutions while rank(A P̂) = r_k)
+        P_k = P_in - Atp @ At  # (4.25)
+        # the level's task reduced to orthonormal rows (same solutions while rank(A P̂) = rank(A P))
         Tk, bT, dT = W @ Ak, W @ bk, W @ dk
         T_ref = jnp.ones(Tk.shape[:1], dtype)
         cap = max_iter if max_iter is not None else (
@@ -242,28 +285,26 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
 
         def scratch(sat, sat_d):
             """Terms (4.31) for a given saturation set, rank test, and the pinvs (4.47) needs."""
-            CsP = jnp.where(sat[:, None], Cm, 0.0) @ P
+            CsP = jnp.where(sat[:, None], Cm, 0.0) @ P_in
             Csp, ok_s = gs_pinv(CsP, sat, C_ref)
-            Ph_prev = P - Csp @ CsP
+            Ph_prev = P_in - Csp @ CsP
             TP = Tk @ Ph_prev
             Tp, ok_t = gs_pinv(TP, keep, T_ref)
             Ph = Ph_prev - Tp @ TP
             u_sat = Csp @ jnp.where(sat, sat_d - Cm @ u_prev, 0.0)
-            terms = _Terms(u_sat, Tp @ bT, Tp @ (-dT - Tk @ (u_prev + u_sat)), Ph @ urk)
-            return terms, ok_s & ok_t, Tp, Csp
+            fixed = u_sat + Tp @ (-dT - Tk @ (u_prev + u_sat)) + Ph @ urk
+            return _Terms(fixed, Tp @ bT), ok_s & ok_t, Tp, Csp
 
-        def rank_one(terms, Ph, j, d_j):
-            """Fast-eSNS: append row j to the augmented task by (4.36)-(4.37), whitened."""
-            c = Cm[j]
-            r = Ph @ c
+        def rank_one(terms, Ph, j, d_j, sigma_j, rho_j):
+            """Fast-eSNS: append row j to the augmented task by (4.36)-(4.37), whitened. With
+            χ = P̂ c/‖P̂ c‖², u_sat gains χ(d_j − c·(u_{k-1} + u_sat)) and u'', u''', u' each lose
+            χ(c·term), so fixed gains χ(d_j − σ_j) and task loses χ ρ_j (c·χ = 1: row j then holds)."""
+            r = Ph @ Cm[j]
             nr2 = r @ r
-            ok = jnp.sqrt(nr2) > tol.rank * jnp.linalg.norm(c)
+            ok = jnp.sqrt(nr2) > tol.rank * C_ref[j]
             chi = r / jnp.where(ok, nr2, 1.0)
-            u_sat = terms.sat + chi * (d_j - c @ (u_prev + terms.sat))
-            task = terms.task - chi * (c @ terms.task)
-            drift = terms.drift - chi * (c @ terms.drift)
-            Ph_new = Ph - jnp.outer(chi, r)
-            return _Terms(u_sat, task, drift, Ph_new @ urk), Ph_new, ok
+            new = _Terms(terms.fixed + chi * (d_j - sigma_j), terms.task - chi * rho_j)
+            return new, Ph - jnp.outer(chi, r), ok
 
         def alg42(rho, sigma, cand):
             """Task scaling factor (Alg. 4.2) and each row's own feasible scale range."""
@@ -282,10 +323,11 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
             feasible = ~((s_min > s_max) | (s_max < 0) | (s_min > 1))
             return jnp.where(feasible, jnp.clip(s_max, 0.0, 1.0), 0.0), feasible, s_lo, s_hi
 
-        zeros_n = jnp.zeros((n,), dtype)
         empty = jnp.zeros((L,), bool)
-        terms0, _, Ahp0, Csp0 = scratch(empty, jnp.zeros((L,), dtype)) if not whitened else (
-            _Terms(zeros_n, Atp @ bk, Atp @ (-dk - Ak @ u_prev), P_k @ urk), None, None, None)
+        if whitened:
+            terms0, Ahp0, Csp0 = _Terms(Atp @ (-dk - Ak @ u_prev) + P_k @ urk, Atp @ bk), None, None
+        else:
+            terms0, _, Ahp0, Csp0 = scratch(empty, jnp.zeros((L,), dtype))
         sat0, satd0, side0 = empty, jnp.zeros((L,), dtype), jnp.zeros((L,), jnp.int32)
         if warm is not None:
             w_sat = jnp.asarray(warm.saturated[k], bool) & active
@@ -299,10 +341,10 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
             sat0, satd0, side0 = _select(use, (w_sat, w_d, w_side), (sat0, satd0, side0))
 
         if L == 0:  # equalities only: (4.26) in one step
-            st = dict(it=jnp.zeros((), jnp.int32), out_u=u_prev + terms0.total(), out_s=jnp.ones((), dtype),
+            st = dict(it=jnp.zeros((), jnp.int32), out_s=jnp.ones((), dtype),
                       out_status=jnp.asarray(OK, jnp.int32), out_sat=empty, out_side=side0,
                       cap_hit=jnp.zeros((), bool))
-            return st["out_u"], P_k, enabled, st
+            return u_prev + terms0.total(), P_k, enabled, st
 
         state = dict(
             it=jnp.zeros((), jnp.int32), done=jnp.zeros((), bool), sat=sat0, sat_d=satd0, side=side0,
@@ -311,16 +353,18 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
             Csp=Csp0 if method == "opt" else jnp.zeros((0,), dtype),
             best_s=jnp.zeros((), dtype), have_best=jnp.zeros((), bool), best_terms=terms0,
             best_sat=sat0, best_side=side0,
-            out_u=u_prev, out_s=jnp.zeros((), dtype), out_status=jnp.asarray(INFEASIBLE, jnp.int32),
-            out_sat=empty, out_side=side0, cap_hit=jnp.zeros((), bool),
+            # the last iteration's input, and how the level ends: the outputs are formed after the loop
+            u_last=u_prev, sat_last=sat0, side_last=side0,
+            cur_ok=jnp.zeros((), bool), use_best=jnp.zeros((), bool), cap_hit=jnp.zeros((), bool),
         )
 
         def body(st):
             terms = st["terms"]
-            u_k = u_prev + terms.total()
+            u_fixed = u_prev + terms.fixed
+            u_k = u_fixed + terms.task
             rho = Cm @ terms.task
-            phi = Cm @ u_k
-            sigma = phi - rho
+            sigma = Cm @ u_fixed
+            phi = sigma + rho
             cand = active & ~st["sat"]
             v_lo = cand & (phi < lo_t)
             v_hi = cand & (phi > hi_t)
@@ -351,7 +395,7 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
 
             new = dict(st)
             if whitened:
-                add_terms, Ph_add, ok = rank_one(terms, st["Ph"], j, d_j)
+                add_terms, Ph_add, ok = rank_one(terms, st["Ph"], j, d_j, sigma[j], rho[j])
                 new["Ph"] = jnp.where(any_v & ok, Ph_add, st["Ph"])
             else:
                 add_terms, ok, Ahp_add, Csp_add = scratch(sat_add, satd_add)
@@ -390,33 +434,35 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
             # at the cap: keep an admissible current solution, else the best scaled one, else drop
             cur_ok = finish_ok | (at_cap & ~any_v)
             use_best = ~cur_ok & (finish_scaled | at_cap) & have_best
-            out_u = jnp.where(cur_ok, u_k, jnp.where(use_best, u_prev + best_terms.total(best_s), u_prev))
-            out_s = jnp.where(cur_ok, 1.0, jnp.where(use_best, best_s, 0.0))
-            out_status = jnp.where(cur_ok, OK, jnp.where(use_best, jnp.where(best_s < 1, SCALED, OK), INFEASIBLE))
-            out_sat = jnp.where(cur_ok, st["sat"], jnp.where(use_best, best_sat, empty))
-            out_side = jnp.where(cur_ok, st["side"], jnp.where(use_best, best_side, 0))
             new.update(it=it, done=finished | at_cap, sat=next_sat, sat_d=next_satd, side=next_side, terms=next_terms,
                        best_s=best_s, have_best=have_best, best_terms=best_terms, best_sat=best_sat,
-                       best_side=best_side, out_u=out_u, out_s=out_s, out_status=out_status.astype(jnp.int32),
-                       out_sat=out_sat, out_side=out_side.astype(jnp.int32), cap_hit=at_cap)
+                       best_side=best_side, u_last=u_k, sat_last=st["sat"], side_last=st["side"],
+                       cur_ok=cur_ok, use_best=use_best, cap_hit=at_cap)
             return new
 
         st = jax.lax.while_loop(lambda s: ~s["done"], body, state)
-        dropped = st["out_status"] == INFEASIBLE
-        u_k = jnp.where(dropped, u_prev, st["out_u"])
-        P_next = jnp.where(dropped, P, P_k)
+        cur_ok, use_best, best_s = st["cur_ok"], st["use_best"], st["best_s"]
+        st.update(
+            out_s=jnp.where(cur_ok, 1.0, jnp.where(use_best, best_s, 0.0)).astype(dtype),
+            out_status=jnp.where(cur_ok, OK, jnp.where(use_best, jnp.where(best_s < 1, SCALED, OK),
+                                                       INFEASIBLE)).astype(jnp.int32),
+            out_sat=jnp.where(cur_ok, st["sat_last"], use_best & st["best_sat"]),
+            out_side=jnp.where(cur_ok, st["side_last"], jnp.where(use_best, st["best_side"], 0)).astype(jnp.int32))
+        dropped = ~cur_ok & ~use_best
+        u_k = jnp.where(cur_ok, st["u_last"], jnp.where(use_best, u_prev + st["best_terms"].total(best_s), u_prev))
+        P_next = jnp.where(dropped, P_in, P_k)
         enabled = jnp.where(dropped & (jnp.asarray(row_level) == k), False, enabled)
         return u_k, P_next, enabled, st
 
     u = jnp.zeros((n,), dtype)
-    P = eye
+    P = None
     enabled = jnp.ones((L,), bool)
     outs = []
     for k in range(N):
         u, P, enabled, st = run_level(k, u, P, enabled)
         outs.append(st)
 
-    if whitened:
+    if whitened and not ident:
         u = LinvT @ u
     stack = lambda key: jnp.stack([o[key] for o in outs])  # noqa: E731
     status = jnp.where(valid, stack("out_status"), INVALID).astype(jnp.int32)

@@ -166,5 +166,5 @@ def to_problem(system: kin.System, levels, q, qd, t, *, control="velocity", gain
             else:
                 kw.update(C=Ct, lower=lt, upper=ht)
         out.append(esns.Level(**kw))
-    return esns.Problem(levels=tuple(out), metric=jnp.eye(n) if metric is None else metric,
+    return esns.Problem(levels=tuple(out), metric=metric,
                         u_ref=jnp.zeros(n) if u_ref is None else u_ref)
