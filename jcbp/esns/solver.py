@@ -106,13 +106,13 @@ def _level_reduce(X, D, rank_tol):
     if r > n:
         return _svd_reduce(X, D, rank_tol)
     on = D > 0
-    Q, G, ok = _gs(D[:, None] * X, on, jnp.ones((r,), X.dtype), rank_tol, unroll=True)
+    Q, G, ok = _gs(D[:, None] * X, on, jnp.ones((r,), X.dtype), rank_tol)
     full = ok & (jnp.sum(G * G) * (2.0 * rank_tol) ** 2 < 1.0)
     W = G * D[None, :]
     return jax.lax.cond(full, lambda: (Q.T @ W, W, on), lambda: _svd_reduce(X, D, rank_tol))
 
 
-def _gs(X, on, ref, rank_tol, unroll=False):
+def _gs(X, on, ref, rank_tol):
     """Gram-Schmidt (CGS2) of the rows `on` of X (r, n), in pure array ops: X_on = L Q.
 
     Rows are orthogonalised in order; row i counts as independent when its residual exceeds
@@ -139,7 +139,7 @@ def _gs(X, on, ref, rank_tol, unroll=False):
         return Q, G, all_ok & (ok | ~on[i])
 
     return jax.lax.fori_loop(0, r, step, (jnp.zeros((r, n), X.dtype), jnp.zeros((r, r), X.dtype),
-                                          jnp.ones((), bool)), unroll=unroll)
+                                          jnp.ones((), bool)))
 
 
 def _gs_pinv(X, on, ref, rank_tol):
