@@ -12,7 +12,7 @@ from typing import Callable
 import jax
 import numpy as np
 
-from .. import kin, sim, task
+from .. import esns, kin, sim, task
 
 
 @dataclass
@@ -151,6 +151,8 @@ def report(res: Result) -> dict:
         min_scale=[float(x) for x in log.scales.min(axis=0)],
         max_limit_violation={k: max(v[k] for v in viol) for k in viol[0]},
         mean_iterations=float(log.iterations.sum(axis=1).mean()),
+        cycles_by_status={esns.STATUS_NAMES[c]: [int(x) for x in (log.status == c).sum(axis=0)]
+                          for c in sorted(esns.STATUS_NAMES) if (log.status == c).any()},
         solve_us_median=float(res.us_per_cycle[scen.phases.index(ph)]),
         compile_s=[round(c, 2) for c in res.compile_s],
         any_nan=bool(any(np.isnan(lg.q).any() for lg in res.logs)),

@@ -6,7 +6,7 @@ base stops at the wall. Velocity level, H = I, u_r = 0, bounds (4.9) with K = 10
 with K = 100, T = 1 ms.
 
 The thesis gives no base trajectory: ours is y_d(t) = v t with v = 0.1 m/s for 16 s (to 1.6 m, past
-the wall). Dropped means the level's task scale is 0 (status SCALED with s = 0, or INFEASIBLE).
+the wall). Dropped means the level's task scale is 0 (SCALED with s = 0, TASK_DROPPED or INFEASIBLE).
 Nor does it say which arm's hold is task 2. Moving towards +y the left arm (on the +y side) reaches
 its limits first, so the left hold goes first: with the left TCP on level 2 the drop order is [2, 3]
 (level 2 at 4.62 s, level 3 at 12.57 s, basic eSNS); with the right TCP on level 2, as here, it is

@@ -6,7 +6,7 @@
 The QP route used by tests and benchmarks lives in `jcbp.esns.reference` (needs the test extra).
 """
 
-from .problem import INFEASIBLE, INVALID, OK, SCALED, STATUS_NAMES, Level, Problem, Solution, WarmStart
+from .problem import INFEASIBLE, INVALID, OK, SCALED, STATUS_NAMES, TASK_DROPPED, Level, Problem, Solution, WarmStart
 from .sns import sns_problem
 from .solver import METHODS, Tolerances, solve, tolerances
 

@@ -22,7 +22,10 @@ OK = 0  # all rows of the level met without task scaling
 SCALED = 1  # b' of the level was scaled by s < 1 to meet the inequalities
 INFEASIBLE = 2  # no admissible solution: the level was dropped (scale 0), lower levels still solved
 INVALID = 3  # non-finite input or non-SPD metric in this problem: u is NaN
-STATUS_NAMES = {OK: "ok", SCALED: "scaled", INFEASIBLE: "infeasible (dropped)", INVALID: "invalid input"}
+TASK_DROPPED = 4  # the equality task was met at no scale (its unscaled drift b'' conflicts with the
+#                   inequalities): the task is dropped (scale 0), the level's inequality rows are kept
+STATUS_NAMES = {OK: "ok", SCALED: "scaled", INFEASIBLE: "infeasible (dropped)", INVALID: "invalid input",
+                TASK_DROPPED: "task dropped, inequalities kept"}
 
 
 def _is_concrete(x):
@@ -226,7 +229,7 @@ class Solution:
     """Result of `esns.solve`.
 
     u: (n,). scales: (N,) task scales s_k ∈ [0, 1] (1 for a level without equality rows that is
-    met). status: (N,) codes OK / SCALED / INFEASIBLE / INVALID. saturated, side: (N, L) the
+    met). status: (N,) codes OK / SCALED / INFEASIBLE / INVALID / TASK_DROPPED. saturated, side: (N, L) the
     saturation set of each level over the stacked inequality rows C_{1→N} (side −1 lower, +1
     upper). iterations: (N,) loop iterations per level; cap_hit: (N,) the iteration cap ended the
     level. converged: () every level ended by its own rule (no cap, valid input). cost: () ½(u − u_ref)ᵀH(u − u_ref).

@@ -54,7 +54,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .problem import INFEASIBLE, INVALID, OK, SCALED, Problem, Solution, WarmStart
+from .problem import INFEASIBLE, INVALID, OK, SCALED, TASK_DROPPED, Problem, Solution, WarmStart
 
 METHODS = ("basic", "fast", "opt")
 
@@ -140,6 +140,18 @@ def _gs(X, on, ref, rank_tol):
 
     return jax.lax.fori_loop(0, r, step, (jnp.zeros((r, n), X.dtype), jnp.zeros((r, r), X.dtype),
                                           jnp.ones((), bool)))
+
+
+def _cgs2(x, Q):
+    """x minus its projection on the orthonormal (or zero) rows of Q, classical Gram-Schmidt twice."""
+    y = x - (Q @ x) @ Q
+    return y - (Q @ y) @ Q
+
+
+def _cgs2_rows(X, Q):
+    """`_cgs2` for every row of X."""
+    Y = X - (X @ Q.T) @ Q
+    return Y - (Y @ Q.T) @ Q
 
 
 def _gs_pinv(X, on, ref, rank_tol):
@@ -266,9 +278,12 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
         return from_w(Xp), ok
 
     # --- one priority level ------------------------------------------------------------------
-    def run_level(k, u_prev, P, enabled):
-        """P: P_{k-1} in the method's space, None for the identity (first level)."""
+    def run_level(k, u_prev, P, enabled, task_on=True):
+        """P: P_{k-1} in the method's space, None for the identity (first level). task_on=False:
+        the level's inequality rows alone (its equality task dropped)."""
         Ak, bk, dk, DAk = Am[k], bp[k], bpp[k], D_A[k]
+        if not task_on:
+            Ak, bk, dk, DAk = jnp.zeros_like(Ak), jnp.zeros_like(bk), jnp.zeros_like(dk), jnp.zeros_like(DAk)
         rows_k = jnp.asarray(row_level <= k)
         active = iq_on & enabled & rows_k
         urk = jnp.where(last_active == k, ur_m, 0.0)
@@ -295,16 +310,31 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
             fixed = u_sat + Tp @ (-dT - Tk @ (u_prev + u_sat)) + Ph @ urk
             return _Terms(fixed, Tp @ bT), ok_s & ok_t, Tp, Csp
 
-        def rank_one(terms, Ph, j, d_j, sigma_j, rho_j):
+        TP0 = Tk if P is None else Tk @ P_in  # the task in the null space of the levels above
+
+        def rank_one(terms, Qs, Qt, j, d_j, sigma_j, rho_j):
             """Fast-eSNS: append row j to the augmented task by (4.36)-(4.37), whitened. With
             χ = P̂ c/‖P̂ c‖², u_sat gains χ(d_j − c·(u_{k-1} + u_sat)) and u'', u''', u' each lose
-            χ(c·term), so fixed gains χ(d_j − σ_j) and task loses χ ρ_j (c·χ = 1: row j then holds)."""
-            r = Ph @ Cm[j]
+            χ(c·term), so fixed gains χ(d_j − σ_j) and task loses χ ρ_j (c·χ = 1: row j then holds).
+
+            P̂ is never formed: Qs (the saturated rows, orthonormal, row j at index j) and Qt (the
+            task in their null space) are kept by CGS2, and P̂ c = c − Qsᵀ Qs c − Qtᵀ Qt c. A
+            rank-one downdate of P̂ itself loses idempotence after a few nearly dependent rows and
+            then admits dependent ones (|u| ~ 1e16 seen on 4.3.5-C). The rank test is basic's:
+            row j independent of the saturated rows (CGS2 residual against C_ref) and every task
+            row still independent after it (`_gs` of the task against ref 1, in row order)."""
+            x = Cm[j] if P is None else P_in @ Cm[j]
+            r_s = _cgs2(x, Qs)
+            n_s = jnp.linalg.norm(r_s)
+            ok_s = n_s > tol.rank * C_ref[j]
+            Qs_new = Qs.at[j].set(jnp.where(ok_s, r_s / jnp.where(ok_s, n_s, 1.0), 0.0))
+            Qt_new, _, ok_t = _gs(_cgs2_rows(TP0, Qs_new), keep, T_ref, tol.rank)
+            r = _cgs2(r_s, Qt)
             nr2 = r @ r
-            ok = jnp.sqrt(nr2) > tol.rank * C_ref[j]
+            ok = ok_s & ok_t & (nr2 > 0)
             chi = r / jnp.where(ok, nr2, 1.0)
             new = _Terms(terms.fixed + chi * (d_j - sigma_j), terms.task - chi * rho_j)
-            return new, Ph - jnp.outer(chi, r), ok
+            return new, Qs_new, Qt_new, ok
 
         def alg42(rho, sigma, cand):
             """Task scaling factor (Alg. 4.2) and each row's own feasible scale range."""
@@ -348,7 +378,9 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
 
         state = dict(
             it=jnp.zeros((), jnp.int32), done=jnp.zeros((), bool), sat=sat0, sat_d=satd0, side=side0,
-            terms=terms0, Ph=P_k if whitened else jnp.zeros((0,), dtype),
+            terms=terms0,
+            Qs=jnp.zeros((L, n), dtype) if whitened else jnp.zeros((0,), dtype),
+            Qt=_gs(TP0, keep, T_ref, tol.rank)[0] if whitened else jnp.zeros((0,), dtype),
             Ahp=Ahp0 if method == "opt" else jnp.zeros((0,), dtype),
             Csp=Csp0 if method == "opt" else jnp.zeros((0,), dtype),
             best_s=jnp.zeros((), dtype), have_best=jnp.zeros((), bool), best_terms=terms0,
@@ -395,8 +427,9 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
 
             new = dict(st)
             if whitened:
-                add_terms, Ph_add, ok = rank_one(terms, st["Ph"], j, d_j, sigma[j], rho[j])
-                new["Ph"] = jnp.where(any_v & ok, Ph_add, st["Ph"])
+                add_terms, Qs_add, Qt_add, ok = rank_one(terms, st["Qs"], st["Qt"], j, d_j, sigma[j], rho[j])
+                new["Qs"] = jnp.where(any_v & ok, Qs_add, st["Qs"])
+                new["Qt"] = jnp.where(any_v & ok, Qt_add, st["Qt"])
             else:
                 add_terms, ok, Ahp_add, Csp_add = scratch(sat_add, satd_add)
 
@@ -459,7 +492,30 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     enabled = jnp.ones((L,), bool)
     outs = []
     for k in range(N):
-        u, P, enabled, st = run_level(k, u, P, enabled)
+        u1, P1, en1, st = run_level(k, u, P, enabled)
+        if levels[k].A.shape[0] and l_sizes[k]:
+            # the task could not be met at any scale (the unscaled drift b'' conflicts with the
+            # inequalities): drop the task only and keep the level's inequality rows, if they hold
+            # without it (TASK_DROPPED); only when they do not is the whole level dropped
+            def without_task(k=k, u=u, P=P, enabled=enabled):
+                return run_level(k, u, P, enabled, task_on=False)
+
+            def unused(k=k, u=u, P=P, enabled=enabled, u1=u1, P1=P1, en1=en1, st=st):
+                return u1, P1, en1, st
+
+            tried = st["out_status"] == INFEASIBLE
+            u2, P2, en2, st2 = jax.lax.cond(tried, without_task, unused)
+            use2 = tried & (st2["out_status"] != INFEASIBLE)
+            u1, P1, en1 = _select(use2, (u2, P2, en2), (u1, P1, en1))
+            merged = dict(st)
+            for key in ("out_sat", "out_side"):
+                merged[key] = jnp.where(use2, st2[key], st[key])
+            merged["out_s"] = jnp.where(use2, 0.0, st["out_s"]).astype(dtype)
+            merged["out_status"] = jnp.where(use2, TASK_DROPPED, st["out_status"]).astype(jnp.int32)
+            merged["it"] = st["it"] + jnp.where(tried, st2["it"], 0)
+            merged["cap_hit"] = st["cap_hit"] | (tried & st2["cap_hit"])
+            st = merged
+        u, P, enabled = u1, P1, en1
         outs.append(st)
 
     if whitened and not ident:

@@ -57,7 +57,7 @@ class Log:
 
 def _metric_fn(metric):
     if metric is None or (isinstance(metric, str) and metric == "identity"):
-        return lambda q, qd, M: jnp.eye(q.shape[0], dtype=q.dtype)
+        return lambda q, qd, M: None  # H = I known before tracing: the solver skips the whitening
     if isinstance(metric, str):
         if metric == "mass":
             return lambda q, qd, M: M

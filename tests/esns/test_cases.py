@@ -142,6 +142,18 @@ def test_infeasible_level_is_dropped_and_lower_levels_are_still_solved():
     np.testing.assert_allclose(sol.u, [0.0, 0.5, 0.0], atol=1e-12)
 
 
+@pytest.mark.parametrize("method", esns.METHODS)
+def test_a_task_whose_drift_conflicts_with_the_limits_is_dropped_and_the_limits_kept(method):
+    """A u = s b' − b'' with b'' = −1 needs u₀ = 1 at every scale, the level's own row says u₀ ≤ 0.5:
+    the task is dropped (TASK_DROPPED, scale 0), the row is kept and u_r pursued within it."""
+    lvl = esns.Level(A=np.array([[1.0, 0.0]]), b=np.array([0.3]), drift=np.array([-1.0]),
+                     C=np.array([[1.0, 0.0]]), lower=np.array([-np.inf]), upper=np.array([0.5]))
+    sol = esns.solve(esns.Problem(levels=(lvl,), u_ref=np.array([2.0, -1.0])), method=method)
+    assert int(sol.status[0]) == esns.TASK_DROPPED and float(sol.scales[0]) == 0.0
+    np.testing.assert_allclose(sol.u, [0.5, -1.0], atol=1e-12)
+    assert bool(sol.saturated[0, 0])
+
+
 def test_singular_task_gives_finite_scaled_answer_not_nan():
     # a rank-deficient task (two parallel rows, inconsistent targets): least squares, then bounded
     A = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])

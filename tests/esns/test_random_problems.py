@@ -68,7 +68,7 @@ def test_invariants_hold_on_2000_random_problems(specs, solutions, method):
     assert len(specs) == N_PROBLEMS
     assert not np.any(np.isnan(sol.u))
     assert np.all((sol.scales >= 0) & (sol.scales <= 1))
-    assert set(np.unique(sol.status)) <= {esns.OK, esns.SCALED, esns.INFEASIBLE}
+    assert set(np.unique(sol.status)) <= {esns.OK, esns.SCALED, esns.INFEASIBLE, esns.TASK_DROPPED}
     checked_eq = 0
     for i, spec in enumerate(specs):
         raw = pr.build(spec)
@@ -78,7 +78,7 @@ def test_invariants_hold_on_2000_random_problems(specs, solutions, method):
         for k, lv in enumerate(raw["levels"]):
             if sol.status[i, k] == esns.INFEASIBLE:
                 continue
-            if len(lv["b"]):
+            if len(lv["b"]) and sol.status[i, k] != esns.TASK_DROPPED:
                 A_kept.append(lv["A"])
                 stacked = np.concatenate(A_kept)
                 if np.linalg.matrix_rank(stacked, tol=1e-8 * np.abs(stacked).max()) == stacked.shape[0]:

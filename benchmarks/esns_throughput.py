@@ -1,0 +1,110 @@
+"""Batched eSNS throughput (issue 4): case (a), the iiwa7 star problem of 4.3.5-A (one level:
+6-row pose task + 7 joint rows + elbow row, velocity level), at batch 10³ … 10⁶ on the default
+JAX device (an H100 when run there), float64 and float32.
+
+The batch is S = 1000 distinct states built by jcbp.task (Tab. 4.1), tiled to B problems; one
+jitted `esns.solve` over the batch (vmap). Peers in the same run: (1) the per-level QP route
+(4.38) through quadprog on this host's CPU, one core, in a Python loop; (2) "MJX-style batched
+dense solves": the same batch's equality part only, u = H⁻¹Aᵀ(A H⁻¹ Aᵀ)⁻¹ b by batched
+Cholesky/solve on the device — what a dense batched linear-algebra route costs without any
+inequality handling (a floor, not an equivalent). Iterations per solve are reported alongside.
+Prints a table and writes it to $OUT/esns_throughput.md (append it to BENCHMARKS.md by hand or
+with --append).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jcbp import esns  # noqa: E402
+from jcbp.cases import iiwa_star  # noqa: E402
+
+from esns_solve import build  # noqa: E402  (same problems as the one-core benchmark)
+
+
+def tile(problems, B, dtype):
+    S = problems.u_ref.shape[0]
+    reps = -(-B // S)
+    return jax.tree.map(lambda x: jnp.asarray(jnp.concatenate([x] * reps)[:B],
+                                              dtype if jnp.issubdtype(x.dtype, jnp.floating) else x.dtype), problems)
+
+
+def timed(f, *args, repeats):
+    out = f(*args)
+    jax.block_until_ready(out)
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(*args))
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts)), out
+
+
+@jax.jit
+def dense_equality(p):
+    lv = p.levels[0]
+    A, b = lv.A, lv.b
+    H = jnp.broadcast_to(jnp.eye(A.shape[-1], dtype=A.dtype), A.shape[:-2] + (A.shape[-1],) * 2) \
+        if p.metric_is_identity else p.metric
+    HiAt = jnp.linalg.solve(H, jnp.swapaxes(A, -1, -2))
+    G = A @ HiAt
+    lam = jnp.linalg.solve(G, b[..., None])
+    return (HiAt @ lam)[..., 0]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--batches", default="1000,10000,100000,1000000")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--qp-count", type=int, default=200)
+    ap.add_argument("--dtypes", default="float64,float32")
+    ap.add_argument("--append", action="store_true")
+    args = ap.parse_args()
+    base = build(iiwa_star, 1000)
+    from esns_solve import time_qp
+
+    qp_us, _, _ = time_qp(base, "quadprog", args.qp_count)
+    qp_rate = 1e6 / qp_us
+    rows = []
+    solve = jax.jit(lambda p: esns.solve(p, method="fast"))
+    for dt in args.dtypes.split(","):
+        dtype = jnp.dtype(dt)
+        for B in (int(x) for x in args.batches.split(",")):
+            p = tile(base, B, dtype)
+            t, sol = timed(solve, p, repeats=args.repeats)
+            its = float(np.mean(np.asarray(sol.iterations)))
+            nan = int(np.isnan(np.asarray(sol.u)).any(axis=-1).sum())
+            td, _ = timed(dense_equality, p, repeats=args.repeats)
+            rows.append((dt, B, B / t, its, nan, B / td, B / t / qp_rate))
+            print(rows[-1], flush=True)
+            del p, sol
+    dev = jax.devices()[0]
+    head = (f"## esns_throughput — {datetime.date.today()} — {platform.node()} ({dev.platform}: {dev.device_kind}), "
+            f"jax {jax.__version__}, case (a) iiwa7 star, Fast-eSNS, batch of tiled distinct states\n\n"
+            f"quadprog QP route (4.38) on this host's CPU, one core: {qp_rate:.3g} solves/s\n\n"
+            "| dtype | batch | eSNS solves/s | iterations / solve | NaN rows | dense equality-only solves/s | eSNS / quadprog |\n"
+            "|---|---|---|---|---|---|---|\n")
+    body = "".join(f"| {dt} | {B:,} | {r:.3g} | {its:.2f} | {nan} | {rd:.3g} | {ratio:.3g} |\n"
+                   for dt, B, r, its, nan, rd, ratio in rows)
+    print(head + body)
+    out = os.environ.get("OUT")
+    if out:
+        with open(os.path.join(out, "esns_throughput.md"), "w") as fh:
+            fh.write(head + body)
+    if args.append:
+        with open(os.path.join(os.path.dirname(__file__), "..", "BENCHMARKS.md"), "a") as fh:
+            fh.write("\n" + head + body)
+
+
+if __name__ == "__main__":
+    main()
