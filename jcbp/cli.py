@@ -62,13 +62,14 @@ def _figures(res, out: Path, stem: str, animation: bool = False, points=None):
     return written
 
 
-def reproduce(key: str, out: Path, method: str = "fast", short: bool = False, quiet: bool = False) -> dict:
-    """Run one thesis case, write its figures and `out/<case>.json`; returns the JSON's dict."""
+def reproduce(key: str, out: Path, method: str | None = None, short: bool = False, quiet: bool = False) -> dict:
+    """Run one thesis case, write its figures and `out/<case>.json`; returns the JSON's dict.
+    method None: the case's default (the method the thesis used where it says)."""
     from . import cases
 
     mod = cases.get(key)
     out.mkdir(parents=True, exist_ok=True)
-    scen = mod.build(short=short, method=method)
+    scen = mod.build(short=short) if method is None else mod.build(short=short, method=method)
     res = cases.run(scen)
     rep = cases.report(res)
     rep["short"] = short
@@ -161,7 +162,8 @@ def main(argv=None) -> int:
     p_rep = sub.add_parser("reproduce", help="run a thesis case: figures (PNG) and <case>.json")
     p_rep.add_argument("case")
     p_rep.add_argument("--out", type=Path, default=Path("reproduce_out"))
-    p_rep.add_argument("--method", default="fast", choices=("basic", "fast", "opt"))
+    p_rep.add_argument("--method", default=None, choices=("basic", "fast", "opt"),
+                       help="eSNS method (default: the one the thesis used for the case)")
     p_rep.add_argument("--short", action="store_true", help="short horizons (CI)")
     sub.add_parser("zoo", help="print the zoo's DoF and limits table")
     args = parser.parse_args(argv)

@@ -38,7 +38,9 @@ def task_levels(sys_: kin.System, q0):
     q0 = jnp.asarray(q0)
     left0, _ = kin.system_frame_pose(sys_, q0, ROBOT, "left_tcp")
     star = task.star_path(np.asarray(left0), ray_time=1.0)
-    circle = task.circle_path(C0, R0, 8.0)
+    right0, _ = kin.system_frame_pose(sys_, q0, ROBOT, "right_tcp")
+    d = np.asarray(right0) - C0  # the circle starts where the right TCP is (circle_path: c + r(cos θ ŷ − sin θ x̂))
+    circle = task.circle_path(C0, R0, 8.0, start_angle=float(np.arctan2(-d[0], d[1])))
     poc_base = (ROBOT, "base_centre")
 
     def base_y(poses, q, t):
@@ -83,5 +85,5 @@ def build(short: bool = False, method: str = "basic"):
     ro = sim.Rollout(sys_, levels, T=CYCLE, method=method, gains=task.Gains(K=100.0), overrides=overrides)
     return Scenario(KEY, TITLE, sys_, [Phase("process", ro, 1.0 if short else 8.0)], q0, claims=_claims,
                     assumptions=("base y: trapezoidal 0 → 0.5 m in 8 s, cruise 0.08 m/s",
-                                 "circle c0: starts at c0 + r0·x̂, trapezoidal in arc length with 2 s acceleration phases",
+                                 "circle c0: starts at the right TCP's q0 position (1.6 mm off the circle), trapezoidal in arc length with 2 s acceleration phases",
                                  "elbow rows shaped with K = 10, v̄ = 0.5 m/s"))

@@ -121,6 +121,8 @@ def _gs(X, on, ref, rank_tol):
     (r, n) and G = L⁻¹ (r, r). Returns Q, G and whether every `on` row is independent.
     """
     r, n = X.shape
+    if r == 0:  # (fori_loop traces its body even for zero trips)
+        return jnp.zeros((0, n), X.dtype), jnp.zeros((0, 0), X.dtype), jnp.ones((), bool)
     eye_r = jnp.eye(r, dtype=X.dtype)
 
     def step(i, carry):

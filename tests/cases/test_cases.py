@@ -64,9 +64,20 @@ def test_435a_velocity_level_exceeds_the_acceleration_limits_as_fig_4_3(reports)
 
 
 def test_435a_acceleration_level_keeps_the_acceleration_limits(reports):
+    """(Fig. 4.5) and the position and velocity limits too: where the unscaled drift J̇q̇ makes the
+    pose task infeasible next to a saturated joint, the task is dropped, not the limits."""
     rep, _ = reports("4.3.5-A-acceleration")
     assert rep["max_limit_violation"]["acceleration"] <= 1e-6
+    assert rep["max_limit_violation"]["position"] <= 1e-6 and rep["max_limit_violation"]["velocity"] <= 1e-6
+    assert 0 < rep["cycles_by_status"]["task dropped, inequalities kept"][0] < 1000  # of 12000 cycles
     assert not rep["any_nan"]
+
+
+def test_435d_tasks_are_dropped_in_decreasing_priority(reports):
+    rep, _ = reports("4.3.5-D")
+    assert rep["drop_order"] == [3, 2]
+    assert rep["base_y_final_m"] == pytest.approx(1.4, abs=1e-3)  # halted at the virtual wall
+    assert rep["min_scale"][0] < 1.0 and rep["max_limit_violation"]["position"] <= 1e-6
 
 
 def test_435c_level_one_is_never_scaled(reports):
