@@ -105,15 +105,20 @@ def main():
             "|---|---|---|---|---|---|---|\n")
     body = "".join(f"| {c} | {m} | {us:.2f} | {comp:.1f} | {its:.2f} | {r1:.1f} | {r2:.1f} |\n"
                    for c, m, us, comp, its, r1, r2 in rows)
-    print(head + body)
-    if not args.no_append:
+    publish(head + body, "esns_solve.md", append=not args.no_append)
+
+
+def publish(table: str, name: str, append: bool):
+    """Print a benchmark table, append it to BENCHMARKS.md if asked, and write it to $OUT/name
+    when $OUT is set (a device run's results come back from there)."""
+    print(table)
+    if append:
         with open(os.path.join(os.path.dirname(__file__), "..", "BENCHMARKS.md"), "a") as fh:
-            fh.write("\n" + head + body)
+            fh.write("\n" + table)
     out = os.environ.get("OUT")
     if out:
-        with open(os.path.join(out, "esns_solve.md"), "w") as fh:
-            fh.write(head + body)
-
+        with open(os.path.join(out, name), "w") as fh:
+            fh.write(table)
 
 if __name__ == "__main__":
     main()

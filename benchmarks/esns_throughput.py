@@ -29,7 +29,7 @@ import numpy as np  # noqa: E402
 from jcbp import esns  # noqa: E402
 from jcbp.cases import iiwa_star  # noqa: E402
 
-from esns_solve import build  # noqa: E402  (same problems as the one-core benchmark)
+from esns_solve import build, publish, time_qp  # noqa: E402  (same problems as the one-core benchmark)
 
 
 def tile(problems, B, dtype):
@@ -71,8 +71,6 @@ def main():
     ap.add_argument("--append", action="store_true")
     args = ap.parse_args()
     base = build(iiwa_star, 1000)
-    from esns_solve import time_qp
-
     qp_us, _, _ = time_qp(base, "quadprog", args.qp_count)
     qp_rate = 1e6 / qp_us
     rows = []
@@ -96,15 +94,7 @@ def main():
             "|---|---|---|---|---|---|---|\n")
     body = "".join(f"| {dt} | {B:,} | {r:.3g} | {its:.2f} | {nan} | {rd:.3g} | {ratio:.3g} |\n"
                    for dt, B, r, its, nan, rd, ratio in rows)
-    print(head + body)
-    out = os.environ.get("OUT")
-    if out:
-        with open(os.path.join(out, "esns_throughput.md"), "w") as fh:
-            fh.write(head + body)
-    if args.append:
-        with open(os.path.join(os.path.dirname(__file__), "..", "BENCHMARKS.md"), "a") as fh:
-            fh.write("\n" + head + body)
-
+    publish(head + body, "esns_throughput.md", append=args.append)
 
 if __name__ == "__main__":
     main()
