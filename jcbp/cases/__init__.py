@@ -2,11 +2,11 @@
 TITLE and `build(short=False, method="fast") → Scenario`; `run` and `report` (from `_base`) execute
 it and compute the numbers `jcbp reproduce` writes."""
 
-from . import drop_order, equal_distances, iiwa_star, mobile_dual, sphere, star, welding
+from . import deburring, drop_order, equal_distances, iiwa_star, laser, mobile_dual, sphere, star, welding
 from ._base import Phase, Result, Scenario, limit_violation, report, run
 
-_MODULES = {m.KEY: m for m in (sphere, equal_distances, welding, star.velocity, star.acceleration, star.torque,
-                                mobile_dual, drop_order)}
+_MODULES = {m.KEY: m for m in (sphere, equal_distances, laser.agilus, laser.iiwa, welding, deburring, star.velocity,
+                                star.acceleration, star.torque, mobile_dual, drop_order)}
 KEYS = tuple(_MODULES)
 
 
@@ -18,5 +18,5 @@ def get(key: str):
         raise KeyError(f"unknown case {key!r}; known: {list(KEYS)}") from None
 
 
-__all__ = ["KEYS", "drop_order", "Phase", "Result", "Scenario", "equal_distances", "get", "iiwa_star", "limit_violation",
+__all__ = ["KEYS", "deburring", "drop_order", "laser", "Phase", "Result", "Scenario", "equal_distances", "get", "iiwa_star", "limit_violation",
            "mobile_dual", "report", "run", "sphere", "star", "welding"]

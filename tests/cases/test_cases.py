@@ -38,6 +38,20 @@ def test_341b_three_tool_tips_become_equidistant_after_about_two_seconds(reports
     assert rep["distance_mismatch_final_m"] < 1e-3
 
 
+@pytest.mark.parametrize("key", ["3.4.2-A", "3.4.2-A-iiwa"])
+def test_342a_laser_beams_pass_through_their_targets_after_recovery(reports, key):
+    rep, _ = reports(key)
+    assert rep["e_initial"] > 0.1
+    assert rep["t_within_1mm"] < 0.5 and rep["max_abs_e_after_1s"] < 1e-4
+    assert rep["max_limit_violation"]["position"] == 0.0
+
+
+def test_342c_deburring_tool_becomes_tangent_along_the_edge(reports):
+    rep, _ = reports("3.4.2-C")
+    assert rep["e_eq_initial"] > 0.5 and rep["e_iq_violation_initial_m"] > 0.0
+    assert rep["e_eq_final"] < 1e-5 and rep["e_iq_violation_final_m"] == 0.0  # k = 2: e(7 s) = e(0)·e^-14
+
+
 def test_342b_welding_angle_met_by_three_seconds_and_tip_stays_on_the_seam(reports):
     rep, _ = reports("3.4.2-B")
     assert rep["angle_deg_initial"] < 60.0
