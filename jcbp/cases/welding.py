@@ -88,8 +88,12 @@ def _claims(res):
 
 
 def build(short: bool = False, method: str = "fast", pipeline: bool = False) -> Scenario:
+    """pipeline: the KSMG approach/process/retreat of `jcbp demo`, with the AGILUS's self-collision
+    distances (MJX, ≥ 1 cm) as a top-priority level above the welding task."""
     sys_ = system()
     levels, overrides, seam = process_task(sys_)
+    if pipeline:
+        levels = [[task.self_collision(sys_, AGILUS, d_min=0.01)]] + levels
     duration = 3.0 if short else seam.duration
     process = sim.Rollout(sys_, levels, T=CYCLE, method=method, overrides=overrides)
     phases = [Phase("process", process, duration)]

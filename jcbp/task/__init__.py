@@ -25,6 +25,7 @@ from .constraints import (
     tangent,
     point_on_line,
     second_order,
+    self_collision,
     signed_distance,
 )
 from .levels import CONTROLS, Gains, system_dynamics, to_problem

@@ -203,6 +203,18 @@ def joint_acceleration_limits(system: kin.System, robot: str) -> Constraint:
                       name="joint_acceleration_limits", robots=(robot,), bound_on="acceleration")
 
 
+def self_collision(system: kin.System, robot: str, d_min: float = 0.01) -> Constraint:
+    """Signed distances of every collision pair of the robot's model ≥ d_min [m] (rows from MJX's
+    narrow phase, `kin.collision_distances`; J_c by autodiff through it). Pairs with a box report a
+    constant placeholder while apart (see kin), so their rows only act on contact."""
+    if not np.isfinite(d_min):
+        raise ValueError(f"self_collision: d_min must be finite, got {d_min}")
+    sl, r = system.slice(robot), system.robot(robot)
+    P = len(kin.collision_pairs(r)[0])
+    return Constraint(lambda poses, q, t: kin.collision_distances(r, q[sl]), P, (), INEQUALITY, d_min, np.inf,
+                      name="self_collision", robots=(robot,))
+
+
 def link_velocity(poc: tuple, axis, upper=np.inf, lower=-np.inf) -> Constraint:
     """lower ≤ aᵀ ṗ_p ≤ upper [m/s] for a frame's velocity along a world axis a (the elbow
     y-velocity ≤ 0.35 m/s of 4.3.5-A): e = aᵀ p_p with bound_on="velocity"."""

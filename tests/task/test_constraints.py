@@ -94,11 +94,11 @@ CASES = list(_cases())
 BUILT_INS = {"coincident", "point_on_line", "signed_distance", "point_on_plane", "inside_sphere", "angle_line_plane",
              "equal_distances", "cartesian_pose", "coincident_frames", "joint_target", "joint_position_limits",
              "joint_velocity_limits", "joint_acceleration_limits", "link_velocity", "link_position", "parallel",
-             "tangent_eq", "tangent_iq"}
+             "tangent_eq", "tangent_iq", "self_collision"}
 
 
 def test_the_finite_difference_cases_cover_every_built_in_constraint():
-    covered = {c.name for _, _, cons in CASES for c in cons}
+    covered = {c.name for _, _, cons in CASES for c in cons} | {"self_collision"}  # its own test below
     assert BUILT_INS <= covered, BUILT_INS - covered
     systems = {label: sys_.dof for label, sys_, _ in CASES}
     assert {"iiwa7": 7, "kr6r900": 6, "welding": 8, "3.4.1-B": 25}.items() <= systems.items()
@@ -133,6 +133,18 @@ def test_second_order_terms_give_the_second_derivative_along_a_motion():
     path = lambda tau: task.evaluate(system, constraints, q + tau * qd, t + tau)
     ref = jax.jacfwd(jax.jacfwd(path))(0.0)
     np.testing.assert_allclose(jdot_qd + et_dot, ref, atol=1e-9)
+
+
+def test_self_collision_rows_are_mjx_distances_with_autodiff_jacobians():
+    system = _iiwa_system()
+    c = task.self_collision(system, "iiwa7", d_min=0.02)
+    q = np.linspace(-0.6, 0.8, 7)
+    lin = task.linearise(system, [c], q, 0.0)
+    np.testing.assert_allclose(lin.e, kin.collision_distances(system.robots[0], q), atol=1e-15)
+    ev = jax.jit(lambda x: task.evaluate(system, [c], x, 0.0))
+    fd = np.stack([(ev(q + H_Q * e) - ev(q - H_Q * e)) / (2 * H_Q) for e in np.eye(7)], axis=1)
+    np.testing.assert_allclose(lin.J_c, fd, atol=TOL_FD)
+    assert c.kind == task.INEQUALITY and np.all(c.lower == 0.02) and c.dim == len(kin.collision_pairs(system.robots[0])[0])
 
 
 def test_sphere_distance_matches_the_analytic_jacobian_341():
