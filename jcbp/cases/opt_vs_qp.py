@@ -19,12 +19,12 @@ error and K = 50, so the first 73 ms are scaled. This reading gives mean scales 
 (basic 0.9949 against 0.9939, 8 s). The other reading, `centre="q0"` (the star starts at the TCP),
 is never scaled in our model: every method then has mean scale 1 and basic = Opt exactly.
 
-Our 8 s run (velocity level, Euler): basic eSNS already returns the optimal saturation sets (its
-means equal the QP's with M = 10⁸ to 1e-8), and Opt-eSNS loses one cycle: at t = 0.073 s, the first
-unscaled cycle after the transient, Opt-eSNS warm-started from the previous cycle's saturation set
-returns TASK_DROPPED (s = 0, u = 0) where a cold solve of the same problem gives s = 1. That one
-cycle makes Opt's mean scale lower than basic's by 1/8000 and, through the trajectory after it,
-its mean cost higher: the thesis's Opt ≥ basic is not reproduced here (tests mark it xfail).
+Our 8 s run (velocity level, Euler, quadprog): basic eSNS already returns the optimal saturation
+sets: basic, Opt-eSNS and the QP with M = 10⁸ have the same mean scale (0.994899) and cost
+(0.591142) to 1e-8; M = 10³ trades scale for cost (0.993755, 0.591049); no QP failed. Our costs
+are about 0.56× Tab. 4.4's (its 1.0533 / 1.0459). While this case was built, Opt-eSNS's warm start
+returned TASK_DROPPED (s = 0, u = 0) at t = 0.073 s where a cold start gives s = 1; the solver now
+retries a warm start that admits no scale cold (tests/esns/test_regressions.py keeps that state).
 """
 
 from __future__ import annotations

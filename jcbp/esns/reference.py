@@ -72,7 +72,7 @@ def level_qp(problem: Problem, k: int, prev_scales, *, scale=None, big_m=None, e
     data = level_data(problem)
     n = problem.n
     enabled = [True] * len(data) if enabled is None else list(enabled)
-    H = np.asarray(problem.metric, float)
+    H = np.array(problem.metric, dtype=float)  # a copy: quadprog rejects read-only buffers (views of jax arrays)
     u_rk = np.asarray(problem.u_ref, float) if k == _last_active(data) else np.zeros(n)
     eqA, eqb = [], []
     for i in range(k):

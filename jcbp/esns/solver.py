@@ -280,9 +280,10 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
         return from_w(Xp), ok
 
     # --- one priority level ------------------------------------------------------------------
-    def run_level(k, u_prev, P, enabled, task_on=True):
+    def run_level(k, u_prev, P, enabled, task_on=True, warm_on=True):
         """P: P_{k-1} in the method's space, None for the identity (first level). task_on=False:
-        the level's inequality rows alone (its equality task dropped)."""
+        the level's inequality rows alone (its equality task dropped). warm_on=False: a cold start
+        even when a warm start was given."""
         Ak, bk, dk, DAk = Am[k], bp[k], bpp[k], D_A[k]
         if not task_on:
             Ak, bk, dk, DAk = jnp.zeros_like(Ak), jnp.zeros_like(bk), jnp.zeros_like(dk), jnp.zeros_like(DAk)
@@ -361,7 +362,7 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
         else:
             terms0, _, Ahp0, Csp0 = scratch(empty, jnp.zeros((L,), dtype))
         sat0, satd0, side0 = empty, jnp.zeros((L,), dtype), jnp.zeros((L,), jnp.int32)
-        if warm is not None:
+        if warm is not None and warm_on:
             w_sat = jnp.asarray(warm.saturated[k], bool) & active
             w_side = jnp.where(w_sat, jnp.sign(jnp.asarray(warm.side[k])).astype(jnp.int32), 0)
             w_sat = w_sat & (w_side != 0)
@@ -382,7 +383,7 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
             it=jnp.zeros((), jnp.int32), done=jnp.zeros((), bool), sat=sat0, sat_d=satd0, side=side0,
             terms=terms0,
             Qs=jnp.zeros((L, n), dtype) if whitened else jnp.zeros((0,), dtype),
-            Qt=_gs(TP0, keep, T_ref, tol.rank)[0] if whitened else jnp.zeros((0,), dtype),
+            Qt=TP0 if whitened else jnp.zeros((0,), dtype),  # W A P: orthonormal rows already (_level_reduce)
             Ahp=Ahp0 if method == "opt" else jnp.zeros((0,), dtype),
             Csp=Csp0 if method == "opt" else jnp.zeros((0,), dtype),
             best_s=jnp.zeros((), dtype), have_best=jnp.zeros((), bool), best_terms=terms0,
@@ -495,12 +496,27 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     outs = []
     for k in range(N):
         u1, P1, en1, st = run_level(k, u, P, enabled)
+        if warm is not None and l_sizes[k]:
+            # a warm start whose saturation set admits no scale is retried cold: the previous
+            # cycle's set can be wrong for this one (seen on 4.3.5-B: warm → no scale, cold → s = 1)
+            def cold(k=k, u=u, P=P, enabled=enabled):
+                return run_level(k, u, P, enabled, warm_on=False)
+
+            def warm_result(u1=u1, P1=P1, en1=en1, st=st):
+                return u1, P1, en1, st
+
+            retry = st["out_status"] == INFEASIBLE
+            u1, P1, en1, st_c = jax.lax.cond(retry, cold, warm_result)
+            st_c = dict(st_c)
+            st_c["it"] = st["it"] + jnp.where(retry, st_c["it"], 0)
+            st_c["cap_hit"] = st["cap_hit"] | st_c["cap_hit"]
+            st = st_c
         if levels[k].A.shape[0] and l_sizes[k]:
             # the task could not be met at any scale (the unscaled drift b'' conflicts with the
             # inequalities): drop the task only and keep the level's inequality rows, if they hold
             # without it (TASK_DROPPED); only when they do not is the whole level dropped
             def without_task(k=k, u=u, P=P, enabled=enabled):
-                return run_level(k, u, P, enabled, task_on=False)
+                return run_level(k, u, P, enabled, task_on=False, warm_on=False)
 
             def unused(k=k, u=u, P=P, enabled=enabled, u1=u1, P1=P1, en1=en1, st=st):
                 return u1, P1, en1, st

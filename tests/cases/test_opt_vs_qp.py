@@ -18,9 +18,7 @@ ORDER_TOL = 1e-12  # Opt vs basic means: equal up to rounding is allowed
 QP_MATCH_TOL = 1e-6  # |u_opt − u_qp|∞ [rad/s]
 LIMIT_TOL = 1e-6  # normalised joint limit violation; elbow [m/s]
 N_STATES = 10
-WARM_START_BUG = ("at t = 0.073 s, the first unscaled cycle after the initial transient, Opt-eSNS "
-                  "warm-started from the previous cycle's saturation set returns TASK_DROPPED (s = 0, u = 0) where a "
-                  "cold solve of the same problem gives s = 1; basic eSNS is already optimal here (= QP, M = 1e8)")
+
 
 
 @pytest.fixture(scope="module")
@@ -50,20 +48,16 @@ def test_tab_4_4_layout_holds_every_method_and_the_thesis_numbers(short_run):
     assert rep["min_scale_by_method"]["basic"] < 1.0  # the initial transient is scaled
 
 
-@pytest.mark.xfail(strict=True, reason="thesis claim not reproduced: " + WARM_START_BUG)
 def test_opt_esns_mean_scale_is_not_below_basic(short_run):
     tab = short_run[0]["tab_4_4"]
     assert tab["opt"]["mean_scale"] >= tab["basic"]["mean_scale"] - ORDER_TOL
 
 
-@pytest.mark.xfail(strict=True, reason="thesis claim not reproduced: " + WARM_START_BUG
-                   + "; the trajectory after that cycle costs more")
 def test_opt_esns_mean_cost_is_not_above_basic(short_run):
     tab = short_run[0]["tab_4_4"]
     assert tab["opt"]["mean_cost"] <= tab["basic"]["mean_cost"] + ORDER_TOL
 
 
-@pytest.mark.xfail(strict=True, reason="Opt-eSNS warm-start bug: " + WARM_START_BUG)
 def test_opt_esns_never_drops_the_task_at_velocity_level(short_run):
     """Inside the joint limits u = 0 meets every (4.9) and elbow row, so s = 0 is always admissible
     and the task is never met at no scale: TASK_DROPPED cannot be right here."""

@@ -26,3 +26,17 @@ def test_fast_equals_basic_on_the_4_3_5_c_state_where_rank_one_updates_blew_up()
     assert np.abs(np.asarray(basic.u)).max() < 1.0
     np.testing.assert_array_equal(fast.status, basic.status)
     np.testing.assert_allclose(fast.u, basic.u, atol=1e-9)
+
+
+def test_opt_warm_start_with_a_stale_saturation_set_is_retried_cold():
+    """4.3.5-B at t = 0.073 s: warm-started from the previous cycle's set {joint 2 upper, joint 3
+    lower, joint 4 upper}, Opt-eSNS found no scale and (then) dropped the task, u = 0; a cold start
+    gives s = 1. A warm start that admits no scale is now retried cold."""
+    prob = load_problem("opt_warm_4_3_5_B_t0073.npz")
+    d = np.load(DATA / "opt_warm_4_3_5_B_t0073.npz")
+    warm = esns.WarmStart(saturated=d["warm_saturated"], side=d["warm_side"])
+    cold = esns.solve(prob, method="opt")
+    hot = esns.solve(prob, method="opt", warm=warm)
+    assert int(cold.status[0]) == esns.OK and float(cold.scales[0]) == 1.0
+    np.testing.assert_array_equal(hot.status, cold.status)
+    np.testing.assert_allclose(hot.u, cold.u, atol=1e-9)
