@@ -5,6 +5,7 @@ BIN     := $(VENV)/bin
 PIP     := $(BIN)/python -m pip
 STAMP_CORE := $(VENV)/.stamp-core
 STAMP_TEST := $(VENV)/.stamp-test
+TEST_DIRS  := $(sort $(dir $(wildcard tests/*/test_*.py)))
 
 .PHONY: demo test test-all bench install install-test clean
 
@@ -28,11 +29,14 @@ install-test: $(STAMP_TEST)
 demo: $(STAMP_CORE)
 	MPLBACKEND=Agg $(BIN)/jcbp demo --out demo_out
 
+# One pytest process per test folder: a single process that had compiled every folder's functions
+# once died in XLA's CPU compiler (segfault compiling MJX's box-box collision, jaxlib 0.10.2) after
+# ~20 min; the same tests pass in their own process.
 test: $(STAMP_TEST)
-	$(BIN)/python -m pytest -m "not slow" -q
+	@set -e; for d in $(TEST_DIRS); do echo "== $$d"; $(BIN)/python -m pytest -m "not slow" -q $$d; done
 
 test-all: $(STAMP_TEST)
-	$(BIN)/python -m pytest -q
+	@set -e; for d in $(TEST_DIRS); do echo "== $$d"; $(BIN)/python -m pytest -q $$d; done
 
 bench: $(STAMP_TEST)
 	$(BIN)/python benchmarks/kin_fk_jacobian.py
