@@ -107,9 +107,19 @@ def demo(out: Path, short: bool = False) -> int:
     sys_ = scen.system
     seam = scen.extra["seam"]
 
+    ph_proc, log_proc = res.phase("process")
+    t_proc0 = float(log_proc.t[0])
+
     def points(log):
+        """The torch tip, and the seam target P_d (on the moving table) while the process runs."""
         tip = np.stack([np.asarray(kin.system_frame_pose(sys_, q, welding.AGILUS, "tcp")[0]) for q in log.q])
-        return {"torch tip": tip}
+        target = np.full_like(tip, np.nan)
+        for i, (q, t) in enumerate(zip(log.q, log.t)):
+            if t_proc0 <= t <= t_proc0 + ph_proc.duration:
+                pos, quat = kin.system_frame_pose(sys_, q, welding.TABLE, "table_centre")
+                local = np.asarray(seam(t - t_proc0)[0])
+                target[i] = np.asarray(pos) + np.asarray(kin.quat_to_mat(quat)) @ local
+        return {"torch tip": tip, "seam target": target}
 
     bar.set_postfix_str("figures")
     figs = _figures(res, out, "welding", animation=False)

@@ -181,9 +181,10 @@ def animate(system, log, path, points=None, frames=60, title="", fps=12):
     def draw(i):
         ax.cla()
         _draw_system(ax, system, log.q[i])
-        for (label, P), c in zip(points.items(), "mcyk"):
-            ax.plot(*P[: i + 1].T, color=c, linewidth=1.0)
-            ax.scatter(*P[i], color=c, s=18, label=label)
+        for (label, P), c in zip(points.items(), "mgyk"):
+            ax.plot(*P[: i + 1].T, color=c, linewidth=1.0)  # NaN rows (point not defined then) are gaps
+            if np.all(np.isfinite(P[i])):
+                ax.scatter(*P[i], color=c, s=18, label=label)
         _set_equal(ax, all_pts)
         ax.set_title(f"{title}  t = {log.t[i]:.2f} s", fontsize=9)
         if points:
