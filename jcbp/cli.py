@@ -34,7 +34,7 @@ def _joined(logs):
     return SimpleNamespace(t=np.concatenate([lg.t for lg in logs]), q=np.concatenate([lg.q for lg in logs]))
 
 
-def _figures(res, out: Path, stem: str, animation: bool = False, points=None):
+def _figures(res, out: Path, stem: str):
     """The thesis-style figures of a case run; returns the paths written."""
     import matplotlib
 
@@ -55,10 +55,6 @@ def _figures(res, out: Path, stem: str, animation: bool = False, points=None):
             fig.savefig(path, dpi=100)
             plt.close(fig)
             written.append(path)
-    if animation:
-        whole = _joined(res.logs)
-        written.append(plot.animate(scen.system, whole, out / f"{stem}.gif", points=points(whole) if points else None,
-                                    title=scen.key))
     return written
 
 
@@ -122,7 +118,7 @@ def demo(out: Path, short: bool = False) -> int:
         return {"torch tip": tip, "seam target": target}
 
     bar.set_postfix_str("figures")
-    figs = _figures(res, out, "welding", animation=False)
+    figs = _figures(res, out, "welding")
     bar.update(1)
     bar.set_postfix_str("animation")
     from . import plot

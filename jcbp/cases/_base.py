@@ -55,16 +55,28 @@ class Result:
     @property
     def log(self):
         """The process log (the last phase that is not a retreat)."""
-        for ph, lg in zip(reversed(self.scenario.phases), reversed(self.logs)):
-            if ph.label != "retreat":
-                return lg
-        return self.logs[-1]
+        return self.process[1]
+
+    @property
+    def process(self):
+        """(Phase, Log) of the process: the last phase that is not a retreat."""
+        pairs = list(zip(self.scenario.phases, self.logs))
+        return next((p for p in reversed(pairs) if p[0].label != "retreat"), pairs[-1])
 
     def phase(self, label):
         for ph, lg in zip(self.scenario.phases, self.logs):
             if ph.label == label:
                 return ph, lg
         raise KeyError(label)
+
+
+def variant(key: str, title: str, build_variant, *args, method: str = "fast"):
+    """A stand-in case module (KEY, TITLE, build) for one variant of a module that builds several
+    (`build_variant(*args, short=, method=)`), so `cases.get` treats every variant alike."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(KEY=key, TITLE=title,
+                           build=lambda short=False, method=method: build_variant(*args, short=short, method=method))
 
 
 def _numpy(log):
@@ -132,12 +144,7 @@ def row_slice(rollout: sim.Rollout, name: str) -> slice:
 def report(res: Result) -> dict:
     """The generic numbers of `jcbp reproduce`, plus the case's own claims."""
     scen = res.scenario
-    proc = [(ph, lg) for ph, lg in zip(scen.phases, res.logs)]
-    ph, log = proc[-1]
-    for p, lg in reversed(proc):
-        if p.label != "retreat":
-            ph, log = p, lg
-            break
+    ph, log = res.process
     eq = equality_rows(ph.rollout)
     viol = [limit_violation(scen.system, lg) for lg in res.logs]
     out = dict(

@@ -19,12 +19,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import kin, sim, task
-from ._base import Phase, Scenario
+from ._base import Phase, Scenario, variant
 
 K = 25.0
 CYCLE = 0.001
 DURATION = 7.0
-ACC, VEL = 0.18, 0.15  # [m/s², m/s]: 0.5 m out in 3.5 s (AGILUS); the iiwa's 0.3 m take less
+VEL = 0.15  # [m/s] cruise; the acceleration follows from the segment's length (`_profile`)
 AGILUS_AB = np.array([[0.55, -0.25, 0.0], [0.55, 0.25, 0.0]])
 IIWA_SHIFT = np.array([0.0, 0.3, 0.0])
 IIWA_START = np.array([0.55, -0.15, 0.36])  # flange start position [m], home orientation
@@ -32,13 +32,22 @@ TILT = np.deg2rad(20.0)
 IIWA_BEAMS = np.array([[0.0, 0.0, 1.0], [np.sin(TILT), 0.0, np.cos(TILT)], [0.0, np.sin(TILT), np.cos(TILT)]])
 
 
+VARIANTS = {  # key, title, assumptions
+    "agilus": ("3.4.2-A", "laser tracing: AGILUS beam through a target tracing AB and back",
+               ("AB from (0.55, −0.25, 0) to (0.55, 0.25, 0) m, AGILUS at the origin, start at home",)),
+    "iiwa": ("3.4.2-A-iiwa", "laser tracing: iiwa with three beams tracing three segments",
+             ("three beams on the flange: tool axis, tilted 20° about flange y and x",
+              "segments: the beams' floor hits while the flange translates 0.3 m along y; start at home")),
+}
+
+
 def _profile(length):
-    """Out and back along a segment of `length` in DURATION s: trapezoidal each way."""
-    vel = VEL
-    acc = vel / (DURATION / 2 - length / vel) if DURATION / 2 > length / vel else None
-    if acc is None or acc <= 0:
-        raise ValueError("segment too long for the profile")
-    return acc, vel
+    """(acc, vel) for out and back along a segment of `length` in DURATION s, trapezoidal each way:
+    length/vel + vel/acc = DURATION/2."""
+    t_cruise = DURATION / 2 - length / VEL
+    if t_cruise <= 0:
+        raise ValueError(f"a {length:.3g} m segment cannot be traced out and back in {DURATION} s at {VEL} m/s")
+    return VEL / t_cruise, VEL
 
 
 def _floor_hit(origin, direction):
@@ -76,17 +85,13 @@ def _claims(res):
 
 
 def build_variant(which: str, short: bool = False, method: str = "fast") -> Scenario:
+    key, title, notes = VARIANTS[which]
     if which == "agilus":
         sys_ = kin.System((kin.load("kr6r900"),))
         cons = _beam_task("kr6r900", "tcp", [np.array([0.0, 0.0, 1.0])], [tuple(AGILUS_AB)])
-        key, title = "3.4.2-A", "laser tracing: AGILUS beam through a target tracing AB and back"
-        notes = ("AB from (0.55, −0.25, 0) to (0.55, 0.25, 0) m, AGILUS at the origin, start at home",)
     else:
         sys_ = kin.System((kin.load("iiwa7"),))
         cons = _beam_task("iiwa7", "flange", IIWA_BEAMS, iiwa_segments())
-        key, title = "3.4.2-A-iiwa", "laser tracing: iiwa with three beams tracing three segments"
-        notes = ("three beams on the flange: tool axis, tilted 20° about flange y and x",
-                 "segments: the beams' floor hits while the flange translates 0.3 m along y; start at home")
     cons += [task.joint_position_limits(sys_, sys_.names[0])]
     r = sys_.robots[0]
     ro = sim.Rollout(sys_, [cons], T=CYCLE, method=method, gains=task.Gains(K=K),
@@ -95,16 +100,5 @@ def build_variant(which: str, short: bool = False, method: str = "fast") -> Scen
                     claims=_claims, assumptions=notes + ("joint position limits (4.9) with K = 10 on the same level",))
 
 
-def _module(which, key, title):
-    class _M:
-        KEY, TITLE = key, title
-
-        @staticmethod
-        def build(short=False, method="fast"):
-            return build_variant(which, short, method)
-
-    return _M
-
-
-agilus = _module("agilus", "3.4.2-A", "laser tracing: AGILUS beam through a target tracing AB and back")
-iiwa = _module("iiwa", "3.4.2-A-iiwa", "laser tracing: iiwa with three beams tracing three segments")
+agilus = variant(*VARIANTS["agilus"][:2], build_variant, "agilus")
+iiwa = variant(*VARIANTS["iiwa"][:2], build_variant, "iiwa")

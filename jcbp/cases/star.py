@@ -15,7 +15,7 @@ import numpy as np
 
 from .. import kin, sim, task
 from . import iiwa_star
-from ._base import Phase, Scenario
+from ._base import Phase, Scenario, variant
 
 CYCLE = 0.001
 K_DAMP = 20.0
@@ -58,22 +58,11 @@ def build_variant(control: str, short: bool = False, method: str = "basic") -> S
         plant = kin.System((r.with_mass_scale(PLANT_MASS_SCALE),))
         kw = dict(metric="inverse_mass", u_ref=sim.damping_reference(K_DAMP, "torque"), plant=plant)
     ro = sim.Rollout(sys_, levels, T=CYCLE, control=control, method=method, gains=task_gain, overrides=overrides, **kw)
-    return Scenario(f"4.3.5-A-{control}", f"iiwa star path at {control} level", sys_,
+    return Scenario(f"4.3.5-A-{control}", f"iiwa star path (Fig. 4.2) at {control} level", sys_,
                     [Phase("process", ro, 2.0 if short else 12.0)], q0, claims=_claims,
                     assumptions=("elbow y-velocity row: D = 40 at second order",) +
                     ((f"plant masses and inertias ×{PLANT_MASS_SCALE}",) if control == "torque" else ()))
 
 
-def _module(control):
-    class _M:
-        KEY = f"4.3.5-A-{control}"
-        TITLE = f"iiwa star path (Fig. 4.2) at {control} level"
-
-        @staticmethod
-        def build(short=False, method="basic"):
-            return build_variant(control, short, method)
-
-    return _M
-
-
-velocity, acceleration, torque = (_module(c) for c in VARIANTS)
+velocity, acceleration, torque = (variant(f"4.3.5-A-{c}", f"iiwa star path (Fig. 4.2) at {c} level", build_variant, c,
+                                           method="basic") for c in VARIANTS)

@@ -71,8 +71,7 @@ def _joint_motion(sys_, qa, qb, duration):
 
 
 def _claims(res):
-    _, log = res.phase("process")
-    ph, _ = res.phase("process")
+    ph, log = res.phase("process")
     ang = log.e[:, row_slice(ph.rollout, "angle_line_plane")][:, 0]
     pos = np.linalg.norm(log.e[:, row_slice(ph.rollout, "coincident")], axis=1)
     bad = np.nonzero(ang < -1e-6)[0]

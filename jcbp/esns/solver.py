@@ -494,45 +494,35 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     P = None
     enabled = jnp.ones((L,), bool)
     outs = []
+    def rerun_if_infeasible(k, u, P, enabled, first, **kw):
+        """Run level k again with `kw` where `first` (its result) ended INFEASIBLE; lax.cond skips
+        the pass otherwise (under vmap both branches run). Returns (tried, second result)."""
+        tried = first[3]["out_status"] == INFEASIBLE
+        return tried, jax.lax.cond(tried, lambda: run_level(k, u, P, enabled, **kw), lambda: first)
+
     for k in range(N):
-        u1, P1, en1, st = run_level(k, u, P, enabled)
+        first = run_level(k, u, P, enabled)
         if warm is not None and l_sizes[k]:
             # a warm start whose saturation set admits no scale is retried cold: the previous
             # cycle's set can be wrong for this one (seen on 4.3.5-B: warm → no scale, cold → s = 1)
-            def cold(k=k, u=u, P=P, enabled=enabled):
-                return run_level(k, u, P, enabled, warm_on=False)
-
-            def warm_result(u1=u1, P1=P1, en1=en1, st=st):
-                return u1, P1, en1, st
-
-            retry = st["out_status"] == INFEASIBLE
-            u1, P1, en1, st_c = jax.lax.cond(retry, cold, warm_result)
-            st_c = dict(st_c)
-            st_c["it"] = st["it"] + jnp.where(retry, st_c["it"], 0)
-            st_c["cap_hit"] = st["cap_hit"] | st_c["cap_hit"]
-            st = st_c
+            tried, cold = rerun_if_infeasible(k, u, P, enabled, first, warm_on=False)
+            st = dict(cold[3], it=first[3]["it"] + jnp.where(tried, cold[3]["it"], 0),
+                      cap_hit=first[3]["cap_hit"] | cold[3]["cap_hit"])
+            first = (*cold[:3], st)
+        u1, P1, en1, st = first
         if levels[k].A.shape[0] and l_sizes[k]:
             # the task could not be met at any scale (the unscaled drift b'' conflicts with the
             # inequalities): drop the task only and keep the level's inequality rows, if they hold
             # without it (TASK_DROPPED); only when they do not is the whole level dropped
-            def without_task(k=k, u=u, P=P, enabled=enabled):
-                return run_level(k, u, P, enabled, task_on=False, warm_on=False)
-
-            def unused(k=k, u=u, P=P, enabled=enabled, u1=u1, P1=P1, en1=en1, st=st):
-                return u1, P1, en1, st
-
-            tried = st["out_status"] == INFEASIBLE
-            u2, P2, en2, st2 = jax.lax.cond(tried, without_task, unused)
+            tried, (u2, P2, en2, st2) = rerun_if_infeasible(k, u, P, enabled, first, task_on=False, warm_on=False)
             use2 = tried & (st2["out_status"] != INFEASIBLE)
             u1, P1, en1 = _select(use2, (u2, P2, en2), (u1, P1, en1))
-            merged = dict(st)
-            for key in ("out_sat", "out_side"):
-                merged[key] = jnp.where(use2, st2[key], st[key])
-            merged["out_s"] = jnp.where(use2, 0.0, st["out_s"]).astype(dtype)
-            merged["out_status"] = jnp.where(use2, TASK_DROPPED, st["out_status"]).astype(jnp.int32)
-            merged["it"] = st["it"] + jnp.where(tried, st2["it"], 0)
-            merged["cap_hit"] = st["cap_hit"] | (tried & st2["cap_hit"])
-            st = merged
+            st = dict(st, out_sat=jnp.where(use2, st2["out_sat"], st["out_sat"]),
+                      out_side=jnp.where(use2, st2["out_side"], st["out_side"]),
+                      out_s=jnp.where(use2, 0.0, st["out_s"]).astype(dtype),
+                      out_status=jnp.where(use2, TASK_DROPPED, st["out_status"]).astype(jnp.int32),
+                      it=st["it"] + jnp.where(tried, st2["it"], 0),
+                      cap_hit=st["cap_hit"] | (tried & st2["cap_hit"]))
         u, P, enabled = u1, P1, en1
         outs.append(st)
 

@@ -188,12 +188,9 @@ class Rollout:
         return (q_next, qd_next, t + T, sol.warm), log
 
     def _scan(self, q0, qd0, t0, steps):
-        n = self.system.dof
-        L = sum(c.dim for lvl in self.levels for c in lvl if c.kind != task.EQUALITY)
-        if self.control == "torque" and self.torque_limits:
-            L += n
-        N = len(self.levels)
-        warm = esns.WarmStart(saturated=jnp.zeros((N, L), bool), side=jnp.zeros((N, L), jnp.int32))
+        # an empty saturation set of the shape the solver returns (a cold start for Opt-eSNS)
+        shape = jax.eval_shape(lambda: self.controller(q0, qd0, t0)[3].warm)
+        warm = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shape)
         carry = (q0, qd0, t0, warm)
         (q, qd, t, _), log = jax.lax.scan(self._step, carry, None, length=steps)
         return log, (q, qd, t)
