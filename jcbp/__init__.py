@@ -8,6 +8,7 @@ are being built (see the README's status table).
 from . import _xla
 
 _xla.configure()
+_xla.configure_gl()
 
 from . import esns, kin, sim, task  # noqa: E402
 

@@ -33,3 +33,14 @@ def configure():
         )
         return
     os.environ["XLA_FLAGS"] = f"{current} {FLAG}".strip()
+
+
+def configure_gl():
+    """MuJoCo offscreen rendering needs an OpenGL backend chosen before `import mujoco`: with no
+    display (a server, CI) and no MUJOCO_GL set, use EGL (Mesa's software EGL works without a GPU).
+    A user's MUJOCO_GL, or a display, is left alone."""
+    import sys
+
+    if sys.platform.startswith("linux") and not os.environ.get("MUJOCO_GL") and not os.environ.get("DISPLAY") \
+            and "mujoco" not in sys.modules:
+        os.environ["MUJOCO_GL"] = "egl"

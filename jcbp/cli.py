@@ -124,7 +124,14 @@ def demo(out: Path, short: bool = False) -> int:
     from . import plot
 
     whole = _joined(res.logs)
-    figs.append(plot.animate(sys_, whole, out / "welding.gif", points=points(whole), title="3.4.2-B welding"))
+    pts = points(whole)
+    figs.append(plot.animate(sys_, whole, out / "welding.gif", points=pts, title="3.4.2-B welding"))
+    try:  # MuJoCo offscreen rendering of the same motion, where an OpenGL backend (EGL, OSMesa, a display) exists
+        figs.append(plot.render(kin.Scene(sys_), whole.q, out / "welding_mujoco.gif", points=pts, frames=60,
+                                azimuth=150.0, elevation=-20.0))
+        rendered = "welding_mujoco.gif (MuJoCo)"
+    except RuntimeError as err:
+        rendered = f"no MuJoCo rendering ({err})"
     bar.update(1)
     bar.close()
     rep["figures"] = [str(p) for p in figs]
@@ -144,7 +151,8 @@ def demo(out: Path, short: bool = False) -> int:
         f"  task scale min {min(rep['min_scale']):.3f}; joint limits exceeded by (normalised): "
         + ", ".join(f"{k} {v:.3g}" for k, v in rep["max_limit_violation"].items()),
         f"  solver iterations per cycle (mean, process): {rep['mean_iterations']:.2f}",
-        f"  outputs in {out}/: welding.json, {len(figs)} figures incl. welding.gif; wall time {rep['wall_s']} s",
+        f"  outputs in {out}/: welding.json, {len(figs)} figures incl. welding.gif and {rendered}; "
+        f"wall time {rep['wall_s']} s",
     ]
     print("\n".join(lines))
     return 0

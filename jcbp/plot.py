@@ -195,3 +195,62 @@ def animate(system, log, path, points=None, frames=60, title="", fps=12):
     anim.save(str(path), writer=PillowWriter(fps=fps))
     plt.close(fig)
     return path
+
+
+def render(scene, q, path=None, points=None, t=None, frames=60, fps=12, size=(480, 360), azimuth=135.0,
+           elevation=-25.0, distance=None, lookat=None, marker=0.012):
+    """MuJoCo offscreen rendering of a `kin.Scene` (robots, tools, obstacles) along joint
+    trajectories q (S, dof) (or one configuration (dof,)): GIF at `path` when given, else the RGB
+    frames (F, H, W, 3). points: {label: (S, 3)} task geometry drawn as spheres with their trail
+    (NaN rows are skipped), spheres of radius `marker` [m]. Raises RuntimeError when no OpenGL backend is available (MUJOCO_GL:
+    egl, osmesa or a display); `animate` is the matplotlib fallback."""
+    import mujoco
+
+    q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+    m = scene.model
+    if q.shape[1] != m.nq:
+        raise ValueError(f"render: q must have {m.nq} columns (the scene's DoF), got {q.shape}")
+    idx = np.unique(np.linspace(0, len(q) - 1, min(frames, len(q))).astype(int))
+    points = {k: np.asarray(v, dtype=np.float64) for k, v in (points or {}).items()}
+    try:
+        r = mujoco.Renderer(m, height=size[1], width=size[0])
+    except Exception as err:  # no GL context: MUJOCO_GL unset/unsupported, no EGL/OSMesa library
+        raise RuntimeError(f"MuJoCo offscreen rendering is not available here ({type(err).__name__}: {err}); "
+                           "set MUJOCO_GL=egl or osmesa, or use plot.animate") from err
+    cam = mujoco.MjvCamera()
+    cam.azimuth, cam.elevation = azimuth, elevation
+    cam.distance = distance if distance is not None else 2.2 * m.stat.extent
+    cam.lookat[:] = lookat if lookat is not None else m.stat.center
+    d = mujoco.MjData(m)
+    colours = [(1, 0, 1, 1), (0.1, 0.8, 0.1, 1), (1, 0.8, 0, 1), (0, 0, 0, 1)]
+    out = []
+    try:
+        for i in idx:
+            d.qpos[:] = q[i]
+            mujoco.mj_kinematics(m, d)
+            r.update_scene(d, camera=cam)
+            sc = r.scene
+            for (label, P), rgba in zip(points.items(), colours):
+                trail = P[: i + 1][np.all(np.isfinite(P[: i + 1]), axis=1)]
+                for a, b in zip(trail[:-1:2], trail[1::2]):
+                    if sc.ngeom < sc.maxgeom and np.linalg.norm(b - a) > 1e-9:
+                        g = sc.geoms[sc.ngeom]
+                        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
+                                            np.array(rgba, np.float32) * [1, 1, 1, 0.6])
+                        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.003, a, b)
+                        sc.ngeom += 1
+                if np.all(np.isfinite(P[i])) and sc.ngeom < sc.maxgeom:
+                    mujoco.mjv_initGeom(sc.geoms[sc.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([marker, 0, 0]), P[i],
+                                        np.eye(3).ravel(), np.array(rgba, np.float32))
+                    sc.ngeom += 1
+            out.append(r.render().copy())
+    finally:
+        r.close()
+    frames_rgb = np.stack(out)
+    if path is None:
+        return frames_rgb
+    from PIL import Image
+
+    imgs = [Image.fromarray(f) for f in frames_rgb]
+    imgs[0].save(str(path), save_all=True, append_images=imgs[1:], duration=int(1000 / fps), loop=0)
+    return path

@@ -133,46 +133,31 @@ def _contact(d):
     return impl.contact if impl is not None and hasattr(impl, "contact") else d.contact
 
 
+def _robot_scene(robot: Robot):
+    """The robot's own file as a one-robot Scene at the origin: self-distances do not depend on the
+    base placement, so the scene is static even when the Robot is traced."""
+    return _file_scene(robot.mjcf_path, robot.name)
+
+
 @functools.lru_cache(maxsize=32)
-def _contact_layout(path: str, x64: bool):
-    """Static map from MJX contact slots to geom pairs: (pairs (P, 2), slot → pair index (C,))."""
-    mjx = _mjx()
-    mx = _mjx_model(path, x64, True)
-    with jax.ensure_compile_time_eval():
-        d = mjx.make_data(mx)
-        d = mjx.collision(mx, mjx.kinematics(mx, d))
-    geom = np.asarray(_contact(d).geom)
-    pairs, slot = np.unique(np.sort(geom, axis=1), axis=0, return_inverse=True)
-    return pairs, slot.reshape(-1)
+def _file_scene(path: str, name: str):
+    from .model import from_file
+    from .scene import Scene
+    from .system import System
+
+    return Scene(System((from_file(path, name=name),)))
 
 
 def collision_pairs(robot: Robot):
-    """Geom pairs (P, 2) (MuJoCo geom ids) whose distance `collision_distances` reports, and their names."""
-    import mujoco
-
-    pairs, _ = _contact_layout(robot.mjcf_path, bool(jax.config.jax_enable_x64))
-    m = compile_model(robot.mjcf_path)
-    names = [
-        (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(a)) or f"geom{a}",
-         mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(b)) or f"geom{b}")
-        for a, b in pairs
-    ]
-    return pairs, names
+    """Geom pairs (P, 2) (geom ids of the robot's scene model, `kin.Scene`) whose distances
+    `collision_distances` reports, and their names."""
+    return _robot_scene(robot).pairs
 
 
-@jax.jit
 def collision_distances(robot: Robot, q):
-    """Signed distance (P,) [m] of every collision pair MuJoCo's filters keep (negative = penetration),
-    from MJX's narrow phase; pair order as `collision_pairs(robot)`.
+    """Signed distance (P,) [m] of every collision pair of the robot's own model that MuJoCo's
+    filters keep (negative = penetration), pair order as `collision_pairs(robot)`: the robot alone
+    as a `kin.Scene` (see `kin.scene_distances` for which pairs are exact)."""
+    from .scene import scene_distances
 
-    Exact (= MuJoCo C `mj_geomDistance`) for sphere/capsule pairs, which is all the zoo's arm links
-    use. For a pair with a box, MJX resolves only contact: the value is exact when the geoms touch
-    or penetrate and is a positive placeholder (1 m) when they are apart.
-    """
-    mjx = _mjx()
-    q = check_q(robot, q)
-    pairs, slot = _contact_layout(robot.mjcf_path, bool(jax.config.jax_enable_x64))
-    mx = mjx_model(robot, distance=True)
-    d = _data(robot, mx, q)
-    d = mjx.collision(mx, mjx.kinematics(mx, d))
-    return jax.ops.segment_min(_contact(d).dist, jnp.asarray(slot), num_segments=len(pairs))
+    return scene_distances(_robot_scene(robot), check_q(robot, q))

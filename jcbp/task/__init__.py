@@ -25,6 +25,7 @@ from .constraints import (
     tangent,
     point_on_line,
     second_order,
+    collision,
     self_collision,
     signed_distance,
 )

@@ -204,15 +204,27 @@ def joint_acceleration_limits(system: kin.System, robot: str) -> Constraint:
 
 
 def self_collision(system: kin.System, robot: str, d_min: float = 0.01) -> Constraint:
-    """Signed distances of every collision pair of the robot's model ≥ d_min [m] (rows from MJX's
-    narrow phase, `kin.collision_distances`; J_c by autodiff through it). Pairs with a box report a
-    constant placeholder while apart (see kin), so their rows only act on contact."""
+    """Signed distances of every collision pair of the robot's own model ≥ d_min [m]
+    (`kin.collision_distances`: the robot alone as a `kin.Scene`; J_c by autodiff). Box–box pairs
+    report a constant placeholder while apart (see `kin.scene`), so their rows act only on contact.
+    For obstacles and the other robots use `collision(scene)`."""
     if not np.isfinite(d_min):
         raise ValueError(f"self_collision: d_min must be finite, got {d_min}")
     sl, r = system.slice(robot), system.robot(robot)
     P = len(kin.collision_pairs(r)[0])
     return Constraint(lambda poses, q, t: kin.collision_distances(r, q[sl]), P, (), INEQUALITY, d_min, np.inf,
                       name="self_collision", robots=(robot,))
+
+
+def collision(scene: kin.Scene, d_min: float = 0.01) -> Constraint:
+    """Signed distances of every geom pair of the scene (robot–obstacle, robot–robot, each robot's
+    own pairs) ≥ d_min [m], from `kin.scene_distances`; J_c by autodiff. The scene's System must be
+    the task's System (same robots, same order)."""
+    if not np.isfinite(d_min):
+        raise ValueError(f"collision: d_min must be finite, got {d_min}")
+    P = len(scene.pairs[0])
+    return Constraint(lambda poses, q, t: kin.scene_distances(scene, q), P, (), INEQUALITY, d_min, np.inf,
+                      name="collision", robots=scene.system.names)
 
 
 def link_velocity(poc: tuple, axis, upper=np.inf, lower=-np.inf) -> Constraint:

@@ -107,6 +107,10 @@ def test_demo_short_runs_end_to_end_and_writes_its_outputs(tmp_path, capsys):
     rep = json.loads((tmp_path / "welding.json").read_text())
     assert (tmp_path / "welding.gif").stat().st_size > 10_000
     assert rep["t_angle_ok"] <= 3.0 and not rep["any_nan"]
+    if "welding_mujoco.gif (MuJoCo)" in out:  # an OpenGL backend (EGL here) was there
+        assert (tmp_path / "welding_mujoco.gif").stat().st_size > 10_000
+    else:
+        assert "no MuJoCo rendering" in out
 
 
 def test_cli_list_and_reproduce(tmp_path, capsys):

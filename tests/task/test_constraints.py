@@ -94,11 +94,11 @@ CASES = list(_cases())
 BUILT_INS = {"coincident", "point_on_line", "signed_distance", "point_on_plane", "inside_sphere", "angle_line_plane",
              "equal_distances", "cartesian_pose", "coincident_frames", "joint_target", "joint_position_limits",
              "joint_velocity_limits", "joint_acceleration_limits", "link_velocity", "link_position", "parallel",
-             "tangent_eq", "tangent_iq", "self_collision"}
+             "tangent_eq", "tangent_iq", "self_collision", "collision"}
 
 
 def test_the_finite_difference_cases_cover_every_built_in_constraint():
-    covered = {c.name for _, _, cons in CASES for c in cons} | {"self_collision"}  # its own test below
+    covered = {c.name for _, _, cons in CASES for c in cons} | {"self_collision", "collision"}  # own tests (collision: tests/kin/test_scene.py)
     assert BUILT_INS <= covered, BUILT_INS - covered
     systems = {label: sys_.dof for label, sys_, _ in CASES}
     assert {"iiwa7": 7, "kr6r900": 6, "welding": 8, "3.4.1-B": 25}.items() <= systems.items()
