@@ -1,0 +1,9 @@
+"""jcbp.search — vectorised approach-motion search (thesis 5.2): many starts solved at once by an
+eSNS CLIK on the task's t = 0 constraints, target selection, and collision-free approach paths."""
+
+from .approach import Approach, ApproachResult, approach
+from .sampling import SAMPLERS, halton, joint_box, roberts, starts
+from .select import CRITERIA, first_plannable, select, targets
+
+__all__ = ["Approach", "ApproachResult", "approach", "SAMPLERS", "halton", "joint_box", "roberts", "starts",
+           "CRITERIA", "first_plannable", "select", "targets"]

@@ -1,0 +1,247 @@
+"""Approach-motion search (thesis 5.2): from many starts at once, an eSNS closed-loop inverse
+kinematics on the task's t = 0 constraints until every robot satisfies them.
+
+Each start runs the velocity-level eSNS of `task.to_problem` with the time frozen at t = 0 and a
+virtual cycle of 1: q ← clip(q + α u), u the eSNS solution with the task's equalities as tasks
+(reference −γ e), the task's inequalities and the joint position limits as hard constraints of the
+first level (shaped with K = 1, so one step never leaves the box), optional joint centring at the
+lowest priority, and α = min(1, step/‖u‖∞) a trust region (0 is feasible for every shaped bound,
+so scaling u down keeps them). The loop is a `lax.while_loop` with a done mask per start: a
+converged start stops moving, the batch stops when all are done or after `iters`.
+
+Per start: converged flag, task error (max |e| of equalities and inequality violation), iterations,
+joint-limit margin (normalised), manipulability √det(J Jᵀ) of the equality rows, distance to the
+current configuration, minimum signed distance over the scene's collision pairs and the collision
+status. `valid` = converged ∧ within limits ∧ collision-free.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import esns, kin, task
+from ..task.levels import Gains
+
+CENTRING = "approach_centring"
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class ApproachResult:
+    """Per start (leading axes as the starts given): q (…, dof) the final configuration, start,
+    converged, error [m|rad], iterations, in_limits, limit_margin (min over joints of the distance
+    to the nearer limit over the range, ≥ 0 inside), manipulability, distance ‖q − q_current‖,
+    min_distance [m] (inf without a scene), collision_free, valid."""
+
+    q: jnp.ndarray
+    start: jnp.ndarray
+    converged: jnp.ndarray
+    error: jnp.ndarray
+    iterations: jnp.ndarray
+    in_limits: jnp.ndarray
+    limit_margin: jnp.ndarray
+    manipulability: jnp.ndarray
+    distance: jnp.ndarray
+    min_distance: jnp.ndarray
+    collision_free: jnp.ndarray
+    valid: jnp.ndarray
+
+
+def _frozen(c: task.Constraint) -> task.Constraint:
+    """The constraint at t = 0 whatever t it is asked at (so e_t = 0: no feed-forward)."""
+    return dataclasses.replace(c, fn=lambda poses, q, t, f=c.fn: f(poses, q, jnp.zeros_like(t)))
+
+
+def _rows(constraints):
+    """Static per-row masks: equality rows, and the bounds of inequality rows."""
+    eq, lo, hi = [], [], []
+    for c in constraints:
+        is_eq = c.kind == task.EQUALITY
+        eq += [is_eq] * c.dim
+        lo.append(np.full(c.dim, -np.inf) if is_eq else np.broadcast_to(c.lower, (c.dim,)))
+        hi.append(np.full(c.dim, np.inf) if is_eq else np.broadcast_to(c.upper, (c.dim,)))
+    return np.array(eq, bool), np.concatenate(lo), np.concatenate(hi)
+
+
+class Approach:
+    """The approach search for a task on a system; build once, call on many batches.
+
+    levels: the task (levels of `task.Constraint`, highest priority first), or a function
+    params → levels, so a batch of problems (e.g. pose targets) shares one compiled solver; only
+    constraints with bounds on the value take part (velocity-bound rows are dropped, they say
+    nothing about a configuration). gain γ: reference −γ e per iteration. step: trust region
+    [rad|m] per iteration. tol: convergence tolerance on the task error. secondary: joint centring
+    at the lowest priority (gain `centring` · γ, faded out as the error falls below 100·tol). scene: a `kin.Scene` on the same System for the
+    collision status (default: the System alone — robot–robot and self pairs); `collision_rows`
+    also adds the scene's distances ≥ d_safe as hard rows of the first level (costly: MJX
+    collision every iteration). devices: shard the batch of starts over these devices.
+    """
+
+    def __init__(self, system: kin.System, levels, *, iters: int = 200, gain: float = 1.0, step: float = 0.3,
+                 tol: float = 1e-6, method: str = "fast", secondary: bool = True, centring: float = 0.1,
+                 limit_gain: float = 1.0,
+                 scene: kin.Scene | None = None, check_collision: bool = True, collision_rows: bool = False,
+                 d_safe: float = 0.0, q_current=None, max_iter: int | None = None):
+        if method not in esns.METHODS:
+            raise ValueError(f"method must be one of {esns.METHODS}, got {method!r}")
+        for name, v, ok in (("iters", iters, int(iters) == iters and iters >= 1), ("gain", gain, 0 < gain <= 1),
+                            ("step", step, np.isfinite(step) and step > 0), ("tol", tol, np.isfinite(tol) and tol > 0),
+                            ("d_safe", d_safe, np.isfinite(d_safe))):
+            if not ok:
+                raise ValueError(f"{name} = {v!r} is out of range (iters ≥ 1, 0 < gain ≤ 1, step > 0, tol > 0, finite d_safe)")
+        if scene is not None and scene.system.names != system.names:
+            raise ValueError(f"scene robots {list(scene.system.names)} differ from the system's {list(system.names)}")
+        self.system, self.iters, self.gain, self.step, self.tol = system, int(iters), float(gain), float(step), float(tol)
+        self.method, self.secondary, self.centring, self.max_iter = method, secondary, float(centring), max_iter
+        self.limit_gain = float(limit_gain)
+        self.scene = scene if scene is not None else (kin.Scene(system) if check_collision else None)
+        self.collision_rows, self.d_safe = collision_rows, float(d_safe)
+        self._levels = levels if callable(levels) else (lambda _p, lv=levels: lv)
+        if not callable(levels):
+            self._check(levels)
+        home = np.concatenate([kin.home(r) for r in system.robots])
+        self.q_current = jnp.asarray(home if q_current is None else q_current, dtype=jnp.result_type(float))
+        if self.q_current.shape != (system.dof,):
+            raise ValueError(f"q_current must have shape ({system.dof},), got {self.q_current.shape}")
+        self.box = (system.limits("q_min"), system.limits("q_max"))
+        self._run = jax.jit(self._batch)
+
+    def _check(self, levels):
+        levels = [tuple(lv) for lv in levels]
+        if not levels or not all(levels):
+            raise ValueError("a task needs at least one level, and every level at least one constraint")
+        for lv in levels:
+            task.check_against(self.system, lv)
+
+    def _task(self, params):
+        """(solver levels, the task's own constraints) for one problem."""
+        levels = [tuple(_frozen(c) for c in lv if c.bound_on == "value") for lv in self._levels(params)]
+        levels = [lv for lv in levels if lv]
+        if not levels:
+            raise ValueError("the task has no constraint with bounds on its value at t = 0")
+        own = tuple(c for lv in levels for c in lv)
+        limits = tuple(task.joint_position_limits(self.system, r) for r in self.system.names)
+        top = levels[0] + limits
+        if self.collision_rows:
+            top = top + (task.collision(self.scene, self.d_safe),)
+        solver = [top] + levels[1:]
+        if self.secondary:
+            lo, hi = self.box
+            mid = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), np.asarray(self.q_current))
+            solver.append(tuple(dataclasses.replace(task.joint_target(self.system, r, lambda t, m=mid[self.system.slice(r)]: m),
+                                                    name=CENTRING) for r in self.system.names))
+        return solver, own
+
+    def _error(self, own, rows, q):
+        eq, lo, hi = rows
+        e = task.evaluate(self.system, own, q, 0.0)
+        viol = jnp.where(eq, jnp.abs(e), jnp.maximum(jnp.maximum(lo - e, e - hi), 0.0))
+        return jnp.max(viol)
+
+    def _one(self, q0, params):
+        solver, own = self._task(params)
+        rows = _rows(own)
+        lo, hi = (jnp.asarray(x, q0.dtype) for x in self.box)
+        overrides = {"joint_position_limits": Gains(K=self.limit_gain), CENTRING: Gains(K=self.centring * self.gain),
+                     "collision": Gains(K=1.0)}
+        zeros = jnp.zeros_like(q0)
+
+        def step(q, err):
+            # the centring fades out below 100·tol: its null-space motion drifts the task at second
+            # order, which would otherwise hold the error above tol for as long as it moves
+            fade = jnp.minimum(1.0, err / (100.0 * self.tol))
+            ov = dict(overrides, **{CENTRING: Gains(K=self.centring * self.gain * fade)})
+            prob = task.to_problem(self.system, solver, q, zeros, 0.0, control="velocity", gains=Gains(K=self.gain),
+                                   overrides=ov)
+            u = esns.solve(prob, method=self.method, max_iter=self.max_iter).u
+            u = jnp.where(jnp.all(jnp.isfinite(u)), u, 0.0)
+            alpha = jnp.minimum(1.0, self.step / jnp.maximum(jnp.max(jnp.abs(u)), 1e-300))
+            return jnp.clip(q + alpha * u, lo, hi)
+
+        def cond(c):
+            q, err, it = c
+            return (it < self.iters) & (err >= self.tol)
+
+        def body(c):
+            q, err, it = c
+            q = step(q, err)
+            return q, self._error(own, rows, q), it + 1
+
+        q0c = jnp.clip(q0, lo, hi)
+        q, err, it = jax.lax.while_loop(cond, body, (q0c, self._error(own, rows, q0c), jnp.zeros((), jnp.int32)))
+        converged = err < self.tol
+        in_limits = jnp.all((q >= lo) & (q <= hi))
+        rng = jnp.where(jnp.isfinite(hi - lo), hi - lo, 1.0)
+        margin = jnp.min(jnp.where(jnp.isfinite(hi - lo), jnp.minimum(q - lo, hi - q) / rng, jnp.inf))
+        eq_cons = tuple(c for c in own if c.kind == task.EQUALITY)
+        if eq_cons:
+            J = task.linearise(self.system, eq_cons, q, 0.0).J_c
+            G = J @ J.T if J.shape[0] <= J.shape[1] else J.T @ J
+            manip = jnp.sqrt(jnp.prod(jnp.clip(jnp.linalg.eigvalsh(G), 0.0)))
+        else:
+            manip = jnp.asarray(jnp.nan, q.dtype)
+        dist = jnp.linalg.norm(q - self.q_current)
+        if self.scene is not None:
+            dmin = jnp.min(kin.scene_distances(self.scene, q))
+        else:
+            dmin = jnp.asarray(jnp.inf, q.dtype)
+        free = dmin > self.d_safe
+        return ApproachResult(q=q, start=q0, converged=converged, error=err, iterations=it, in_limits=in_limits,
+                              limit_margin=margin, manipulability=manip, distance=dist, min_distance=dmin,
+                              collision_free=free, valid=converged & in_limits & free)
+
+    def _batch(self, q0s, params):
+        if params is None:
+            return jax.vmap(lambda q: self._one(q, None))(q0s)
+        return jax.vmap(lambda qs, p: jax.vmap(lambda q: self._one(q, p))(qs))(q0s, params)
+
+    def __call__(self, q0s, params=None, devices=None) -> ApproachResult:
+        """Solve from starts q0s (N, dof) — or (P, N, dof) with params a pytree of P problems'
+        parameters for a levels function. devices: a list of JAX devices to shard the starts over
+        (the batch axis; padded to a multiple of the device count)."""
+        q0s = jnp.asarray(q0s, dtype=jnp.result_type(float))
+        n = self.system.dof
+        lead = 1 if params is None else 2
+        if q0s.ndim != lead + 1 or q0s.shape[-1] != n:
+            want = "(N, dof)" if params is None else "(P, N, dof) with params of P problems"
+            raise ValueError(f"starts must have shape {want}, dof = {n}; got {q0s.shape}")
+        if params is not None:
+            P = {x.shape[0] if np.ndim(x) else None for x in jax.tree_util.tree_leaves(params)}
+            if P != {q0s.shape[0]}:
+                raise ValueError(f"params leaves must all have leading size P = {q0s.shape[0]}, got {P}")
+        if not bool(jnp.all(jnp.isfinite(q0s))):
+            raise ValueError("starts must be finite")
+        if devices is None or len(devices) < 2:
+            return self._run(q0s, params)
+        return _sharded(self._run, q0s, params, devices)
+
+
+def _sharded(run, q0s, params, devices):
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    mesh = Mesh(np.asarray(devices), ("batch",))
+    axis = 0 if params is None else 1
+    N = q0s.shape[axis]
+    pad = (-N) % len(devices)
+    if pad:
+        widths = [(0, 0)] * q0s.ndim
+        widths[axis] = (0, pad)
+        q0s = jnp.pad(q0s, widths, mode="edge")
+    spec = PartitionSpec("batch") if axis == 0 else PartitionSpec(None, "batch")
+    q0s = jax.device_put(q0s, NamedSharding(mesh, spec))
+    if params is not None:
+        params = jax.device_put(params, NamedSharding(mesh, PartitionSpec()))
+    out = run(q0s, params)
+    return jax.tree_util.tree_map(lambda x: jax.lax.slice_in_dim(x, 0, N, axis=axis), out)
+
+
+def approach(system: kin.System, levels, starts, **options) -> ApproachResult:
+    """One-shot `Approach(system, levels, **options)(starts)` (build an `Approach` to reuse the compiled search)."""
+    devices = options.pop("devices", None)
+    params = options.pop("params", None)
+    return Approach(system, levels, **options)(starts, params=params, devices=devices)
