@@ -14,7 +14,7 @@ $(BIN)/python:
 	$(PIP) install --quiet --upgrade pip
 
 $(STAMP_CORE): pyproject.toml | $(BIN)/python
-	$(PIP) install --quiet -e .
+	$(PIP) install --quiet -e '.[plan]'
 	touch $@
 
 # torch is pinned and installed first so pytorch-kinematics does not pull a CUDA build.

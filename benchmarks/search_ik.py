@@ -6,7 +6,8 @@ limits hard, against pytorch-kinematics' PseudoInverseIK on the same device and 
 
 Targets: the flange body's pose at random configurations inside the limits (reachable by
 construction). jcbp: `search.Approach` on `task.cartesian_pose` (one compiled search for every
-target: the target is a parameter), iterations capped at --iters, per-start stop at |e|∞ < --tol;
+target: the target is a parameter), iterations capped at --iters, per-start stop at |e|∞ < --tol, a problem's
+loop ending when one start has converged (--until any; --until all runs every start out);
 the returned solution of a problem is its start with the smallest error. pytorch-kinematics:
 `PseudoInverseIK(num_retries=S, joint_limits=…)` with its defaults otherwise (its default limit
 handling: enforce_joint_limits=True), its best retry per problem. Success: position error < 5 mm
@@ -48,7 +49,7 @@ def targets(robot, body, P, seed):
 
 
 def evaluate(robot, body, q, pos, quat):
-    p, r = jax.vmap(lambda x: kin.frame_pose(robot, x, body))(jnp.asarray(q, dtype=jnp.float64))
+    p, r = jax.vmap(lambda x: kin.frame_pose(robot, x, body))(jnp.asarray(q, dtype=jnp.result_type(float)))
     ep = np.linalg.norm(np.asarray(p) - pos, axis=-1)
     er = rot_angle(np.asarray(r), quat)
     viol = np.max(np.maximum(np.maximum(robot.q_min - q, q - robot.q_max), 0.0))
@@ -69,7 +70,7 @@ def timed(fn, repeats):
     return float(np.median(ts)), first, out
 
 
-def run_jcbp(robot, body, pos, quat, S, iters, tol, dtype, repeats, seed):
+def run_jcbp(robot, body, pos, quat, S, iters, tol, dtype, repeats, seed, until):
     system = kin.System((robot,))
 
     def levels(target):
@@ -77,7 +78,7 @@ def run_jcbp(robot, body, pos, quat, S, iters, tol, dtype, repeats, seed):
         return [[task.cartesian_pose((robot.name, body), lambda t: p, lambda t: r)]]
 
     ap = search.Approach(system, levels, iters=iters, gain=1.0, step=0.3, tol=tol, secondary=False,
-                         check_collision=False)
+                         check_collision=False, until=until)
     P = len(pos)
     starts = search.starts(system, P * S, jax.random.key(seed), "uniform").reshape(P, S, -1).astype(dtype)
     params = (jnp.asarray(pos, dtype), jnp.asarray(quat, dtype))
@@ -137,6 +138,7 @@ def main():
     ap.add_argument("--iters", type=int, default=100)
     ap.add_argument("--tol", type=float, default=1e-3)
     ap.add_argument("--dtype", default="float32")
+    ap.add_argument("--until", default="any", choices=("any", "all"))
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-peer", action="store_true")
     ap.add_argument("--append", action="store_true")
@@ -154,7 +156,8 @@ def main():
         tdev = None
     card = getattr(dev, "device_kind", str(dev))
     header = (f"### search_ik — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores), JAX device {card}, "
-              f"torch {tdev}, {args.dtype}, {args.starts} starts/problem, jcbp iters ≤ {args.iters}, tol {args.tol:g}")
+              f"torch {tdev}, {args.dtype}, {args.starts} starts/problem, jcbp iters ≤ {args.iters}, tol {args.tol:g}, "
+              f"until={args.until}")
     rows = ["| robot | problems | solver | time [ms] | success | start success | p98 pos [mm] | p98 rot [rad] | "
             "max limit viol. | mean iters | ratio (pk/jcbp) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     print(header)
@@ -163,7 +166,8 @@ def main():
         body = robot.body_names[robot.frame_body[robot.frame_index("flange")]]
         for P in (int(x) for x in args.problems.split(",")):
             pos, quat = targets(robot, body, P, seed=P)
-            a = run_jcbp(robot, body, pos, quat, args.starts, args.iters, args.tol, dtype, args.repeats, seed=P)
+            a = run_jcbp(robot, body, pos, quat, args.starts, args.iters, args.tol, dtype, args.repeats, seed=P,
+                         until=args.until)
             b = None if args.no_peer or tdev is None else run_pk(robot, body, pos, quat, args.starts, dtype,
                                                                  args.repeats, tdev)
             ratio = f"{b['time_ms'] / a['time_ms']:.2f}" if b else "–"

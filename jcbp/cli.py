@@ -78,6 +78,14 @@ def reproduce(key: str, out: Path, method: str | None = None, short: bool = Fals
     return rep
 
 
+def approach_line(a: dict) -> str:
+    return (f"  approach search: {a['starts']} Gaussian starts around home → {a['converged']} converged, {a['valid']} "
+            f"valid, {a['distinct']} distinct, {a['seconds']:.1f} s incl. compile; target {a['distance']:.2f} rad from "
+            f"home, {a['min_distance'] * 1e3:.0f} mm clearance; path: {a.get('planner')}"
+            + (f", target #{a['target_rank']}, {a['waypoints']} waypoints, {a['path_s']:.2f} s, "
+               f"{a['path_min_distance'] * 1e3:.0f} mm clearance" if "path_s" in a else ""))
+
+
 def demo(out: Path, short: bool = False) -> int:
     """The main job: multi-robot welding (3.4.2-B) end to end through the KSMG pipeline — approach,
     process, retreat — with figures, an animation and a one-screen summary."""
@@ -90,6 +98,7 @@ def demo(out: Path, short: bool = False) -> int:
 
     t_start = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
+    print("jcbp demo: approach search (compiling the batched eSNS CLIK) …", flush=True)
     scen = welding.build(short=short, pipeline=True)
     bar = tqdm(total=len(scen.phases) + 2, desc="jcbp demo", unit="step")
     bar.set_postfix_str("approach: compiling")
@@ -100,6 +109,7 @@ def demo(out: Path, short: bool = False) -> int:
 
     res = cases.run(scen, progress=done)
     rep = cases.report(res)
+    rep["approach_search"] = scen.extra["approach"]
     sys_ = scen.system
     seam = scen.extra["seam"]
 
@@ -144,8 +154,9 @@ def demo(out: Path, short: bool = False) -> int:
         f"{rep['control']} level, {rep['method']}-eSNS",
         "  phases: " + ", ".join(f"{ph.label} {ph.duration:g} s ({us:.0f} µs/cycle)"
                                  for ph, us in zip(scen.phases, res.us_per_cycle)),
-        f"  torch angle: {rep['angle_deg_initial']:.1f}° at the start, ≥ 60° from t = {rep['t_angle_ok']:.2f} s on "
-        f"(thesis: ~2.2 s), min after that {rep['angle_deg_min_after_ok']:.2f}°",
+        approach_line(scen.extra["approach"]),
+        f"  torch angle: {rep['angle_deg_initial']:.1f}° at the process start, ≥ 60° from t = {rep['t_angle_ok']:.2f} s "
+        f"on, min {rep['angle_deg_min_after_ok']:.2f}° (the thesis case from a 35° start: `jcbp reproduce 3.4.2-B`)",
         f"  tip on target: max error after recovery {rep['max_tip_error_after_ok_m'] * 1e3:.3f} mm, "
         f"final |e| {rep['max_abs_e_final']:.2e}",
         f"  task scale min {min(rep['min_scale']):.3f}; joint limits exceeded by (normalised): "

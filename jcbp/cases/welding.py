@@ -4,9 +4,10 @@ the DKP-400 pan-tilt table, with the torch axis at least α_min = π/3 from that
 e_eq = P − P_d (3 rows, k_eq = 5), e_iq = asin(d_L·n_Π) − α_min ≥ 0 (k_iq = 3); H = I, T = 5 ms, 9 s.
 Joint position and velocity limits of both robots are added on the same level (K = 10).
 
-As the main job (`jcbp demo`) the case runs the KSMG pipeline of thesis 5.2: approach (a joint
-motion from home to the process start, a given configuration until the approach search lands),
-process (the welding task for the seam's duration), retreat (back home, exponentially at 2 /s within
+As the main job (`jcbp demo`) the case runs the KSMG pipeline of thesis 5.2: approach (the
+approach search `jcbp.search` finds configurations meeting the task's t = 0 constraints from
+Gaussian starts around home, collision-free, the nearest to home is taken, and a joint motion
+moves there), process (the welding task for the seam's duration), retreat (back home, exponentially at 2 /s within
 the joint velocity limits). Each phase's task clock starts at 0.
 
 The thesis gives neither the placement, the seam nor q0. Ours: the table 0.75 m in front of the
@@ -22,7 +23,9 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from .. import kin, sim, task
+import jax
+
+from .. import kin, search, sim, task
 from ._base import Phase, Scenario, row_slice
 
 KEY = "3.4.2-B"
@@ -31,6 +34,7 @@ AGILUS, TABLE = "kr6r900", "dkp400"
 ALPHA_MIN = np.pi / 3
 K_EQ, K_IQ, K_JOINT = 5.0, 3.0, 10.0
 CYCLE = 0.005
+TORCH_ON_PLATE = ("kr6r900/tool_col", "dkp400/plate_col")  # the contact the process intends
 RETREAT_S = 3.0  # [s]
 SEAM = np.array([[-0.1, -0.1, 0.0], [0.1, -0.1, 0.0], [0.1, 0.1, 0.0], [-0.1, 0.1, 0.0]])  # table frame [m]
 SEAM_ACC, SEAM_VEL = 0.16, 0.08  # [m/s², m/s]: 3 s per 20 cm segment, 9 s in all
@@ -70,6 +74,64 @@ def _joint_motion(sys_, qa, qb, duration):
     return [cons]
 
 
+def approach_target(sys_, n: int = 64, seed: int = 0):
+    """The KSMG approach target: the valid configuration nearest to home among n Gaussian starts
+    (σ = 0.5 rad around home) solved by `search.Approach` on the process task at t = 0, with the
+    robots' collision pairs ≥ 1 cm apart (`kin.Scene(sys_)` less the torch–plate pair the weld
+    needs; MuJoCo C). Returns (q, info)."""
+    import time
+
+    levels, _, _ = process_task(sys_)
+    q_home = home(sys_)
+    scene = kin.Scene(sys_, allow=(TORCH_ON_PLATE,))
+    ap = search.Approach(sys_, levels, iters=100, q_current=q_home, d_safe=0.01, scene=scene, collision_check="mujoco")
+    t0 = time.perf_counter()
+    res = ap(search.starts(sys_, n, jax.random.key(seed), "gaussian", seed=q_home, sigma=0.5))
+    jax.block_until_ready(res.q)
+    chosen = search.select(res, "distance", tol=1e-2)
+    info = dict(starts=n, converged=int(np.sum(res.converged)), valid=int(np.sum(res.valid)), distinct=len(chosen),
+                seconds=round(time.perf_counter() - t0, 2))
+    if not len(chosen):
+        raise RuntimeError(f"approach search: no valid target among {n} starts ({info})")
+    i = int(chosen[0])
+    info.update(distance=float(np.asarray(res.distance)[i]), min_distance=float(np.asarray(res.min_distance)[i]))
+    return np.asarray(res.q)[i], info, scene, [np.asarray(res.q)[j] for j in chosen]
+
+
+def approach_path(scene, q_home, candidates, info):
+    """KSMG: an OMPL RRT-Connect path from home to the first candidate it can plan to (the retry
+    policy), time-parameterised within the joint velocity and acceleration limits. Returns
+    (trajectory, target) or (None, first candidate) when OMPL is not installed."""
+    try:
+        import ompl  # noqa: F401
+    except ImportError:
+        info["planner"] = "none (ompl not installed: joint motion)"
+        return None, candidates[0]
+    found = search.first_plannable(q_home, candidates[:10], lambda a, b: search.plan(
+        scene, a, b, planner="rrtconnect", time_limit=1.0, d_safe=0.005, seed=0))
+    if found is None:
+        raise RuntimeError("approach: no collision-free path to any of the 10 best targets")
+    k, target, path = found
+    # 80 % of the speed limits and 40 % of the acceleration limits: the velocity-level tracking of
+    # the sampled path (feed-forward of its secant slopes + K = 50 feedback) reaches about twice the
+    # profile's acceleration in single cycles
+    qd = np.concatenate([r.qd_max for r in scene.system.robots])
+    qdd = np.concatenate([r.qdd_max for r in scene.system.robots])
+    traj = search.time_parameterise(path, qd_max=0.8 * qd, qdd_max=0.4 * qdd, dt=CYCLE)
+    info.update(planner="OMPL RRT-Connect", target_rank=k, waypoints=len(path.q), path_s=float(traj.t[-1]),
+                path_min_distance=float(search.check_path(scene, path.q)))
+    return traj, target
+
+
+def _trajectory_motion(sys_, traj):
+    """Joint targets q_d(t) following a sampled trajectory (held at its end)."""
+    t = jnp.asarray(traj.t)
+    Q = jnp.asarray(traj.q)
+    cons = [task.joint_target(sys_, r.name, (lambda sl: lambda s: jax.vmap(lambda col: jnp.interp(s, t, col))(Q[:, sl].T))(
+        sys_.slice(r.name))) for r in sys_.robots]
+    return [cons]
+
+
 def _claims(res):
     ph, log = res.phase("process")
     ang = log.e[:, row_slice(ph.rollout, "angle_line_plane")][:, 0]
@@ -96,12 +158,19 @@ def build(short: bool = False, method: str = "fast", pipeline: bool = False) -> 
     duration = 3.0 if short else seam.duration
     process = sim.Rollout(sys_, levels, T=CYCLE, method=method, overrides=overrides)
     phases = [Phase("process", process, duration)]
-    q0 = Q0
+    q0, extra = Q0, dict(seam=seam)
     if pipeline:
         q_home = home(sys_)
-        move = 1.0 if short else 2.0
-        phases.insert(0, Phase("approach", sim.Rollout(sys_, _joint_motion(sys_, q_home, Q0, move), T=CYCLE,
-                                                      method=method, gains=task.Gains(K=K_EQ)), move + 0.5))
+        _, info, scene, candidates = approach_target(sys_)
+        traj, target = approach_path(scene, q_home, candidates, info)
+        extra["approach"] = info
+        if traj is None:
+            move = 1.0 if short else 2.0
+            motion = _joint_motion(sys_, q_home, target, move)
+        else:
+            move, motion = float(traj.t[-1]), _trajectory_motion(sys_, traj)
+        phases.insert(0, Phase("approach", sim.Rollout(sys_, motion, T=CYCLE, method=method, gains=task.Gains(K=50.0)),
+                               move + 0.5))
         q0 = q_home
         if not short:  # back home at the rate K = 2 /s, within the joint velocity limits
             back = [task.joint_target(sys_, r.name, (lambda sl: lambda t: jnp.asarray(q_home[sl]))(sys_.slice(r.name)))
@@ -109,8 +178,9 @@ def build(short: bool = False, method: str = "fast", pipeline: bool = False) -> 
             back += [task.joint_velocity_limits(sys_, r.name) for r in sys_.robots]
             phases.append(Phase("retreat", sim.Rollout(sys_, [back], T=CYCLE, method=method, gains=task.Gains(K=2.0)),
                                 RETREAT_S))
-    return Scenario(KEY, TITLE, sys_, phases, q0, claims=_claims, extra=dict(seam=seam),
+    return Scenario(KEY, TITLE, sys_, phases, q0, claims=_claims, extra=extra,
                     assumptions=("placement: table 0.75 m in front of the AGILUS (base 0.4 m high)",
                                  "seam: a U of three 20 cm segments on the table top, trapezoidal, 3 s each",
+                                 "q0: the approach search's target (pipeline)" if pipeline else
                                  "q0: tip on the seam start, torch 35° from the plane",
                                  "joint position and velocity limits on the task's level (K = 10)"))

@@ -65,11 +65,13 @@ class Obstacle:
 
 @dataclass(frozen=True, eq=False)
 class Scene:
-    """Robots (a System) and obstacles. Static: hash and equality by the compiled model's key, so a
-    Scene can be a static argument of jitted functions."""
+    """Robots (a System) and obstacles. allow: geom-name pairs whose contact the task intends (the
+    torch on the workpiece, a tool on its part), left out of the distances. Static: hash and
+    equality by the compiled model's key, so a Scene can be a static argument of jitted functions."""
 
     system: System
     obstacles: tuple = ()
+    allow: tuple = ()
     _key: tuple = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -83,7 +85,18 @@ class Scene:
         object.__setattr__(self, "obstacles", obstacles)
         robots = tuple((r.name, r.mjcf_path, tuple(np.round(np.asarray(r.base_pos), 12)),
                         tuple(np.round(np.asarray(r.base_quat), 12))) for r in self.system.robots)
-        object.__setattr__(self, "_key", (robots, obstacles, bool(jax.config.jax_enable_x64)))
+        allow = tuple(tuple(sorted((str(a), str(b)))) for a, b in self.allow)
+        object.__setattr__(self, "allow", allow)
+        object.__setattr__(self, "_key", (robots, obstacles, bool(jax.config.jax_enable_x64), allow))
+        if allow:
+            import mujoco
+
+            m = self.model
+            known = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in range(m.ngeom)}
+            bad = sorted({n for pair in allow for n in pair} - known)
+            if bad:
+                raise ValueError(f"Scene allow: unknown geoms {bad}; geoms are named '<robot>/<geom>' or "
+                                 f"'obstacle/<name>'")
 
     def __hash__(self):
         return hash(self._key)
@@ -112,7 +125,7 @@ class Scene:
 def _compile(key, margin: float | None = None):
     import mujoco
 
-    robots, obstacles, _ = key
+    robots, obstacles = key[0], key[1]
     spec = mujoco.MjSpec()
     spec.modelname = "jcbp_scene"
     for name, path, pos, quat in robots:
@@ -157,16 +170,55 @@ def _mjx_scene(key):
         return mjx.put_model(m)
 
 
+def _traced_contact_geoms(key):
+    """The geom pair of every MJX contact slot, from running MJX's collision once op by op (slow:
+    tens of seconds on a cold CPU for a few dozen pairs)."""
+    mjx = _mjx()
+    mx = _mjx_scene(key)
+    with jax.ensure_compile_time_eval():
+        d = mjx.collision(mx, mjx.kinematics(mx, mjx.make_data(mx)))
+    return np.asarray(_contact(d).geom)
+
+
+def _static_contact_geoms(m):
+    """The same slots computed from MJX's static grouping (its `_geom_groups` and collision
+    functions' `ncon`, contacts concatenated by condim as `mjx.collision` does) in numpy, or None
+    when this MJX has no such internals (then `_traced_contact_geoms`). A test checks both agree."""
+    try:
+        from mujoco.mjx._src import collision_driver as cd
+    except ImportError:
+        return None
+    groups = getattr(cd, "_geom_groups", None)
+    funcs = getattr(cd, "_COLLISION_FUNC", None)
+    if groups is None or funcs is None or int(getattr(cd, "_numeric")(m, "max_geom_pairs")) > -1 \
+            or int(cd._numeric(m, "max_contact_points")) > -1:
+        return None
+    by_condim = {}
+    for k, ids in groups(m).items():
+        func = funcs.get(k.types)
+        if func is None or k.types[0] == int(mujoco_geom("HFIELD")):
+            return None
+        g = np.repeat(np.asarray(ids)[:, :2], func.ncon, axis=0)
+        by_condim.setdefault(k.condim, []).append(g)
+    if not by_condim:
+        return np.zeros((0, 2), dtype=int)
+    return np.concatenate([g for c in sorted(by_condim) for g in by_condim[c]])
+
+
+def mujoco_geom(name):
+    import mujoco
+
+    return getattr(mujoco.mjtGeom, f"mjGEOM_{name}")
+
+
 @functools.lru_cache(maxsize=16)
 def _layout(key) -> _Layout:
     import mujoco
 
-    mjx = _mjx()
     m = _compile(key, DISTANCE_MARGIN)
-    mx = _mjx_scene(key)
-    with jax.ensure_compile_time_eval():
-        d = mjx.collision(mx, mjx.kinematics(mx, mjx.make_data(mx)))
-    geom = np.asarray(_contact(d).geom)
+    geom = _static_contact_geoms(m)
+    if geom is None:
+        geom = _traced_contact_geoms(key)
     pairs, slot = np.unique(np.sort(geom, axis=1), axis=0, return_inverse=True)
     BOX, PRIM = int(mujoco.mjtGeom.mjGEOM_BOX), (int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE))
     kinds, box_pairs, box_index = [], [], []
@@ -182,8 +234,13 @@ def _layout(key) -> _Layout:
             kinds.append("mjx")
     names = [(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(a)) or f"geom{a}",
               mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(b)) or f"geom{b}") for a, b in pairs]
-    return _Layout(pairs, names, tuple(kinds), slot.reshape(-1), np.asarray(box_pairs, dtype=int).reshape(-1, 2),
-                   np.asarray(box_index, dtype=int))
+    allow = set(key[3])
+    keep = np.array([tuple(sorted(n)) not in allow for n in names], dtype=bool)
+    new = np.where(keep, np.cumsum(keep) - 1, keep.sum())  # allowed pairs go to a dropped segment
+    box = [(bp, new[i]) for bp, i in zip(box_pairs, box_index) if keep[i]]
+    return _Layout(pairs[keep], [n for n, k in zip(names, keep) if k], tuple(k for k, kp in zip(kinds, keep) if kp),
+                   new[slot.reshape(-1)], np.asarray([b for b, _ in box], dtype=int).reshape(-1, 2),
+                   np.asarray([i for _, i in box], dtype=int))
 
 
 _GOLDEN = 0.6180339887498949
@@ -234,7 +291,7 @@ def scene_distances(scene: Scene, q):
     mx = _mjx_scene(scene._key)
     d = mjx.make_data(mx).replace(qpos=q.astype(mx.body_pos.dtype))
     d = mjx.kinematics(mx, d)
-    dist = jax.ops.segment_min(_contact(mjx.collision(mx, d)).dist, jnp.asarray(lay.slot), num_segments=len(lay.pairs))
+    dist = jax.ops.segment_min(_contact(mjx.collision(mx, d)).dist, jnp.asarray(lay.slot), num_segments=len(lay.pairs) + 1)[:-1]
     if len(lay.box_index):
         import mujoco
 

@@ -2,8 +2,10 @@
 eSNS CLIK on the task's t = 0 constraints, target selection, and collision-free approach paths."""
 
 from .approach import Approach, ApproachResult, approach
+from .planning import PLANNERS, Path, Trajectory, check_path, collision_free, densify, plan, time_parameterise
 from .sampling import SAMPLERS, halton, joint_box, roberts, starts
 from .select import CRITERIA, first_plannable, select, targets
 
 __all__ = ["Approach", "ApproachResult", "approach", "SAMPLERS", "halton", "joint_box", "roberts", "starts",
-           "CRITERIA", "first_plannable", "select", "targets"]
+           "CRITERIA", "first_plannable", "select", "targets", "PLANNERS", "Path", "Trajectory", "check_path",
+           "collision_free", "densify", "plan", "time_parameterise"]

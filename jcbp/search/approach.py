@@ -6,8 +6,9 @@ virtual cycle of 1: q ← clip(q + α u), u the eSNS solution with the task's eq
 (reference −γ e), the task's inequalities and the joint position limits as hard constraints of the
 first level (shaped with K = 1, so one step never leaves the box), optional joint centring at the
 lowest priority, and α = min(1, step/‖u‖∞) a trust region (0 is feasible for every shaped bound,
-so scaling u down keeps them). The loop is a `lax.while_loop` with a done mask per start: a
-converged start stops moving, the batch stops when all are done or after `iters`.
+so scaling u down keeps them). One `lax.while_loop` per problem steps its starts together with a
+done mask: a converged start stops moving; the loop stops when all are done (or, with
+until="any", when one is) or after `iters`.
 
 Per start: converged flag, task error (max |e| of equalities and inequality violation), iterations,
 joint-limit margin (normalised), manipulability √det(J Jᵀ) of the equality rows, distance to the
@@ -79,12 +80,16 @@ class Approach:
     at the lowest priority (gain `centring` · γ, faded out as the error falls below 100·tol). scene: a `kin.Scene` on the same System for the
     collision status (default: the System alone — robot–robot and self pairs); `collision_rows`
     also adds the scene's distances ≥ d_safe as hard rows of the first level (costly: MJX
-    collision every iteration). devices: shard the batch of starts over these devices.
+    collision every iteration). collision_check: "mjx" (in the compiled search, on the device) or
+    "mujoco" (MuJoCo C on the host after it: exact for every pair type, nothing to compile). until: "all" — every start runs until it converges or `iters`
+    (each start's answer is independent of the others in the batch); "any" — a problem's loop
+    stops as soon as one of its starts converged (IK: one solution per problem is enough; the
+    others report what they reached by then).
     """
 
     def __init__(self, system: kin.System, levels, *, iters: int = 200, gain: float = 1.0, step: float = 0.3,
                  tol: float = 1e-6, method: str = "fast", secondary: bool = True, centring: float = 0.1,
-                 limit_gain: float = 1.0,
+                 limit_gain: float = 1.0, until: str = "all", collision_check: str = "mjx",
                  scene: kin.Scene | None = None, check_collision: bool = True, collision_rows: bool = False,
                  d_safe: float = 0.0, q_current=None, max_iter: int | None = None):
         if method not in esns.METHODS:
@@ -99,6 +104,12 @@ class Approach:
         self.system, self.iters, self.gain, self.step, self.tol = system, int(iters), float(gain), float(step), float(tol)
         self.method, self.secondary, self.centring, self.max_iter = method, secondary, float(centring), max_iter
         self.limit_gain = float(limit_gain)
+        if until not in ("all", "any"):
+            raise ValueError(f"until must be 'all' or 'any', got {until!r}")
+        self.until = until
+        if collision_check not in ("mjx", "mujoco"):
+            raise ValueError(f"collision_check must be 'mjx' or 'mujoco', got {collision_check!r}")
+        self.collision_check = collision_check
         self.scene = scene if scene is not None else (kin.Scene(system) if check_collision else None)
         self.collision_rows, self.d_safe = collision_rows, float(d_safe)
         self._levels = levels if callable(levels) else (lambda _p, lv=levels: lv)
@@ -143,13 +154,16 @@ class Approach:
         viol = jnp.where(eq, jnp.abs(e), jnp.maximum(jnp.maximum(lo - e, e - hi), 0.0))
         return jnp.max(viol)
 
-    def _one(self, q0, params):
+    def _problem(self, q0s, params):
+        """All starts (S, dof) of one problem: one loop, the starts stepped together (vmapped), a
+        start frozen once its error is below tol; the loop ends after `iters`, when every start is
+        done (until="all") or as soon as one has converged (until="any")."""
         solver, own = self._task(params)
         rows = _rows(own)
-        lo, hi = (jnp.asarray(x, q0.dtype) for x in self.box)
-        overrides = {"joint_position_limits": Gains(K=self.limit_gain), CENTRING: Gains(K=self.centring * self.gain),
-                     "collision": Gains(K=1.0)}
-        zeros = jnp.zeros_like(q0)
+        lo, hi = _inward(*self.box, q0s.dtype)
+        overrides = {"joint_position_limits": Gains(K=self.limit_gain), "collision": Gains(K=1.0)}
+        zeros = jnp.zeros_like(q0s[0])
+        error = jax.vmap(lambda q: self._error(own, rows, q))
 
         def step(q, err):
             # the centring fades out below 100·tol: its null-space motion drifts the task at second
@@ -164,21 +178,28 @@ class Approach:
             return jnp.clip(q + alpha * u, lo, hi)
 
         def cond(c):
-            q, err, it = c
-            return (it < self.iters) & (err >= self.tol)
+            q, err, it, k = c
+            done = err < self.tol
+            more = jnp.any(~done) if self.until == "all" else ~jnp.any(done)
+            return (k < self.iters) & more
 
         def body(c):
-            q, err, it = c
-            q = step(q, err)
-            return q, self._error(own, rows, q), it + 1
+            q, err, it, k = c
+            done = err < self.tol
+            q = jnp.where(done[:, None], q, jax.vmap(step)(q, err))
+            return q, jnp.where(done, err, error(q)), it + (~done).astype(it.dtype), k + 1
 
-        q0c = jnp.clip(q0, lo, hi)
-        q, err, it = jax.lax.while_loop(cond, body, (q0c, self._error(own, rows, q0c), jnp.zeros((), jnp.int32)))
+        q0c = jnp.clip(q0s, lo, hi)
+        S = q0s.shape[0]
+        q, err, it, _ = jax.lax.while_loop(cond, body, (q0c, error(q0c), jnp.zeros(S, jnp.int32), jnp.zeros((), jnp.int32)))
+        eq_cons = tuple(c for c in own if c.kind == task.EQUALITY)
+        return jax.vmap(lambda a, b, c, d: self._report(a, b, c, d, eq_cons, lo, hi))(q0s, q, err, it)
+
+    def _report(self, q0, q, err, it, eq_cons, lo, hi):
         converged = err < self.tol
         in_limits = jnp.all((q >= lo) & (q <= hi))
         rng = jnp.where(jnp.isfinite(hi - lo), hi - lo, 1.0)
         margin = jnp.min(jnp.where(jnp.isfinite(hi - lo), jnp.minimum(q - lo, hi - q) / rng, jnp.inf))
-        eq_cons = tuple(c for c in own if c.kind == task.EQUALITY)
         if eq_cons:
             J = task.linearise(self.system, eq_cons, q, 0.0).J_c
             G = J @ J.T if J.shape[0] <= J.shape[1] else J.T @ J
@@ -186,7 +207,7 @@ class Approach:
         else:
             manip = jnp.asarray(jnp.nan, q.dtype)
         dist = jnp.linalg.norm(q - self.q_current)
-        if self.scene is not None:
+        if self.scene is not None and self.collision_check == "mjx":
             dmin = jnp.min(kin.scene_distances(self.scene, q))
         else:
             dmin = jnp.asarray(jnp.inf, q.dtype)
@@ -197,8 +218,8 @@ class Approach:
 
     def _batch(self, q0s, params):
         if params is None:
-            return jax.vmap(lambda q: self._one(q, None))(q0s)
-        return jax.vmap(lambda qs, p: jax.vmap(lambda q: self._one(q, p))(qs))(q0s, params)
+            return self._problem(q0s, None)
+        return jax.vmap(self._problem)(q0s, params)
 
     def __call__(self, q0s, params=None, devices=None) -> ApproachResult:
         """Solve from starts q0s (N, dof) — or (P, N, dof) with params a pytree of P problems'
@@ -217,8 +238,35 @@ class Approach:
         if not bool(jnp.all(jnp.isfinite(q0s))):
             raise ValueError("starts must be finite")
         if devices is None or len(devices) < 2:
-            return self._run(q0s, params)
-        return _sharded(self._run, q0s, params, devices)
+            out = self._run(q0s, params)
+        else:
+            out = _sharded(self._run, q0s, params, devices)
+        if self.scene is not None and self.collision_check == "mujoco":
+            out = self._host_collision(out)
+        return out
+
+    def _host_collision(self, out: ApproachResult) -> ApproachResult:
+        """Minimum distance and collision status through MuJoCo C on the host (mj_geomDistance over
+        the scene's pairs, capped at d_safe + 1 m): no MJX collision to compile."""
+        from .planning import _Checker
+
+        checker = _Checker(self.scene, max(self.d_safe, 0.0))
+        q = np.asarray(out.q)
+        dmin = np.array([checker.closest(x)[0] for x in q.reshape(-1, q.shape[-1])]).reshape(q.shape[:-1])
+        dmin = jnp.asarray(dmin, dtype=out.error.dtype)
+        free = dmin > self.d_safe
+        return dataclasses.replace(out, min_distance=dmin, collision_free=free,
+                                   valid=out.converged & out.in_limits & free)
+
+
+def _inward(lo, hi, dtype):
+    """The joint box in the working dtype, rounded inwards (a float32 q_max rounded up would let a
+    clipped q exceed the float64 limit by an ulp)."""
+    dt = np.dtype(dtype)
+    lo_c, hi_c = lo.astype(dt), hi.astype(dt)
+    lo_c = np.where(lo_c.astype(np.float64) < lo, np.nextafter(lo_c, np.asarray(np.inf, dt)), lo_c)
+    hi_c = np.where(hi_c.astype(np.float64) > hi, np.nextafter(hi_c, np.asarray(-np.inf, dt)), hi_c)
+    return jnp.asarray(lo_c), jnp.asarray(hi_c)
 
 
 def _sharded(run, q0s, params, devices):

@@ -92,3 +92,18 @@ def test_bad_scenes_are_rejected():
         kin.scene_distances(SCENE, np.zeros(3))
     with pytest.raises(ValueError, match="finite"):
         task.collision(SCENE, d_min=np.nan)
+
+
+@pytest.mark.slow
+def test_the_static_contact_layout_equals_the_one_mjx_collision_produces():
+    """scene.py reads MJX's contact slots from its static grouping (fast); running MJX's collision
+    gives the same slots (here on a small scene, incl. plane, sphere, capsule and box geoms). Slow
+    (op-by-op MJX, ~1 min); a wrong layout would also fail the MuJoCo C comparisons above."""
+    from jcbp.kin import scene as sc
+
+    small = kin.Scene(kin.System((kin.load("dkp400"),)), (kin.Obstacle("b", "box", (0.1, 0.1, 0.1), pos=(0.5, 0, 0.3)),
+                                                           kin.Obstacle("s", "sphere", (0.1,), pos=(0, 0.6, 0.4)),
+                                                           kin.Obstacle("f", "plane", (1.0, 1.0), pos=(0, 0, -0.05))))
+    static = sc._static_contact_geoms(sc._compile(small._key, kin.dynamics.DISTANCE_MARGIN))
+    assert static is not None and len(static) > 0
+    np.testing.assert_array_equal(static, sc._traced_contact_geoms(small._key))
