@@ -1,0 +1,273 @@
+"""Q-LMPVIC (Roveda et al. 2022, Sec. 2.3-2.8, Alg. 1-3): an ensemble model of the human-robot
+interaction, a Lyapunov-constrained MPC solved by an actor-critic Q-learning scheme with a light CEM.
+
+The high-level input is u = [x̃_d, ζ̃] (setpoint [m], damping ratio, see testbed.py), bounded by
+u_min = [0.3, 0.1], u_max = [0.7, 5.0] (Sec. 3.4.4).
+
+Two jitted entry points (make them with `jitted(cfg)`):
+- `act(agent, z)`: actor inference (67)-(69), then projection onto Ū(z) of (87) computed from the
+  ensemble's control-affine split (11)-(13). The projection is our addition: the actor only
+  approximates the Lyapunov-constrained CEM solution, and (87) is meant to hold for the applied input.
+- `train(agent, batch, key)`: one training block of Alg. 3 lines 9-19 on N_h transitions: the model
+  update (9) (Adam), the critic Bellman update (78)-(81) per transition (SGD), CEM (Alg. 2) from every
+  z_{n+1} and the actor update (73)-(75) towards the CEM action (Adam, lr 1e-4, 5e-5 when the
+  measured force is inside the deadband — the paper's "decreased when operator and robot do not
+  interact").
+
+Choices the paper leaves open (documented): the stage cost r = (f_h / f_scale)², f_scale = 10 N
+(normalises the critic's target); Q̄(z_{N-1}, u_{N-1}) is the terminal cost of (82) with discount
+γ = 0.9 along the horizon (Tab. 1); Ū is computed at the CEM's initial state and applied to the
+whole sequence (Alg. 2 saturates once, before the prediction loop); the CEM mean starts at the
+actor's action, σ₀ = (u_max - u_min)/4; the CEM cost averages the ensemble members, each rolled
+out on its own (uncertainty-aware, as 2.3 intends); the actor error (73) is measured in the
+normalised [-1, 1] units of the tanh output so the setpoint (m) and the ratio weigh alike.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from . import models, sontag
+from .cem import CEMConfig, cem
+
+
+@dataclasses.dataclass(frozen=True)
+class QConfig:
+    model_hidden: tuple = (512,) * 5  # Tab. 1
+    ensemble: int = 2
+    actor_hidden: tuple = (64,) * 3  # Sec. 2.6: 3 layers, 64 units
+    critic_hidden: tuple = (128,) * 3
+    lr_model: float = 1e-3  # Sec. 3.4.3
+    lr_critic: float = 1e-3
+    lr_actor: float = 1e-4
+    lr_actor_idle: float = 5e-5
+    gamma: float = 0.9
+    n_h: int = 5  # buffer N_h
+    u_min: tuple = (0.3, 0.1)
+    u_max: tuple = (0.7, 5.0)
+    p1: float = sontag.P1
+    p2: float = sontag.P2
+    cem: CEMConfig = CEMConfig()
+    dt_hl: float = 0.167  # Δ [s]
+    force_scale: float = 10.0  # [N] cost normalisation
+    deadband: float = 2.0  # [N] |f_h| at or below: "no interaction" (actor lr_actor_idle)
+    model_epochs: int = 1  # Adam steps on the buffer per training block
+    project: bool = True  # project the actor output onto Ū in act()
+
+    def __post_init__(self):
+        if len(self.u_min) != 2 or len(self.u_max) != 2 or any(a >= b for a, b in zip(self.u_min, self.u_max)):
+            raise ValueError(f"u_min {self.u_min} must be < u_max {self.u_max}, two inputs")
+        if self.n_h < 1 or self.ensemble < 1 or not 0 < self.gamma <= 1:
+            raise ValueError("n_h ≥ 1, ensemble ≥ 1, 0 < γ ≤ 1 needed")
+
+    def small(self, **kw) -> "QConfig":
+        """Reduced networks for tests/CPU experiments (the claims that do not depend on Tab. 1 sizes)."""
+        d = dict(model_hidden=(32, 32), actor_hidden=(16, 16, 16), critic_hidden=(16, 16, 16))
+        d.update(kw)
+        return dataclasses.replace(self, **d)
+
+
+class Agent(NamedTuple):
+    model: tuple
+    model_opt: optax.OptState
+    actor: tuple
+    actor_opt: optax.OptState
+    critic: tuple
+    critic_opt: optax.OptState
+    norm: models.Normaliser
+
+
+def _opts(cfg: QConfig):
+    return (optax.adam(cfg.lr_model), optax.inject_hyperparams(optax.adam)(learning_rate=cfg.lr_actor),
+            optax.sgd(cfg.lr_critic))
+
+
+def init(key, cfg: QConfig, norm: models.Normaliser | None = None, dtype=None) -> Agent:
+    """Fresh networks; norm defaults to the task-knowledge estimate."""
+    dtype = dtype or jnp.zeros(()).dtype
+    norm = norm if norm is not None else models.normaliser_from_task(cfg.u_min, cfg.u_max, cfg.dt_hl, dtype)
+    km, ka, kc = jax.random.split(key, 3)
+    model = models.ensemble_init(km, cfg.ensemble, (5, *cfg.model_hidden, 3), dtype)
+    actor = models.mlp_init(ka, (3, *cfg.actor_hidden, 2), dtype)
+    critic = models.mlp_init(kc, (5, *cfg.critic_hidden, 1), dtype)
+    om, oa, oc = _opts(cfg)
+    return Agent(model, om.init(model), actor, oa.init(actor), critic, oc.init(critic), norm)
+
+
+def _bounds(cfg, dtype):
+    return jnp.asarray(cfg.u_min, dtype), jnp.asarray(cfg.u_max, dtype)
+
+
+def mean_delta(agent: Agent, z, u):
+    """Ensemble-mean Δz (..., 3)."""
+    return models.model_delta(agent.model, agent.norm, z, u).mean(0)
+
+
+def lyapunov_box(agent: Agent, z, cfg: QConfig):
+    """Ū(z) of (87) from the learned model: lo, hi, h, b (each (..., 2))."""
+    u_min, u_max = _bounds(cfg, z.dtype)
+    return sontag.lyapunov_box(lambda zz, uu: mean_delta(agent, zz, uu), z, u_min, u_max, cfg.dt_hl, cfg.p1, cfg.p2)
+
+
+def actor(agent: Agent, z, cfg: QConfig):
+    u_min, u_max = _bounds(cfg, z.dtype)
+    return models.actor_apply(agent.actor, agent.norm, z, u_min, u_max)
+
+
+def act(agent: Agent, z, cfg: QConfig):
+    """The high-level step (Alg. 3 lines 6-7): u (2,) for the measured z (3,)."""
+    u = actor(agent, z, cfg)
+    if cfg.project:
+        lo, hi, _, _ = lyapunov_box(agent, z, cfg)
+        u = jnp.clip(u, lo, hi)
+    return u
+
+
+def stage_cost(z, cfg: QConfig):
+    """r = (f_h / f_scale)² (17) with f_h = z[2]."""
+    return (z[..., 2] / cfg.force_scale) ** 2
+
+
+def mpc_cost(agent: Agent, z0, seqs, cfg: QConfig):
+    """Cost (82) of sequences (S, H, 2) from z0 (3,): Σ_{k<H-1} γ^k r(z_{k+1}) + γ^{H-1} Q̄(z_{H-1}, u_{H-1}),
+    each ensemble member rolled out on its own, costs averaged over members. → (S,)."""
+    H = seqs.shape[1]
+
+    def member(p):
+        def step(z, u):
+            z1 = z + models.model_delta(jax.tree_util.tree_map(lambda l: l[None], p), agent.norm, z, u)[0]
+            return z1, z1
+
+        zs = jax.lax.scan(step, jnp.broadcast_to(z0, (seqs.shape[0], 3)), jnp.swapaxes(seqs, 0, 1))[1]  # (H, S, 3)
+        disc = cfg.gamma ** jnp.arange(H - 1, dtype=z0.dtype)
+        run = jnp.einsum("k,ks->s", disc, stage_cost(zs[: H - 1], cfg))
+        z_last = zs[H - 2] if H > 1 else jnp.broadcast_to(z0, (seqs.shape[0], 3))
+        term = models.critic_apply(agent.critic, agent.norm, z_last, seqs[:, H - 1])
+        return run + cfg.gamma ** (H - 1) * term
+
+    return jax.vmap(member)(agent.model).mean(0)
+
+
+def cem_action(agent: Agent, z0, key, cfg: QConfig):
+    """ū̄ of (72)/(82) by CEM inside Ū(z0): first input of the best sequence (2,)."""
+    u_min, u_max = _bounds(cfg, z0.dtype)
+    lo, hi, _, _ = lyapunov_box(agent, z0, cfg)
+    H = cfg.cem.horizon
+    mean = jnp.broadcast_to(actor(agent, z0, cfg), (H, 2))
+    std = jnp.broadcast_to((u_max - u_min) / 4.0, (H, 2))
+    best, _, _ = cem(lambda s: mpc_cost(agent, z0, s, cfg), mean, std, lo, hi, key, cfg.cem)
+    return best[0]
+
+
+class Batch(NamedTuple):
+    """N_h transitions (z_n, u_n, z_{n+1}): (N_h, 3), (N_h, 2), (N_h, 3)."""
+
+    z: jax.Array
+    u: jax.Array
+    z_next: jax.Array
+
+
+def model_loss(model, norm, b: Batch):
+    """E_m (9) in normalised Δz units, summed over members, mean over transitions."""
+    pred = models.model_delta(model, norm, b.z, b.u)
+    e = (b.z_next - b.z - pred) / norm.out_std
+    return 0.5 * jnp.sum(e**2, -1).mean(-1).sum()
+
+
+def train(agent: Agent, b: Batch, key, cfg: QConfig):
+    """One training block (Alg. 3 lines 9-19). Returns (agent, info dict of scalars)."""
+    om, oa, oc = _opts(cfg)
+    u_min, u_max = _bounds(cfg, b.z.dtype)
+    # line 10: model approximators
+    def mstep(carry, _):
+        m, s = carry
+        loss, g = jax.value_and_grad(model_loss)(m, agent.norm, b)
+        upd, s = om.update(g, s, m)
+        return (optax.apply_updates(m, upd), s), loss
+
+    (model, model_opt), mloss = jax.lax.scan(mstep, (agent.model, agent.model_opt), None, cfg.model_epochs)
+    agent = agent._replace(model=model, model_opt=model_opt)
+
+    # lines 11-16: critic, one SGD step per transition, in acquisition order
+    def cstep(carry, tr):
+        c, s = carry
+        z, u, z1 = tr
+        u1 = actor(agent, z1, cfg)
+        target = stage_cost(z1, cfg) + cfg.gamma * models.critic_apply(c, agent.norm, z1, u1)
+        target = jax.lax.stop_gradient(target)
+        loss, g = jax.value_and_grad(lambda cc: 0.5 * (models.critic_apply(cc, agent.norm, z, u) - target) ** 2)(c)
+        upd, s = oc.update(g, s, c)
+        return (optax.apply_updates(c, upd), s), loss
+
+    (critic, critic_opt), closs = jax.lax.scan(cstep, (agent.critic, agent.critic_opt), (b.z, b.u, b.z_next))
+    agent = agent._replace(critic=critic, critic_opt=critic_opt)
+
+    # lines 17-19: CEM from every z_{n+1} (batched), then the actor steps in order
+    targets = jax.vmap(lambda z1, k: cem_action(agent, z1, k, cfg))(b.z_next, jax.random.split(key, b.z.shape[0]))
+    half = (u_max - u_min) / 2.0
+
+    def astep(carry, tr):
+        a, s = carry
+        z1, ut = tr
+        lr = jnp.where(jnp.abs(z1[2]) > cfg.deadband, cfg.lr_actor, cfg.lr_actor_idle)
+        s = s._replace(hyperparams={**s.hyperparams, "learning_rate": jnp.asarray(lr, s.hyperparams["learning_rate"].dtype)})
+
+        def loss_fn(aa):
+            ua = models.actor_apply(aa, agent.norm, z1, u_min, u_max)
+            return 0.5 * jnp.sum(((ua - ut) / half) ** 2)
+
+        loss, g = jax.value_and_grad(loss_fn)(a)
+        upd, s = oa.update(g, s, a)
+        return (optax.apply_updates(a, upd), s), loss
+
+    (act_p, actor_opt), aloss = jax.lax.scan(astep, (agent.actor, agent.actor_opt), (b.z_next, targets))
+    agent = agent._replace(actor=act_p, actor_opt=actor_opt)
+    info = {"model_loss": mloss[-1], "critic_loss": closs.mean(), "actor_loss": aloss.mean()}
+    return agent, info
+
+
+@functools.cache
+def jitted(cfg: QConfig):
+    """(act, train) jitted for this configuration (cached: one compilation per config and shape)."""
+    return jax.jit(functools.partial(act, cfg=cfg)), jax.jit(functools.partial(train, cfg=cfg))
+
+
+def fit_model(agent: Agent, z, u, z_next, key, cfg: QConfig, epochs: int = 200, batch: int = 256, lr=None,
+              z_test=None, u_test=None, zn_test=None):
+    """Offline (pre-)training of the ensemble on recorded transitions (Fig. 6): minibatch Adam.
+    Returns (agent, train losses (epochs,), test losses (epochs,) or None)."""
+    opt = optax.adam(lr or cfg.lr_model)
+    n = z.shape[0]
+    bs = min(batch, n)
+    steps = max(n // bs, 1)
+    has_test = z_test is not None
+    if not has_test:
+        z_test, u_test, zn_test = z[:1], u[:1], z_next[:1]
+
+    @jax.jit
+    def run(model, key, z, u, z_next, z_test, u_test, zn_test):
+        def epoch(carry, k):
+            m, s = carry
+            perm = jax.random.permutation(k, n)[: steps * bs].reshape(steps, bs)
+
+            def step(c, idx):
+                m, s = c
+                loss, g = jax.value_and_grad(model_loss)(m, agent.norm, Batch(z[idx], u[idx], z_next[idx]))
+                upd, s = opt.update(g, s, m)
+                return (optax.apply_updates(m, upd), s), loss
+
+            (m, s), losses = jax.lax.scan(step, (m, s), perm)
+            test = model_loss(m, agent.norm, Batch(z_test, u_test, zn_test))
+            return (m, s), (losses.mean(), test)
+
+        (m, _), (tr, te) = jax.lax.scan(epoch, (model, opt.init(model)), jax.random.split(key, epochs))
+        return m, tr, te
+
+    model, tr, te = run(agent.model, key, z, u, z_next, z_test, u_test, zn_test)
+    return agent._replace(model=model, model_opt=optax.adam(cfg.lr_model).init(model)), tr, (te if has_test else None)
