@@ -172,7 +172,13 @@ def main(argv=None) -> int:
                        help="eSNS method (default: the one the thesis used for the case)")
     p_rep.add_argument("--short", action="store_true", help="short horizons (CI)")
     sub.add_parser("zoo", help="print the zoo's DoF and limits table")
+    p_phrc = sub.add_parser("phrc", help="Q-LMPVIC vs MBRLC on the simulated pHRC testbed (JSON + figures)")
+    from .phrc import experiments as phrc_experiments
+
+    phrc_experiments.add_arguments(p_phrc)
     args = parser.parse_args(argv)
+    if args.cmd == "phrc":  # float32, like the controllers it reproduces
+        return phrc_experiments.main(args)
     import jax
 
     jax.config.update("jax_enable_x64", True)  # reproductions and the demo run in float64

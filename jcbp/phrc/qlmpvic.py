@@ -58,7 +58,7 @@ class QConfig:
     force_scale: float = 10.0  # [N] cost normalisation
     deadband: float = 2.0  # [N] |f_h| at or below: "no interaction" (actor lr_actor_idle)
     model_epochs: int = 1  # Adam steps on the buffer per training block
-    project: bool = True  # project the actor output onto Ū in act()
+    lyapunov: bool = True  # Ū = U ∩ L_U (87) in the CEM and for the applied action; False: Ū = U (ablation)
 
     def __post_init__(self):
         if len(self.u_min) != 2 or len(self.u_max) != 2 or any(a >= b for a, b in zip(self.u_min, self.u_max)):
@@ -123,7 +123,7 @@ def actor(agent: Agent, z, cfg: QConfig):
 def act(agent: Agent, z, cfg: QConfig):
     """The high-level step (Alg. 3 lines 6-7): u (2,) for the measured z (3,)."""
     u = actor(agent, z, cfg)
-    if cfg.project:
+    if cfg.lyapunov:
         lo, hi, _, _ = lyapunov_box(agent, z, cfg)
         u = jnp.clip(u, lo, hi)
     return u
@@ -157,7 +157,7 @@ def mpc_cost(agent: Agent, z0, seqs, cfg: QConfig):
 def cem_action(agent: Agent, z0, key, cfg: QConfig):
     """ū̄ of (72)/(82) by CEM inside Ū(z0): first input of the best sequence (2,)."""
     u_min, u_max = _bounds(cfg, z0.dtype)
-    lo, hi, _, _ = lyapunov_box(agent, z0, cfg)
+    lo, hi = lyapunov_box(agent, z0, cfg)[:2] if cfg.lyapunov else (u_min, u_max)
     H = cfg.cem.horizon
     mean = jnp.broadcast_to(actor(agent, z0, cfg), (H, 2))
     std = jnp.broadcast_to((u_max - u_min) / 4.0, (H, 2))

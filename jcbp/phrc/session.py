@@ -10,6 +10,7 @@ A controller is three pure functions over its own state pytree:
 
 from __future__ import annotations
 
+import functools
 from typing import Callable, NamedTuple
 
 import jax
@@ -28,12 +29,14 @@ class Controller(NamedTuple):
     n_h: int
 
 
+@functools.cache
 def qlmpvic_controller(cfg: qlmpvic.QConfig, stiffness: float = 500.0) -> Controller:
     return Controller(lambda a, z, k: qlmpvic.act(a, z, cfg),
                       lambda u, z: (u[0], jnp.asarray(stiffness, u.dtype), u[1]),
                       lambda a, b, k: qlmpvic.train(a, b, k, cfg), cfg.n_h)
 
 
+@functools.cache
 def mbrlc_controller(cfg: mbrlc.MConfig) -> Controller:
     return Controller(lambda a, z, k: mbrlc.act(a, z, k, cfg),
                       lambda u, z: (mbrlc.setpoint(z, u[0], cfg), u[0], u[1]),
@@ -46,10 +49,21 @@ def random_controller(u_min, u_max, impedance: Callable, n_h: int = 5) -> Contro
     return Controller(lambda a, z, k: jax.random.uniform(k, (2,), z.dtype, lo, hi), impedance, None, n_h)
 
 
+@functools.cache
 def fixed_controller(zeta: float = 0.7, stiffness: float = 500.0) -> Controller:
     """Reference without learning: setpoint at the measured position each step, ζ fixed."""
     return Controller(lambda a, z, k: jnp.stack([z[1], jnp.asarray(zeta, z.dtype)]),
                       lambda u, z: (u[0], jnp.asarray(stiffness, u.dtype), u[1]), None, 5)
+
+
+@functools.cache
+def jitted_run(tb: tbm.Testbed, ctrl: Controller, n_blocks: int, learn: bool, n_motions: int, batched_state: bool | None):
+    """`run` jitted, cached per (testbed, controller, sizes): batched_state None → one user;
+    False → vmap over users (shared controller state); True → vmap over users and states."""
+    fn = lambda c, h, k: run(tb, ctrl, c, h, k, n_blocks, learn, n_motions)  # noqa: E731
+    if batched_state is None:
+        return jax.jit(fn)
+    return jax.jit(jax.vmap(fn, in_axes=(0 if batched_state else None, 0, 0)))
 
 
 class SessionLog(NamedTuple):

@@ -1,0 +1,42 @@
+"""The CLI subcommand and the notebook (executed at SIZE = "small", as CI runs it)."""
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from jcbp import cli
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_cli_phrc_fields_writes_json_with_nonpositive_vdot(tmp_path):
+    assert cli.main(["phrc", "fields", "--out", str(tmp_path)]) == 0
+    res = json.loads((tmp_path / "phrc_fields.json").read_text())
+    assert res["fields"]["max_Vdot"] <= 0.0  # (44) on the whole grid
+    assert res["fields"]["h1_jump_at_xdot0"] > 0.0  # the discontinuity of Fig. 2 at ẋ = 0
+    assert (tmp_path / "sontag_fields.png").exists() and res["devices"]
+
+
+def test_cli_phrc_rejects_unknown_experiment():
+    with pytest.raises(SystemExit):
+        cli.main(["phrc", "nonsense"])
+
+
+def test_notebook_executes_at_small_size(tmp_path):
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    nb = nbformat.read(ROOT / "notebooks" / "qlmpvic.ipynb", as_version=4)
+    env_path = os.environ.get("PYTHONPATH", "")
+    os.environ["PYTHONPATH"] = str(ROOT) + (os.pathsep + env_path if env_path else "")
+    try:
+        nbclient.NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
+    finally:
+        os.environ["PYTHONPATH"] = env_path
+    res = json.loads((tmp_path / "qlmpvic_out" / "notebook.json").read_text())
+    sc = res["compare"]["scenarios"]
+    for scen in ("no_payload", "payload"):
+        for name in ("qlmpvic", "mbrlc", "fixed", "qlmpvic_no_lyapunov"):
+            assert sc[scen][name]["mean_abs_force"]["mean"] > 0
+    assert (tmp_path / "qlmpvic_out" / "fig10_session.png").exists()
