@@ -18,8 +18,11 @@ import argparse
 import datetime
 import os
 import platform
+import sys
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's jcbp, not an installed one
 
 import jax
 import jax.numpy as jnp
