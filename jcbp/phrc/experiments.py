@@ -226,7 +226,9 @@ def pretrain(tb, ctrl, agent, h, key, sessions, motions):
     run = session.jitted_run(tb, ctrl, nb, True, motions, None)
     hist = []
     for k in jax.random.split(key, sessions):
-        agent, log, _ = run(agent, h, k)
+        agent, log, info = run(agent, h, k)
+        if "finite" in info and not bool(np.all(np.asarray(info["finite"]))):
+            print(f"warning: non-finite updates dropped in pre-training: {np.asarray(~info['finite']).sum(0).tolist()}")
         hist.append(metrics.session_metrics(jax.tree_util.tree_map(np.asarray, log), tb.dt, tb.hl_dt, dur, motions)["mean_abs_force"])
     return agent, hist
 
@@ -255,11 +257,13 @@ def compare(out: Path, size: Size, key, tb=tbm.Testbed(), fitted=None) -> dict:
         for name, ctrl, st in (("qlmpvic", qctrl, qa), ("mbrlc", mctrl, ma), ("qlmpvic_no_lyapunov", fctrl, fa),
                                ("fixed", session.fixed_controller(), None)):
             t0 = time.perf_counter()
-            _, log, _ = _population_run(tb, ctrl, st, users, k[4], nb, True, size.motions, False)
+            _, log, info = _population_run(tb, ctrl, st, users, k[4], nb, True, size.motions, False)
             jax.block_until_ready(log)
             wall = time.perf_counter() - t0
             scen[name] = _summary(_metrics_all(log, users, tb, size.motions))
             scen[name]["wall_s"] = wall
+            if "finite" in info:  # training blocks whose update (model, critic, actor, CEM) was non-finite
+                scen[name]["nonfinite_blocks"] = np.asarray(~info["finite"]).reshape(-1, np.shape(info["finite"])[-1]).sum(0).tolist()
             if name.startswith("qlmpvic"):
                 u = np.asarray(log.u)
                 scen[name]["setpoint_at_a_bound_frac"] = float(np.mean(np.isclose(u[..., 0], qc.u_min[0])

@@ -22,7 +22,7 @@ import optax
 
 from . import models
 from .cem import CEMConfig, cem
-from .qlmpvic import Batch, model_loss
+from .qlmpvic import Batch, _keep_finite, model_loss
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,7 +106,8 @@ def train(agent: MAgent, b: Batch, key, cfg: MConfig):
         return (optax.apply_updates(m, upd), s), loss
 
     (model, mo), loss = jax.lax.scan(mstep, (agent.model, agent.model_opt), None, cfg.model_epochs)
-    return agent._replace(model=model, model_opt=mo), {"model_loss": loss[-1]}
+    (model, mo), ok = _keep_finite((model, mo), (agent.model, agent.model_opt))
+    return agent._replace(model=model, model_opt=mo), {"model_loss": loss[-1], "finite": ok}
 
 
 @functools.cache

@@ -58,6 +58,7 @@ class QConfig:
     force_scale: float = 10.0  # [N] cost normalisation
     deadband: float = 2.0  # [N] |f_h| at or below: "no interaction" (actor lr_actor_idle)
     model_epochs: int = 1  # Adam steps on the buffer per training block
+    critic_clip: float = 1.0  # global-norm clip of the critic's SGD step
     lyapunov: bool = True  # Ū = U ∩ L_U (87) in the CEM and for the applied action; False: Ū = U (ablation)
 
     def __post_init__(self):
@@ -84,8 +85,21 @@ class Agent(NamedTuple):
 
 
 def _opts(cfg: QConfig):
+    """Adam (model), Adam with a settable rate (actor), SGD (critic) — Sec. 3.4.3. The critic's SGD
+    step is clipped to global norm `critic_clip` (our stabilisation: without it the bootstrapped
+    targets diverged to NaN within a few sessions at lr 1e-3)."""
     return (optax.adam(cfg.lr_model), optax.inject_hyperparams(optax.adam)(learning_rate=cfg.lr_actor),
-            optax.sgd(cfg.lr_critic))
+            optax.chain(optax.clip_by_global_norm(cfg.critic_clip), optax.sgd(cfg.lr_critic)))
+
+
+def _all_finite(tree):
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(l)) for l in jax.tree_util.tree_leaves(tree)]))
+
+
+def _keep_finite(new, old):
+    """new if every leaf is finite, else old (a non-finite update is dropped, and reported)."""
+    ok = _all_finite(new)
+    return jax.tree_util.tree_map(lambda n, o: jnp.where(ok, n, o), new, old), ok
 
 
 def init(key, cfg: QConfig, norm: models.Normaliser | None = None, dtype=None) -> Agent:
@@ -129,6 +143,11 @@ def act(agent: Agent, z, cfg: QConfig):
     return u
 
 
+def critic_value(critic, norm, z, u, cfg: QConfig):
+    """Q̄ in cost units: the network outputs (1 - γ) Q̄, which is of the order of one stage cost."""
+    return models.critic_apply(critic, norm, z, u) / (1.0 - cfg.gamma)
+
+
 def stage_cost(z, cfg: QConfig):
     """r = (f_h / f_scale)² (17) with f_h = z[2]."""
     return (z[..., 2] / cfg.force_scale) ** 2
@@ -148,21 +167,21 @@ def mpc_cost(agent: Agent, z0, seqs, cfg: QConfig):
         disc = cfg.gamma ** jnp.arange(H - 1, dtype=z0.dtype)
         run = jnp.einsum("k,ks->s", disc, stage_cost(zs[: H - 1], cfg))
         z_last = zs[H - 2] if H > 1 else jnp.broadcast_to(z0, (seqs.shape[0], 3))
-        term = models.critic_apply(agent.critic, agent.norm, z_last, seqs[:, H - 1])
+        term = critic_value(agent.critic, agent.norm, z_last, seqs[:, H - 1], cfg)
         return run + cfg.gamma ** (H - 1) * term
 
     return jax.vmap(member)(agent.model).mean(0)
 
 
-def cem_action(agent: Agent, z0, key, cfg: QConfig):
+def cem_action(agent: Agent, z0, key, cfg: QConfig, with_cost: bool = False):
     """ū̄ of (72)/(82) by CEM inside Ū(z0): first input of the best sequence (2,)."""
     u_min, u_max = _bounds(cfg, z0.dtype)
     lo, hi = lyapunov_box(agent, z0, cfg)[:2] if cfg.lyapunov else (u_min, u_max)
     H = cfg.cem.horizon
     mean = jnp.broadcast_to(actor(agent, z0, cfg), (H, 2))
     std = jnp.broadcast_to((u_max - u_min) / 4.0, (H, 2))
-    best, _, _ = cem(lambda s: mpc_cost(agent, z0, s, cfg), mean, std, lo, hi, key, cfg.cem)
-    return best[0]
+    best, cost, _ = cem(lambda s: mpc_cost(agent, z0, s, cfg), mean, std, lo, hi, key, cfg.cem)
+    return (best[0], cost) if with_cost else best[0]
 
 
 class Batch(NamedTuple):
@@ -192,6 +211,7 @@ def train(agent: Agent, b: Batch, key, cfg: QConfig):
         return (optax.apply_updates(m, upd), s), loss
 
     (model, model_opt), mloss = jax.lax.scan(mstep, (agent.model, agent.model_opt), None, cfg.model_epochs)
+    (model, model_opt), ok_m = _keep_finite((model, model_opt), (agent.model, agent.model_opt))
     agent = agent._replace(model=model, model_opt=model_opt)
 
     # lines 11-16: critic, one SGD step per transition, in acquisition order
@@ -199,17 +219,20 @@ def train(agent: Agent, b: Batch, key, cfg: QConfig):
         c, s = carry
         z, u, z1 = tr
         u1 = actor(agent, z1, cfg)
-        target = stage_cost(z1, cfg) + cfg.gamma * models.critic_apply(c, agent.norm, z1, u1)
+        target = stage_cost(z1, cfg) + cfg.gamma * critic_value(c, agent.norm, z1, u1, cfg)  # (79)
         target = jax.lax.stop_gradient(target)
-        loss, g = jax.value_and_grad(lambda cc: 0.5 * (models.critic_apply(cc, agent.norm, z, u) - target) ** 2)(c)
+        w = 1.0 - cfg.gamma  # E_c (78) measured in the network's output units
+
+        loss, g = jax.value_and_grad(lambda cc: 0.5 * (w * (critic_value(cc, agent.norm, z, u, cfg) - target)) ** 2)(c)
         upd, s = oc.update(g, s, c)
         return (optax.apply_updates(c, upd), s), loss
 
     (critic, critic_opt), closs = jax.lax.scan(cstep, (agent.critic, agent.critic_opt), (b.z, b.u, b.z_next))
+    (critic, critic_opt), ok_c = _keep_finite((critic, critic_opt), (agent.critic, agent.critic_opt))
     agent = agent._replace(critic=critic, critic_opt=critic_opt)
 
     # lines 17-19: CEM from every z_{n+1} (batched), then the actor steps in order
-    targets = jax.vmap(lambda z1, k: cem_action(agent, z1, k, cfg))(b.z_next, jax.random.split(key, b.z.shape[0]))
+    targets, cem_cost = jax.vmap(lambda z1, k: cem_action(agent, z1, k, cfg, True))(b.z_next, jax.random.split(key, b.z.shape[0]))
     half = (u_max - u_min) / 2.0
 
     def astep(carry, tr):
@@ -227,8 +250,10 @@ def train(agent: Agent, b: Batch, key, cfg: QConfig):
         return (optax.apply_updates(a, upd), s), loss
 
     (act_p, actor_opt), aloss = jax.lax.scan(astep, (agent.actor, agent.actor_opt), (b.z_next, targets))
+    (act_p, actor_opt), ok_a = _keep_finite((act_p, actor_opt), (agent.actor, agent.actor_opt))
     agent = agent._replace(actor=act_p, actor_opt=actor_opt)
-    info = {"model_loss": mloss[-1], "critic_loss": closs.mean(), "actor_loss": aloss.mean()}
+    info = {"model_loss": mloss[-1], "critic_loss": closs.mean(), "actor_loss": aloss.mean(),
+            "finite": jnp.stack([ok_m, ok_c, ok_a, jnp.all(jnp.isfinite(cem_cost))])}  # model, critic, actor update kept; CEM costs finite
     return agent, info
 
 

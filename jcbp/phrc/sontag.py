@@ -63,7 +63,7 @@ def lyapunov_bounds(b, h, u_min, u_max):
     hc = jnp.clip(h, u_min, u_max)
     lo = jnp.where(b < 0, hc, u_min)
     hi = jnp.where(b > 0, hc, u_max)
-    return lo + 0 * hi, hi + 0 * lo
+    return lo + 0 * hi, hi + 0 * lo  # both broadcast to the common shape
 
 
 def lyapunov_box(delta_fn, z, u_min, u_max, dt: float, p1=P1, p2=P2):

@@ -131,9 +131,10 @@ def energy(tb: Testbed, x, v, x_d, stiffness=None):
 
 
 def modified_energy(tb: Testbed, x_prev, v, x_d, stiffness=None):
-    """The quadratic invariant of symplectic Euler (v⁺ = v - h ω² e, e⁺ = e + h v⁺) for the undamped,
-    unforced impedance: H̃ = ½M v_k² + ½K e_{k-1} e_k-form; evaluated as ½M v² + ½K e⁻ (e⁻ + h v),
-    with e⁻ the position error *before* the tick that produced v. Exactly conserved (to rounding)."""
+    """The quadratic invariant of symplectic Euler for the undamped, unforced impedance.
+    With e = x - x_d and the tick v⁺ = v - h (K/M) e, e⁺ = e + h v⁺, the quantity
+    H̃ = ½M (v⁺)² + ½K e e⁺ is exactly conserved (to rounding). Arguments: x_prev the position before
+    a tick, v the velocity after it (so e⁺ = e + h v)."""
     K = tb.stiffness if stiffness is None else stiffness
     e = x_prev - x_d
     return 0.5 * tb.mass * v**2 + 0.5 * K * e * (e + tb.dt * v)

@@ -201,10 +201,23 @@ def test_training_step_is_deterministic_for_a_key_and_changes_with_it():
     assert all(jax.tree_util.tree_leaves(same))
     assert not bool(jnp.all(a1.actor[0][0] == a3.actor[0][0]))  # the CEM draws differ → actor targets differ
     for v in i1.values():
-        assert np.isfinite(float(v))
+        assert np.all(np.isfinite(np.asarray(v)))
+    assert np.all(np.asarray(i1["finite"]))  # no update was dropped as non-finite
     # the model, critic and actor all moved
     for new, old in ((a1.model, agent.model), (a1.critic, agent.critic), (a1.actor, agent.actor)):
         assert float(jnp.abs(new[0][0] - old[0][0]).max()) > 0
+
+
+def test_nonfinite_updates_are_dropped_and_reported():
+    """A NaN in the data must not reach the weights silently: the update is dropped, info says so."""
+    _, train = small_jitted()
+    agent = qlmpvic.init(jax.random.PRNGKey(0), SMALL)
+    b = _batch()
+    bad = b._replace(z_next=b.z_next.at[0, 2].set(jnp.nan))
+    a1, info = train(agent, bad, jax.random.PRNGKey(7))
+    assert not bool(np.all(np.asarray(info["finite"])))
+    for leaf in jax.tree_util.tree_leaves((a1.model, a1.critic, a1.actor)):
+        assert np.all(np.isfinite(np.asarray(leaf)))
 
 
 def test_session_is_deterministic_for_a_key():
