@@ -263,17 +263,20 @@ def compare(out: Path, size: Size, key, tb=tbm.Testbed(), fitted=None) -> dict:
             scen[name] = _summary(_metrics_all(log, users, tb, size.motions))
             scen[name]["wall_s"] = wall
             if "finite" in info:  # training blocks whose update (model, critic, actor, CEM) was non-finite
-                scen[name]["nonfinite_blocks"] = np.asarray(~info["finite"]).reshape(-1, np.shape(info["finite"])[-1]).sum(0).tolist()
+                bad = np.asarray(~info["finite"])
+                scen[name]["nonfinite_blocks"] = bad.reshape(bad.shape[0] * bad.shape[1], -1).sum(0).tolist()
             if name.startswith("qlmpvic"):
                 u = np.asarray(log.u)
                 scen[name]["setpoint_at_a_bound_frac"] = float(np.mean(np.isclose(u[..., 0], qc.u_min[0])
                                                                        | np.isclose(u[..., 0], qc.u_max[0])))
                 lo, hi, _, _ = jax.vmap(lambda z: qlmpvic.lyapunov_box(qa, z, qc))(jnp.asarray(log.z).reshape(-1, 3))
                 scen[name]["lyapunov_box_collapsed_frac"] = [float(v) for v in np.mean(np.isclose(lo, hi), 0)]
-        q, m = scen["qlmpvic"], scen["mbrlc"]
-        scen["qlmpvic_better_frac"] = {kk: float(np.mean(np.array(q[kk]["per_user"]) < np.array(m[kk]["per_user"])))
-                                       for kk in ("mean_abs_force", "peak_abs_force", "rms_jerk", "oscillations")}
-        scen["qlmpvic_beats_mbrlc_on_effort"] = bool(q["mean_abs_force"]["mean"] < m["mean_abs_force"]["mean"])
+        m = scen["mbrlc"]
+        for qn in ("qlmpvic", "qlmpvic_no_lyapunov"):  # fraction of users where the Q variant is better than MBRLC
+            q = scen[qn]
+            scen[f"{qn}_better_frac"] = {kk: float(np.mean(np.array(q[kk]["per_user"]) < np.array(m[kk]["per_user"])))
+                                         for kk in ("mean_abs_force", "peak_abs_force", "rms_jerk", "oscillations")}
+            scen[f"{qn}_beats_mbrlc_on_effort"] = bool(q["mean_abs_force"]["mean"] < m["mean_abs_force"]["mean"])
         res["scenarios"]["payload" if payload else "no_payload"] = scen
     res["users"], res["motions"] = size.users, size.motions
     res["agents"] = {"qlmpvic": qa, "mbrlc": ma}
