@@ -38,12 +38,13 @@ class Size:
     actor_hidden: tuple = (64,) * 3
     critic_hidden: tuple = (128,) * 3
     cem_horizon: int = 7
+    ablation: bool = True  # also run Q-LMPVIC without the Lyapunov bounds (87)
 
 
 SIZES = {
     "small": Size(users=3, motions=2, explore_sessions=2, fit_epochs=30, pretrain_sessions=2, scratch_users=2,
                   scratch_sessions=2, model_hidden=(32, 32), actor_hidden=(16, 16, 16), critic_hidden=(16, 16, 16),
-                  cem_horizon=3),
+                  cem_horizon=3, ablation=False),
     "cpu": Size(model_hidden=(128,) * 3),
     "full": Size(),
 }
@@ -245,7 +246,8 @@ def compare(out: Path, size: Size, key, tb=tbm.Testbed(), fitted=None) -> dict:
     fctrl = session.qlmpvic_controller(qc_free, tb.stiffness)
     t0 = time.perf_counter()
     qa, qhist = pretrain(tb, qctrl, fitted["qlmpvic"], hm.nominal(), k[1], size.pretrain_sessions, size.motions)
-    fa, fhist = pretrain(tb, fctrl, fitted["qlmpvic"], hm.nominal(), k[1], size.pretrain_sessions, size.motions)
+    fa, fhist = (pretrain(tb, fctrl, fitted["qlmpvic"], hm.nominal(), k[1], size.pretrain_sessions, size.motions)
+                 if size.ablation else (None, []))
     ma, mhist = pretrain(tb, mctrl, fitted["mbrlc"], hm.nominal(), k[2], size.pretrain_sessions, size.motions)
     t_pre = time.perf_counter() - t0
     res = {"pretrain_mean_abs_force": {"qlmpvic": qhist, "mbrlc": mhist, "qlmpvic_no_lyapunov": fhist},
@@ -254,8 +256,10 @@ def compare(out: Path, size: Size, key, tb=tbm.Testbed(), fitted=None) -> dict:
     for payload in (False, True):
         users = hm.sample_population(k[3], size.users, payload=payload)
         scen = {}
-        for name, ctrl, st in (("qlmpvic", qctrl, qa), ("mbrlc", mctrl, ma), ("qlmpvic_no_lyapunov", fctrl, fa),
-                               ("fixed", session.fixed_controller(), None)):
+        runs = [("qlmpvic", qctrl, qa), ("mbrlc", mctrl, ma), ("fixed", session.fixed_controller(), None)]
+        if size.ablation:
+            runs.insert(2, ("qlmpvic_no_lyapunov", fctrl, fa))
+        for name, ctrl, st in runs:
             t0 = time.perf_counter()
             _, log, info = _population_run(tb, ctrl, st, users, k[4], nb, True, size.motions, False)
             jax.block_until_ready(log)
@@ -272,7 +276,7 @@ def compare(out: Path, size: Size, key, tb=tbm.Testbed(), fitted=None) -> dict:
                 lo, hi, _, _ = jax.vmap(lambda z: qlmpvic.lyapunov_box(qa, z, qc))(jnp.asarray(log.z).reshape(-1, 3))
                 scen[name]["lyapunov_box_collapsed_frac"] = [float(v) for v in np.mean(np.isclose(lo, hi), 0)]
         m = scen["mbrlc"]
-        for qn in ("qlmpvic", "qlmpvic_no_lyapunov"):  # fraction of users where the Q variant is better than MBRLC
+        for qn in [n for n in ("qlmpvic", "qlmpvic_no_lyapunov") if n in scen]:  # users where the Q variant beats MBRLC
             q = scen[qn]
             scen[f"{qn}_better_frac"] = {kk: float(np.mean(np.array(q[kk]["per_user"]) < np.array(m[kk]["per_user"])))
                                          for kk in ("mean_abs_force", "peak_abs_force", "rms_jerk", "oscillations")}
@@ -291,12 +295,19 @@ def training_time(size: Size, key, tb=tbm.Testbed(), reference=None) -> dict:
     ctrl = session.qlmpvic_controller(qc, tb.stiffness)
     k = jax.random.split(key, 3)
     users = hm.sample_population(k[0], size.scratch_users)
-    agents = jax.vmap(lambda kk: qlmpvic.init(kk, qc))(jax.random.split(k[1], size.scratch_users))
+    agents = [qlmpvic.init(kk, qc) for kk in jax.random.split(k[1], size.scratch_users)]
     nb = session.n_blocks_for(tb, qc.n_h, float(hm.max_session_duration(size.motions)))
+    run = session.jitted_run(tb, ctrl, nb, True, size.motions, None)  # the pre-training's compiled session
     hist = []
     for kk in jax.random.split(k[2], size.scratch_sessions):
-        agents, log, _ = _population_run(tb, ctrl, agents, users, kk, nb, True, size.motions, True)
-        hist.append([r["mean_abs_force"] for r in _metrics_all(log, users, tb, size.motions)])
+        row = []
+        for i, ki in enumerate(jax.random.split(kk, size.scratch_users)):
+            h = jax.tree_util.tree_map(lambda l: l[i], users)
+            agents[i], log, _ = run(agents[i], h, ki)
+            li = jax.tree_util.tree_map(np.asarray, log)
+            row.append(metrics.session_metrics(li, tb.dt, tb.hl_dt, float(hm.session_duration(h, size.motions)),
+                                               size.motions)["mean_abs_force"])
+        hist.append(row)
     hist = np.array(hist)  # (sessions, users)
     sess_s = nb * qc.n_h * tb.hl_dt
     res = {"session_s": sess_s, "mean_abs_force_per_session": hist.tolist(), "reference": reference}

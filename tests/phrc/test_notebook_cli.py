@@ -37,6 +37,6 @@ def test_notebook_executes_at_small_size(tmp_path):
     res = json.loads((tmp_path / "qlmpvic_out" / "notebook.json").read_text())
     sc = res["compare"]["scenarios"]
     for scen in ("no_payload", "payload"):
-        for name in ("qlmpvic", "mbrlc", "fixed", "qlmpvic_no_lyapunov"):
+        for name in ("qlmpvic", "mbrlc", "fixed"):  # the no-Lyapunov ablation runs at sizes cpu/full
             assert sc[scen][name]["mean_abs_force"]["mean"] > 0
     assert (tmp_path / "qlmpvic_out" / "fig10_session.png").exists()
