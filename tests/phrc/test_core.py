@@ -284,3 +284,13 @@ def test_minimum_jerk_reference_visits_both_walls_ten_times():
     ups = np.sum((x[1:] >= 0.5) & (x[:-1] < 0.5))
     assert ups == 10
     assert np.all(x[t >= float(human.session_duration(h))] == 0.3)
+
+
+def test_act_and_train_are_single_jitted_functions_compiled_once():
+    act, train = small_jitted()
+    agent = qlmpvic.init(jax.random.PRNGKey(0), SMALL)
+    for z in (jnp.array([0.1, 0.5, 3.0]), jnp.array([-0.2, 0.4, -7.0])):
+        act(agent, z)
+    for k in (1, 2):
+        train(agent, _batch(), jax.random.PRNGKey(k))
+    assert act._cache_size() == 1 and train._cache_size() == 1
