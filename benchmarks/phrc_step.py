@@ -106,6 +106,21 @@ def bench_session(size_name, users, motions):
             t, c, sim_s / t)
 
 
+def bench_panda():
+    """One high-level interval (167 ticks at 1 kHz) of the Panda torque testbed through the eSNS."""
+    from jcbp.phrc import panda
+
+    ptb = panda.PandaTestbed()
+    q0 = panda.initial_configuration()
+    r = panda.robot()
+    p0, quat0 = panda.kin.frame_pose(r, q0, panda.FRAME)
+    h = human.nominal()
+    f = jax.jit(lambda s, k: panda.interval(ptb, h, s, 0.4, 500.0, 0.7, k, p0, quat0)[0].q)
+    t, c = timed(f, panda.initial_state(q0), jax.random.PRNGKey(0), repeats=5)
+    n = ptb.base.substeps
+    return ("panda", f"Panda torque testbed, {n} ticks (eSNS + MJX M, h per tick)", 1, t / n, c, (1.0 / (t / n)) / 1000.0)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", default="tab1,small")
@@ -114,22 +129,25 @@ def main():
     ap.add_argument("--session", default="cpu", help="experiments size for the population session ('' to skip)")
     ap.add_argument("--users", type=int, default=20)
     ap.add_argument("--motions", type=int, default=10)
+    ap.add_argument("--panda", action="store_true", help="also time the Panda testbed tick (ratio vs 1 kHz real time)")
     ap.add_argument("--append", action="store_true", help="append the table to BENCHMARKS.md")
     args = ap.parse_args()
     devs = jax.devices()
     rows = []
-    for s in args.sizes.split(","):
+    for s in filter(None, args.sizes.split(",")):
         rows += bench_size(s, args.batch, args.repeats)
     if args.session:
         rows.append(bench_session(args.session, args.users, args.motions))
+    if args.panda:
+        rows.append(bench_panda())
     head = (f"## phrc_step — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores visible), "
             f"devices {[str(d) for d in devs]} ({devs[0].device_kind}), float32, jax {jax.__version__}")
     lines = [head, "",
              "peer: the paper's rates (Tab. 1 hardware, 1 GPU + 12 cores): high level 6 Hz, training 1.2 Hz; "
-             "the session row's ratio is simulated seconds per wall second (all users)", "",
+             "the session row's ratio is simulated seconds per wall second (all users); the panda row's ratio is tick rate / 1 kHz", "",
              "| size | step | batch | time per item [ms] | rate [Hz] | compile [s] | ratio vs paper |", "|---|---|---|---|---|---|---|"]
     for name, what, batch, t, c, ratio in rows:
-        rate = 1 / t if "session" not in what else float("nan")
+        rate = 1 / t if "session" not in what else float("nan")  # per tick for the panda row
         lines.append(f"| {name} | {what} | {batch} | {t * 1e3:.3g} | {rate:.4g} | {c:.1f} | {ratio:.3g} |")
     table = "\n".join(lines)
     print(table)
