@@ -28,12 +28,18 @@ def test_notebook_executes_at_small_size(tmp_path):
     nbformat = pytest.importorskip("nbformat")
     nbclient = pytest.importorskip("nbclient")
     nb = nbformat.read(ROOT / "notebooks" / "qlmpvic.ipynb", as_version=4)
-    env_path = os.environ.get("PYTHONPATH", "")
-    os.environ["PYTHONPATH"] = str(ROOT) + (os.pathsep + env_path if env_path else "")
+    saved = {k: os.environ.get(k) for k in ("PYTHONPATH", "XLA_FLAGS")}
+    os.environ["PYTHONPATH"] = str(ROOT) + (os.pathsep + saved["PYTHONPATH"] if saved["PYTHONPATH"] else "")
+    # small sizes: compile time dominates, so the kernel's XLA skips LLVM's backend optimisation
+    os.environ["XLA_FLAGS"] = ((saved["XLA_FLAGS"] or "") + " --xla_backend_optimization_level=0").strip()
     try:
         nbclient.NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
     finally:
-        os.environ["PYTHONPATH"] = env_path
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     res = json.loads((tmp_path / "qlmpvic_out" / "notebook.json").read_text())
     sc = res["compare"]["scenarios"]
     for scen in ("no_payload", "payload"):

@@ -1,6 +1,7 @@
 """The Panda torque testbed (impedance through the acceleration-level eSNS with joint and torque
 limits, MJX dynamics): along z it behaves like the 1-DoF testbed, the other DoFs hold, limits hold.
-The MJX + eSNS tick compiles in ~15-40 s on this 2-core machine (the slowest test but the notebook)."""
+The MJX + eSNS tick compiles in 15-30 s on the shared 2-core VM (the folder stays inside its 150 s
+CI budget with it: 132 s measured at load average 5)."""
 
 import jax
 import jax.numpy as jnp
