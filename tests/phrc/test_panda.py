@@ -6,7 +6,6 @@ CI budget with it: 132 s measured at load average 5)."""
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
 from jcbp.phrc import human, panda, session, testbed
 
