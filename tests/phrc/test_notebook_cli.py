@@ -1,0 +1,48 @@
+"""The CLI subcommand and the notebook (executed at SIZE = "small", as CI runs it)."""
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from jcbp import cli
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_cli_phrc_fields_writes_json_with_nonpositive_vdot(tmp_path):
+    assert cli.main(["phrc", "fields", "--out", str(tmp_path)]) == 0
+    res = json.loads((tmp_path / "phrc_fields.json").read_text())
+    assert res["fields"]["max_Vdot"] <= 0.0  # (44) on the whole grid
+    assert res["fields"]["h1_jump_at_xdot0"] > 0.0  # the discontinuity of Fig. 2 at ẋ = 0
+    assert (tmp_path / "sontag_fields.png").exists() and res["devices"]
+
+
+def test_cli_phrc_rejects_unknown_experiment():
+    with pytest.raises(SystemExit):
+        cli.main(["phrc", "nonsense"])
+
+
+def test_notebook_executes_at_small_size(tmp_path):
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    nb = nbformat.read(ROOT / "notebooks" / "qlmpvic.ipynb", as_version=4)
+    saved = {k: os.environ.get(k) for k in ("PYTHONPATH", "XLA_FLAGS")}
+    os.environ["PYTHONPATH"] = str(ROOT) + (os.pathsep + saved["PYTHONPATH"] if saved["PYTHONPATH"] else "")
+    # small sizes: compile time dominates, so the kernel's XLA skips LLVM's backend optimisation
+    os.environ["XLA_FLAGS"] = ((saved["XLA_FLAGS"] or "") + " --xla_backend_optimization_level=0").strip()
+    try:
+        nbclient.NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    res = json.loads((tmp_path / "qlmpvic_out" / "notebook.json").read_text())
+    sc = res["compare"]["scenarios"]
+    for scen in ("no_payload", "payload"):
+        for name in ("qlmpvic", "mbrlc", "fixed"):  # the no-Lyapunov ablation runs at sizes cpu/full
+            assert sc[scen][name]["mean_abs_force"]["mean"] > 0
+    assert (tmp_path / "qlmpvic_out" / "fig10_session.png").exists()
