@@ -1,0 +1,225 @@
+"""The three case studies of thesis 4.4.1 (Euler vs RK4 CLIK on the LBR iiwa 7), vmapped over γ, T, q0.
+
+What the thesis gives and what we chose (it is silent or inconsistent with our model on these):
+
+- Frame: the iiwa7 flange (our model puts it 0.126 m past A6, the data sheet value; the thesis's
+  p0 z = 0.2290 m implies 0.111 m, so our p0 z is 0.2140 m; x = 0.5657 m and the orientation
+  (0, 0, 1, 0) match).
+- Case 1: the thesis prints q0 with six entries; we use its case-2 q0 [0, π/4, 0, −π/2, 0, π/4, 0],
+  which gives the thesis's p0 x and orientation. p̄_d = p0 + (0.05, 0, 0) m with the thesis's
+  quaternion (0.0049, 0, 0.9999, 0) (normalised), so e0 = (−0.05, 0, 0) m and ‖e_o0‖ ≈ 0.0049 as printed.
+  T (not given; γ is a multiple of 1/T so the iteration counts do not depend on it) = 0.01 s;
+  "converged" = ‖e‖₂ < TOL (1e-6, not given), at most 500 iterations as in Fig. 4.24.
+- Tab. 4.7: q0 = case-1 q0 + a seeded Gaussian perturbation (σ from 0.05 to 1.2 rad, inside the
+  joint limits), γ = 1/T; the thesis samples q0 "randomly" without saying how.
+- Case 2: circle in the x-z plane through p0 (its top point, moving towards +x, as the thesis's
+  p_d(t)), radius 0.1 m and duration 5 s with the trapezoidal profile of `task.circle_path`
+  (neither is given), orientation held at (0, 0, 1, 0). γ = 1/T.
+- Case 3: the thesis's q0 [0, 1.2879, 0, −0.6988, 0, −0.4160, 0] puts our flange z-axis horizontal
+  (quaternion (0.7071, 0, 0.7071, 0)), not along (0, 0, 1, 0): we hold the orientation of q0. The
+  circle starts at p0 (its bottom point, towards +x, as printed) with the radius at which the
+  wrist centre just reaches the shoulder-wrist distance of the stretched arm (0.8 m) at the
+  quarter turn: the path runs through the elbow singularity (q4 = 0) tangentially (r ≈ 0.0500 m).
+  5 s, T = 0.01 s as in the thesis.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax.numpy as jnp
+import numpy as np
+
+from .. import kin, task
+from .clik import INTEGRATORS, Clik, diverged, iterations_to_converge, stable_gamma_T
+
+ROBOT, FRAME = "iiwa7", "flange"
+POC = (ROBOT, FRAME)
+Q0_CASE1 = np.array([0.0, np.pi / 4, 0.0, -np.pi / 2, 0.0, np.pi / 4, 0.0])
+Q0_CASE2 = Q0_CASE1
+Q0_CASE3 = np.array([0.0, 1.2879, 0.0, -0.6988, 0.0, -0.4160, 0.0])
+DP_CASE1 = np.array([0.05, 0.0, 0.0])  # [m] p̄_d − p0
+QUAT_D_CASE1 = np.array([0.0049, 0.0, 0.9999, 0.0]) / np.linalg.norm([0.0049, 0.0, 0.9999, 0.0])
+QUAT_DOWN = np.array([0.0, 0.0, 1.0, 0.0])
+T_CASE1 = 0.01  # [s]
+TOL = 1e-6  # convergence: ‖e‖₂ < TOL
+MAX_ITER = 500  # Fig. 4.24
+R_CASE2, DURATION = 0.1, 5.0  # [m], [s]
+T_CASE3 = 0.01
+GAMMA_T_FIG424 = (0.1, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 1.9, 2.0, 2.25, 2.5, 2.7, 2.9)
+T_FIG426 = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05)
+GAMMA_T_FIG429 = (0.1, 0.5, 1.0, 1.5, 2.0, 2.5)
+
+
+@functools.lru_cache(maxsize=1)
+def system():
+    return kin.System((kin.load(ROBOT),))
+
+
+def pose0(q0):
+    p, quat = kin.system_frame_pose(system(), jnp.asarray(q0, float), *POC)
+    return np.asarray(p), np.asarray(quat)
+
+
+def _pose_task(pos_d, quat_d):
+    return (task.cartesian_pose(POC, pos_d, quat_d),)
+
+
+# Case 1 -----------------------------------------------------------------------------------
+def case1_task():
+    p0, _ = pose0(Q0_CASE1)
+    pd = p0 + DP_CASE1
+    return _pose_task(lambda t: jnp.asarray(pd), lambda t: jnp.asarray(QUAT_D_CASE1))
+
+
+@functools.lru_cache(maxsize=None)
+def _clik(case: str, integrator: str, duration: float = DURATION) -> Clik:
+    if case == "case1":
+        return Clik(system(), case1_task(), integrator=integrator)
+    build = {"case2": case2_task, "case3": case3_task}[case]
+    return Clik(system(), build(duration), integrator=integrator)
+
+
+def fig4_24(gamma_T=GAMMA_T_FIG424, T=T_CASE1, steps=MAX_ITER, tol=TOL, q0=Q0_CASE1) -> dict:
+    """Case 1: ‖e_k‖ and iterations to ‖e‖ < tol for each γ = γT/T, Euler and RK4 (−1: none within
+    `steps`). Also the largest γT of the grid that converged, per integrator."""
+    gT = np.asarray(gamma_T, float)
+    out = dict(gamma_T=gT.tolist(), T=T, tol=tol, steps=steps, iterations={}, e_norm={}, diverged={}, max_stable_gamma_T={},
+               linear_stable_gamma_T={i: stable_gamma_T(i) for i in INTEGRATORS})
+    for integ in INTEGRATORS:
+        log = _clik("case1", integ).batch(q0, gT / T, T, steps=steps)
+        en = np.asarray(log.e_norm)
+        it = iterations_to_converge(en, tol)
+        out["iterations"][integ] = it.tolist()
+        out["e_norm"][integ] = en
+        out["diverged"][integ] = diverged(en).tolist()
+        ok = gT[it >= 0]
+        out["max_stable_gamma_T"][integ] = float(ok.max()) if ok.size else None
+    out["e0"] = float(out["e_norm"]["euler"][0, 0])
+    return out
+
+
+def random_configurations(n, seed=0, q0=Q0_CASE1, scales=(0.05, 1.2)):
+    """n configurations q0 + σ_i N(0, I), σ_i log-spaced in `scales`, redrawn until inside the joint
+    limits (seeded)."""
+    r = system().robots[0]
+    rng = np.random.default_rng(seed)
+    sig = np.geomspace(scales[0], scales[1], n)
+    out = []
+    for s in sig:
+        while True:
+            q = q0 + s * rng.normal(size=q0.shape)
+            if np.all(q > r.q_min) and np.all(q < r.q_max):
+                out.append(q)
+                break
+    return np.stack(out)
+
+
+def tab4_7(n=9, seed=0, T=T_CASE1, steps=MAX_ITER, tol=TOL) -> dict:
+    """Tab. 4.7: iterations to converge from random q0 towards p̄_d at γ = 1/T, sorted by ‖e_p0‖."""
+    qs = random_configurations(n, seed)
+    rows = None
+    out = dict(T=T, gamma=1 / T, tol=tol, iterations={})
+    for integ in INTEGRATORS:
+        log = _clik("case1", integ).batch(qs, 1 / T, T, steps=steps)
+        e0 = np.asarray(log.e[:, 0])
+        if rows is None:
+            order = np.argsort(np.linalg.norm(e0[:, :3], axis=1))
+            rows = order
+            out["e_p0"] = np.linalg.norm(e0[order, :3], axis=1).tolist()
+            out["e_o0"] = np.linalg.norm(e0[order, 3:], axis=1).tolist()
+            out["q0"] = qs[order].tolist()
+        out["iterations"][integ] = iterations_to_converge(np.asarray(log.e_norm), tol)[rows].tolist()
+    return out
+
+
+# Case 2 -----------------------------------------------------------------------------------
+def _circle(p_start, radius, top: bool, duration=DURATION):
+    """Circle in the world x-z plane starting at p_start, its top (towards +x, Case 2) or bottom
+    (towards +x, Case 3) point."""
+    if top:
+        return task.circle_path(p_start - np.array([0, 0, radius]), radius, duration, normal=(0.0, 1.0, 0.0), start_angle=np.pi)
+    return task.circle_path(p_start + np.array([0, 0, radius]), radius, duration, normal=(0.0, -1.0, 0.0), start_angle=np.pi)
+
+
+def case2_task(duration=DURATION):
+    p0, _ = pose0(Q0_CASE2)
+    path = _circle(p0, R_CASE2, top=True, duration=duration)
+    return _pose_task(lambda t: path(t)[0], lambda t: jnp.asarray(QUAT_DOWN))
+
+
+def fig4_26(Ts=T_FIG426, duration=DURATION) -> dict:
+    """Case 2: Cartesian position / orientation error over the circle for each T at γ = 1/T, with
+    and without feedforward; max and mean over the horizon per T. All T share one step count
+    (the smallest T's); samples past the horizon are masked."""
+    Ts = np.asarray(Ts, float)
+    steps = int(np.ceil(duration / Ts.min())) + 1
+    out = dict(T=Ts.tolist(), gamma_T=1.0, duration=duration, feedforward={}, no_feedforward={})
+    ff = np.repeat([1.0, 0.0], len(Ts))
+    TT = np.tile(Ts, 2)
+    for integ in INTEGRATORS:
+        log = _clik("case2", integ, duration).batch(Q0_CASE2, 1.0 / TT, TT, steps=steps, feedforward=ff)
+        within = np.asarray(log.t) <= duration + 1e-9  # (B, S): samples inside the horizon
+        e = np.asarray(log.e)
+        ep = np.where(within, np.linalg.norm(e[..., :3], axis=-1), 0.0)
+        eo = np.where(within, np.linalg.norm(e[..., 3:], axis=-1), 0.0)
+        n = within.sum(axis=1)
+        div = diverged(np.asarray(log.e_norm))
+        for key, sl in (("feedforward", slice(0, len(Ts))), ("no_feedforward", slice(len(Ts), None))):
+            out[key][integ] = dict(max_e_p=ep.max(axis=1)[sl].tolist(), mean_e_p=(ep.sum(axis=1) / n)[sl].tolist(),
+                                   max_e_o=eo.max(axis=1)[sl].tolist(), mean_e_o=(eo.sum(axis=1) / n)[sl].tolist(),
+                                   diverged=div[sl].tolist())
+    return out
+
+
+# Case 3 -----------------------------------------------------------------------------------
+def singular_radius(q0=Q0_CASE3):
+    """Radius of the Case-3 circle (bottom point at p(q0), in the x-z plane) whose wrist-centre
+    circle touches the sphere of the stretched arm about the shoulder: ‖w0 + r ẑ − s‖ + r = L."""
+    sys_ = system()
+    r = sys_.robots[0]
+    q = jnp.asarray(q0, float)
+    s = np.asarray(kin.frame_pose(r, q, "link2")[0])
+    w0 = np.asarray(kin.frame_pose(r, q, "link6")[0])
+    z = jnp.zeros(r.dof)
+    L = float(np.linalg.norm(np.asarray(kin.frame_pose(r, z, "link6")[0]) - np.asarray(kin.frame_pose(r, z, "link2")[0])))
+    a, b = w0[0] - s[0], w0[2] - s[2]
+    return (L**2 - a**2 - b**2) / (2 * (b + L)), L
+
+
+def case3_task(duration=DURATION):
+    p0, quat0 = pose0(Q0_CASE3)
+    radius, _ = singular_radius()
+    path = _circle(p0, radius, top=False, duration=duration)
+    return _pose_task(lambda t: path(t)[0], lambda t: jnp.asarray(quat0))
+
+
+E_FAIL = 0.02  # [m | -] Case 3: a run whose tracking error exceeds this has lost the path (unstable)
+
+
+def fig4_29(gamma_T=GAMMA_T_FIG429, T=T_CASE3, duration=DURATION) -> dict:
+    """Case 3: joint velocity smoothness and tracking through the singularity for each γ = γT/T,
+    with and without feedforward. Smoothness: max_k ‖q̇_{k+1} − q̇_k‖ [rad/s] and the total
+    variation Σ_k ‖q̇_{k+1} − q̇_k‖; peak ‖q̇‖. unstable: max ‖e‖ > E_FAIL (or diverged)."""
+    gT = np.asarray(gamma_T, float)
+    steps = int(round(duration / T))
+    radius, L = singular_radius()
+    out = dict(gamma_T=gT.tolist(), T=T, duration=duration, radius=radius, stretched_length=L,
+               e_fail=E_FAIL, feedforward={}, no_feedforward={})
+    ff = np.repeat([1.0, 0.0], len(gT))
+    gg = np.tile(gT, 2) / T
+    for integ in INTEGRATORS:
+        log = _clik("case3", integ, duration).batch(Q0_CASE3, gg, T, steps=steps, feedforward=ff)
+        qd = np.asarray(log.qd)
+        dq = np.linalg.norm(np.diff(qd, axis=1), axis=-1)
+        e = np.asarray(log.e)
+        en = np.asarray(log.e_norm)
+        div = diverged(en) | (en.max(axis=1) > E_FAIL)
+        for key, sl in (("feedforward", slice(0, len(gT))), ("no_feedforward", slice(len(gT), None))):
+            out[key][integ] = dict(max_dqd=dq.max(axis=1)[sl].tolist(), tv_qd=dq.sum(axis=1)[sl].tolist(),
+                                   max_qd=np.linalg.norm(qd, axis=-1).max(axis=1)[sl].tolist(),
+                                   max_e_p=np.linalg.norm(e[..., :3], axis=-1).max(axis=1)[sl].tolist(),
+                                   max_e_o=np.linalg.norm(e[..., 3:], axis=-1).max(axis=1)[sl].tolist(),
+                                   final_e=en[sl, -1].tolist(), unstable=div[sl].tolist(),
+                                   min_abs_q4=float(np.abs(np.asarray(log.q)[sl, :, 3]).min()), _qd=qd[sl], _t=np.asarray(log.t)[0])
+    return out
