@@ -1,0 +1,168 @@
+"""Euler vs RK4 CLIK (4.58)-(4.60) and the 4.4.1 claims on short runs (float64).
+
+Oracles independent of the studies: a joint-space task e = q − q_d has J_c = I, so the CLIK is the
+linear recursion e⁺ = a(γT) e exactly (Euler a = 1 − x, RK4 the degree-4 Taylor polynomial of
+e^{−x}); and an RK4 step written out by hand from (4.60), with the references at t + T/2.
+Short sizes share one compiled function per (case, integrator): every call of a case uses the
+same batch size and step count.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jcbp import kin, task
+from jcbp.analysis import Clik, amplification, iterations_to_converge, stable_gamma_T, studies
+
+GT1 = (0.25, 0.5, 1.0, 1.5, 2.0, 2.5)  # Fig. 4.24 grid (short)
+STEPS1 = 150
+
+
+@pytest.fixture(scope="module")
+def fig424():
+    return studies.fig4_24(gamma_T=GT1, steps=STEPS1)
+
+
+def test_joint_target_clik_matches_the_linear_recursion_of_each_integrator():
+    sys_ = kin.System((kin.load("kr6r900"),))
+    qd_ = np.array([0.3, -1.2, 1.4, 0.2, 0.9, -0.4])
+    c = task.joint_target(sys_, "kr6r900", lambda t: jnp.asarray(qd_) + 0.0 * t)
+    e0 = np.array([0.1, -0.05, 0.08, 0.2, -0.1, 0.05])
+    for integ in ("euler", "rk4"):
+        log = Clik(sys_, [c], integrator=integ).batch(qd_ + e0, np.array([10.0, 150.0]), 0.01, steps=6)
+        for b, x in enumerate((0.1, 1.5)):
+            want = e0[None] * amplification(integ, x) ** np.arange(6)[:, None]
+            np.testing.assert_allclose(np.asarray(log.e[b]), want, atol=1e-12)
+
+
+def test_rk4_step_equals_the_hand_written_4_60_with_references_at_half_step():
+    sys_ = studies.system()
+    cl = studies._clik("case2", "rk4", 2.0)
+    q, t, g, T = jnp.asarray(studies.Q0_CASE2 + 0.01), 0.37, 30.0, 0.02
+    v = jax.jit(lambda qq, tt: cl.velocity(qq, tt, g, 1.0))
+    r1 = v(q, t)
+    r2 = v(q + T / 2 * r1, t + T / 2)
+    r3 = v(q + T / 2 * r2, t + T / 2)
+    r4 = v(q + T * r3, t + T)
+    np.testing.assert_allclose(jax.jit(cl.step)(q, t, g, T), (r1 + 2 * r2 + 2 * r3 + r4) / 6, atol=1e-12)
+    # and q̇ = J_c⁺(−e_t − γ e) against a finite-difference J_c
+    ev = jax.jit(lambda qq, tt: task.evaluate(sys_, cl.constraints, qq, tt))
+    e = lambda qq: ev(qq, t)  # noqa: E731
+    h = 1e-6
+    J = np.stack([(e(q + h * np.eye(7)[i]) - e(q - h * np.eye(7)[i])) / (2 * h) for i in range(7)], axis=1)
+    et = (ev(q, t + h) - ev(q, t - h)) / (2 * h)
+    np.testing.assert_allclose(v(q, t), np.linalg.pinv(J) @ (-et - g * e(q)), atol=1e-6)
+
+
+def test_stable_gamma_T_of_the_linear_recursion():
+    assert stable_gamma_T("euler") == 2.0
+    x = stable_gamma_T("rk4")
+    assert x == pytest.approx(2.7853, abs=1e-4)
+    assert abs(amplification("rk4", x)) == pytest.approx(1.0, abs=1e-9)
+    with pytest.raises(ValueError):
+        stable_gamma_T("midpoint")
+
+
+def test_fig4_24_case1_starts_at_the_thesis_error(fig424):
+    assert fig424["e0"] == pytest.approx(np.hypot(0.05, 0.0049), rel=0.02)
+
+
+def test_fig4_24_euler_converges_in_fewer_iterations_at_small_gain(fig424):
+    it = fig424["iterations"]
+    for k, gT in enumerate(GT1):
+        if gT <= 1.0:
+            assert 0 <= it["euler"][k] < it["rk4"][k], (gT, it)
+
+
+def test_fig4_24_rk4_converges_for_a_larger_gamma_T_range(fig424):
+    it = fig424["iterations"]
+    gT = np.asarray(GT1)
+    assert it["euler"][list(gT).index(2.0)] == -1  # Euler never converges at γ = 2/T
+    assert it["rk4"][list(gT).index(2.0)] >= 0 and it["rk4"][list(gT).index(2.5)] >= 0
+    assert fig424["max_stable_gamma_T"]["rk4"] > fig424["max_stable_gamma_T"]["euler"]
+
+
+def test_fig4_24_iterations_follow_the_linear_rate_at_small_gain(fig424):
+    """Near convergence the pose error obeys e⁺ ≈ a(γT) e: the count is log(tol/e0)/log|a| ± a few."""
+    for integ in ("euler", "rk4"):
+        for k, gT in enumerate(GT1[:2]):
+            want = np.log(studies.TOL / fig424["e0"]) / np.log(abs(amplification(integ, gT)))
+            assert abs(fig424["iterations"][integ][k] - want) <= 3, (integ, gT)
+
+
+def test_tab4_7_iterations_from_random_q0():
+    """Thesis: Euler needs fewer iterations, except that at very large initial errors RK4 sometimes
+    converges in fewer or about as many. Ours (γT = 1, quadratic Euler convergence near the goal):
+    Euler needs fewer iterations at small e0 and RK4 catches up (as many) at the largest — the
+    "fewer for RK4" case did not occur in our samples."""
+    r = studies.tab4_7(n=6, steps=STEPS1)
+    eu, rk = np.asarray(r["iterations"]["euler"]), np.asarray(r["iterations"]["rk4"])
+    assert np.all(eu >= 0) and np.all(rk >= 0)
+    assert np.all(eu <= rk)
+    assert np.all(eu[:3] < rk[:3])
+    assert rk[-1] - eu[-1] < rk[0] - eu[0]  # the gap shrinks at large initial error
+    assert np.all(np.diff(r["e_p0"]) >= 0) and r["e_p0"][-1] > 0.2
+
+
+def test_fig4_26_feedforward_rk4_error_orders_below_euler_and_gap_shrinks_without():
+    r = studies.fig4_26(Ts=(0.01, 0.05), duration=2.0)
+    ff_e, ff_r = np.asarray(r["feedforward"]["euler"]["max_e_p"]), np.asarray(r["feedforward"]["rk4"]["max_e_p"])
+    no_e, no_r = np.asarray(r["no_feedforward"]["euler"]["max_e_p"]), np.asarray(r["no_feedforward"]["rk4"]["max_e_p"])
+    assert np.all(ff_e / ff_r > 10)  # > one order of magnitude (ours ≈ 30×; thesis "two orders on average")
+    assert np.all(no_e / no_r < 1.5)  # without feedforward both lag by ≈ e_t/γ
+    assert np.all(ff_e < no_e)
+    assert ff_e[1] > ff_e[0]  # grows with T
+
+
+@pytest.fixture(scope="module")
+def fig429():
+    # the 5 s circle of the study: on a 2 s circle (faster through the singularity) RK4 had the
+    # larger velocity jumps at γT ≤ 1.5 (2.8 vs 0.14 rad/s) — the smoothness claim depends on the path speed
+    return studies.fig4_29(gamma_T=(0.5, 1.0, 1.5, 2.0, 2.5), duration=5.0)
+
+
+def test_fig4_29_path_goes_through_the_elbow_singularity(fig429):
+    assert fig429["radius"] == pytest.approx(0.05, abs=5e-4)
+    assert fig429["feedforward"]["rk4"]["min_abs_q4"] < 0.01  # q4 = 0: stretched elbow
+
+
+def test_fig4_29_euler_diverges_at_gamma_2_over_T_and_rk4_stays_stable(fig429):
+    """Thesis: Euler starts diverging at γ = 2/T (Fig. 4.30 and 4.32). Ours: without feedforward it
+    does; with feedforward the γT = 2 run stays marginally bounded (linear factor −1: the small
+    tracking error oscillates without decaying, 3× RK4's) and diverges from γT = 2.5 on."""
+    g = fig429["gamma_T"]
+    assert fig429["no_feedforward"]["euler"]["unstable"][g.index(2.0)]
+    assert fig429["feedforward"]["euler"]["unstable"][g.index(2.5)]
+    ff = fig429["feedforward"]
+    assert ff["euler"]["max_e_p"][g.index(2.0)] > 2 * ff["rk4"]["max_e_p"][g.index(2.0)]
+    for key in ("feedforward", "no_feedforward"):
+        assert not any(fig429[key]["rk4"]["unstable"])
+        assert not any(fig429[key]["euler"]["unstable"][: g.index(2.0)])
+
+
+def test_fig4_29_rk4_joint_velocities_are_smoother_through_the_singularity(fig429):
+    g = fig429["gamma_T"]
+    for key in ("feedforward", "no_feedforward"):
+        eu, rk = np.asarray(fig429[key]["euler"]["max_dqd"]), np.asarray(fig429[key]["rk4"]["max_dqd"])
+        assert np.all(rk <= eu * 1.001), (key, eu, rk)
+    # without feedforward the difference grows with the gain (Fig. 4.31)
+    eu, rk = (np.asarray(fig429["no_feedforward"][i]["max_dqd"]) for i in ("euler", "rk4"))
+    ratio = eu / rk
+    assert ratio[g.index(1.5)] > ratio[g.index(0.5)] and ratio[g.index(1.5)] > 1.2
+
+
+def test_iterations_to_converge_marks_never_with_minus_one():
+    np.testing.assert_array_equal(iterations_to_converge(np.array([[1, 0.1, 1e-9], [1, 1, 1]]), 1e-6), [2, -1])
+
+
+def test_bad_input_raises():
+    cl = studies._clik("case1", "euler")
+    with pytest.raises(ValueError):
+        cl.run(np.zeros(6), 1.0, 0.01, steps=3)
+    with pytest.raises(ValueError):
+        cl.run(np.zeros(7), 1.0, -0.01, steps=3)
+    with pytest.raises(ValueError):
+        Clik(studies.system(), [task.joint_position_limits(studies.system(), "iiwa7")])
+    with pytest.raises(ValueError):
+        Clik(studies.system(), studies.case1_task(), integrator="midpoint")
