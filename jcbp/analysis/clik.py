@@ -6,8 +6,7 @@ e(q, t) (m,)), the continuous law (4.51) is
     q̇ = J_c^#(q, t) (−f e_t(q, t) − γ e(q, t)),                     J_c = ∂e/∂q, e_t = ∂e/∂t,
 
 with f = 1 (feedforward, the thesis's v_d) or f = 0 (no feedforward, v_d = 0) and J^# the classic
-Moore-Penrose pseudo-inverse (as in the thesis's simulations; `jnp.linalg.pinv`, SVD with the
-default relative cut-off). Euler (4.58)-(4.59): q_{k+1} = q_k + T q̇(q_k, t_k). RK4 (4.60): the
+Moore-Penrose pseudo-inverse (as in the thesis's simulations: the full-row-rank formula J^T (J J^T)^{-1}). Euler (4.58)-(4.59): q_{k+1} = q_k + T q̇(q_k, t_k). RK4 (4.60): the
 four slopes at (q_k, t_k), (q_k + T/2 r₁, t_k + T/2), (q_k + T/2 r₂, t_k + T/2), (q_k + T r₃, t_k + T);
 the references of the middle two at t_k + T/2 (the thesis generates its trajectory at half the
 sampling time for them; here p_d(t) is a function, so it is evaluated there).
@@ -79,9 +78,11 @@ class Clik:
         return lin.e, lin.J_c, lin.e_t
 
     def velocity(self, q, t, gamma, f=1.0):
-        """q̇ = J_c^# (−f e_t − γ e) (4.51), Moore-Penrose J_c^#; f = 1 with feedforward, 0 without."""
+        """q̇ = J_c^# (−f e_t − γ e) (4.51) with the classic Moore-Penrose J_c^# = J_cᵀ(J_c J_cᵀ)⁻¹
+        (full row rank; at an exact singularity the solve is non-finite and the run is marked
+        diverged); f = 1 with feedforward, 0 without."""
         e, J, et = self.linearise(q, t)
-        return jnp.linalg.pinv(J) @ (-gamma * e - f * et)
+        return J.T @ spd_solve(J @ J.T, -gamma * e - f * et)
 
     # (4.58)-(4.60) --------------------------------------------------------------------------
     def step(self, q, t, gamma, T, f=1.0):
@@ -146,6 +147,26 @@ class Clik:
         q0 = jnp.broadcast_to(q0, B + (self.system.dof,))
         g, Ts, ff = (jnp.broadcast_to(jnp.asarray(x), B) for x in (g, Ts, ff))
         return self._batch(q0, g, Ts, ff, t0, int(steps))
+
+
+def spd_solve(A, b):
+    """x = A⁻¹ b for a small SPD A (m, m) by an unrolled Cholesky in plain jnp ops (m static).
+    No LAPACK custom call: those inside a vmapped lax.scan deadlocked the XLA CPU runtime
+    (jaxlib 0.10.2; see esns.solver._gs_pinv) — seen here with batched CLIK rollouts."""
+    m = A.shape[0]
+    L = [[None] * m for _ in range(m)]
+    for j in range(m):
+        d = A[j, j] - sum(L[j][k] ** 2 for k in range(j))
+        L[j][j] = jnp.sqrt(d)
+        for i in range(j + 1, m):
+            L[i][j] = (A[i, j] - sum(L[i][k] * L[j][k] for k in range(j))) / L[j][j]
+    y = [None] * m
+    for i in range(m):
+        y[i] = (b[i] - sum(L[i][k] * y[k] for k in range(i))) / L[i][i]
+    x = [None] * m
+    for i in reversed(range(m)):
+        x[i] = (y[i] - sum(L[k][i] * x[k] for k in range(i + 1, m))) / L[i][i]
+    return jnp.stack(x)
 
 
 def iterations_to_converge(e_norm, tol):

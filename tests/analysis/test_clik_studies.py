@@ -52,7 +52,7 @@ def test_rk4_step_equals_the_hand_written_4_60_with_references_at_half_step():
     h = 1e-6
     J = np.stack([(e(q + h * np.eye(7)[i]) - e(q - h * np.eye(7)[i])) / (2 * h) for i in range(7)], axis=1)
     et = (ev(q, t + h) - ev(q, t - h)) / (2 * h)
-    np.testing.assert_allclose(v(q, t), np.linalg.pinv(J) @ (-et - g * e(q)), atol=1e-6)
+    np.testing.assert_allclose(v(q, t), np.linalg.pinv(J) @ (-et - g * e(q)), atol=1e-6)  # numpy SVD pinv: an independent J^#
 
 
 def test_stable_gamma_T_of_the_linear_recursion():

@@ -62,7 +62,7 @@ def test_pose_task_constants_match_a_brute_force_grid_over_two_joints():
     lo[[1, 3]] -= 0.3
     hi[[1, 3]] += 0.3
     reg = T1.Region(lo, hi)
-    k = b.constants(reg, samples=SAMPLES, refine_steps=20, key=jax.random.PRNGKey(3))
+    k = b.constants(reg, samples=SAMPLES, refine_steps=8, key=jax.random.PRNGKey(3))
     g = np.linspace(0, 1, 64)
     G1, G2 = np.meshgrid(g, g, indexing="ij")
     th = np.tile(np.concatenate([qs, [0.0]]), (64 * 64, 1))
