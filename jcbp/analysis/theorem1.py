@@ -133,7 +133,7 @@ class Bounds:
         self.m = sum(c.dim for c in self.constraints)
         self.n = system.dof
         self._batch = jax.jit(jax.vmap(self.pointwise))
-        self._fns = {}
+        self._chunk = None
         self._refine = self._refine_impl
 
     def e_theta(self, theta):
@@ -155,72 +155,49 @@ class Bounds:
         hn = jnp.max(jnp.abs(jnp.linalg.eigvalsh(H)), axis=-1)
         return jnp.stack([smin**2, s[0], jnp.linalg.norm(et), jnp.max(hn)])
 
-    def _refine_fns(self, lr, h):
-        """Jitted (step, values) of the refinement for (lr, h), built once per Bounds."""
-        key = (float(lr), float(h))
-        if key in self._fns:
-            return self._fns[key]
-        sign = jnp.array([-1.0, 1.0, 1.0, 1.0])  # maximise −σ_min and the three norms
-        pw = jax.vmap(self.pointwise)
-        kk = jnp.arange(4)[:, None]
-        opt = optax.adam(lr)
-
-        def to_theta(z, lo, hi):
-            return lo + (hi - lo) * 0.5 * (1 + jnp.tanh(z))
-
-        def pick(v, shape):  # v (..., 4) of points whose leading axis is the quantity k → (...)
-            idx = jnp.broadcast_to(kk.reshape((4,) + (1,) * (len(shape) - 1)), shape)
-            return sign.reshape((4,) + (1,) * (len(shape) - 1)) * jnp.take_along_axis(v, idx[..., None], -1)[..., 0]
-
-        def values(z, lo, hi):  # (4, K, d) → (4, K)
-            d = z.shape[-1]
-            v = pw(to_theta(z, lo, hi).reshape(-1, d)).reshape(z.shape[:-1] + (4,))
-            return pick(v, z.shape[:-1])
-
-        def grad(z, lo, hi):
-            d = z.shape[-1]
-            eye = jnp.eye(d, dtype=z.dtype) * h
-            both = jnp.concatenate([z[..., None, :] + eye, z[..., None, :] - eye], axis=-2)  # (4, K, 2d, d)
-            v = pw(to_theta(both, lo, hi).reshape(-1, d)).reshape(both.shape[:-1] + (4,))
-            v = pick(v, both.shape[:-1])
-            return (v[..., :d] - v[..., d:]) / (2 * h)
-
-        @jax.jit
-        def step(z, state, lo, hi):
-            g = grad(z, lo, hi)
-            g = jnp.where(jnp.isfinite(g), g, 0.0)
-            upd, state = opt.update(-g, state, z)  # optax minimises: ascend on the objective
-            return optax.apply_updates(z, upd), state, values(z, lo, hi)
-
-        fns = (step, jax.jit(values), opt, jax.jit(to_theta))
-        self._fns[key] = fns
-        return fns
+    def _eval(self, th):
+        """Pointwise quantities (N, 4) of θ (N, n+1) through the compiled sampling function
+        (padded to its chunk shape: no new compile)."""
+        N, c = len(th), self._chunk
+        out = []
+        for s in range(0, N, c):
+            blk = th[s:s + c]
+            pad = np.concatenate([blk, np.repeat(blk[-1:], c - len(blk), axis=0)]) if len(blk) < c else blk
+            out.append(np.asarray(self._batch(jnp.asarray(pad)))[: len(blk)])
+        return np.concatenate(out)
 
     def _refine_impl(self, theta0, lo, hi, steps, lr, h):
         """Projected gradient ascent (optax Adam) of each quantity from its worst samples, in box
         coordinates θ = lo + (hi − lo)(1 + tanh z)/2. theta0: (4, K, n+1), row k the starts of
-        quantity k. The gradient in z is a central finite difference (step h) of the vmapped
-        pointwise quantities: autodiff of the Hessian norm needs third derivatives of the
-        kinematics (minutes to compile). A Python loop of jitted steps, not lax.scan: LAPACK custom
-        calls (SVD, eigh) inside a batched loop deadlocked the XLA CPU runtime (jaxlib 0.10.2; see
-        esns.solver._gs_pinv)."""
-        step, values, opt, to_theta = self._refine_fns(lr, h)
-        sign = np.array([-1.0, 1.0, 1.0, 1.0])[:, None]
+        quantity k. The gradient in z is a central finite difference (step h) of the autodiff
+        quantities, evaluated by the compiled sampling function. Not autodiff of the quantities:
+        that needs third derivatives of the kinematics (minutes to compile); not one jitted loop:
+        batched SVD/eigh inside it hung the XLA CPU runtime (jaxlib 0.10.2, cf. esns.solver._gs_pinv)."""
+        lo, hi = np.asarray(lo), np.asarray(hi)
+        sign = np.array([-1.0, 1.0, 1.0, 1.0])
         width = hi - lo
-        u = jnp.where(width > 0, (theta0 - lo) / jnp.where(width > 0, width, 1.0), 0.5)
-        z = jnp.arctanh(jnp.clip(2 * u - 1, -1 + 1e-9, 1 - 1e-9))
-        state = opt.init(z)
-        best, best_z = jnp.full(z.shape[:-1], -jnp.inf, z.dtype), z
-        for k in range(steps + 1):
-            if k < steps:
-                z_new, state, val = step(z, state, lo, hi)
-            else:
-                val = values(z, lo, hi)
+        to_theta = lambda z: lo + width * 0.5 * (1 + np.tanh(z))  # noqa: E731
+        u = np.where(width > 0, (np.asarray(theta0) - lo) / np.where(width > 0, width, 1.0), 0.5)
+        z = np.arctanh(np.clip(2 * u - 1, -1 + 1e-9, 1 - 1e-9))
+        Q, K, d = z.shape
+        eye = np.eye(d) * h
+        opt = optax.adam(lr)
+        state = opt.init(jnp.asarray(z))
+        best, best_z = np.full((Q, K), -np.inf), z.copy()
+        for it in range(steps + 1):
+            pts = np.concatenate([z[:, :, None, :], z[:, :, None, :] + eye, z[:, :, None, :] - eye], axis=2)  # (Q, K, 1+2d, d)
+            v = self._eval(to_theta(pts).reshape(-1, d)).reshape(Q, K, 1 + 2 * d, 4)
+            v = sign[:, None, None] * v[np.arange(Q), :, :, np.arange(Q)]  # quantity k at its own points (Q, K, 1+2d)
+            val = v[..., 0]
             better = val > best
-            best, best_z = jnp.where(better, val, best), jnp.where(better[..., None], z, best_z)
-            if k < steps:
-                z = z_new
-        return sign * np.asarray(best), np.asarray(to_theta(best_z, lo, hi))
+            best, best_z = np.where(better, val, best), np.where(better[..., None], z, best_z)
+            if it == steps:
+                break
+            g = (v[..., 1:1 + d] - v[..., 1 + d:]) / (2 * h)
+            g = np.where(np.isfinite(g), g, 0.0)
+            upd, state = opt.update(jnp.asarray(-g), state, jnp.asarray(z))  # optax minimises: ascend
+            z = np.asarray(optax.apply_updates(jnp.asarray(z), upd))
+        return sign[:, None] * best, to_theta(best_z)
 
     def sample(self, region: Region, samples: int, key, chunk: int = 4096):
         """Uniform samples θ (S, n+1) of the region and their pointwise quantities (S, 4)."""
@@ -229,6 +206,9 @@ class Bounds:
         if int(samples) != samples or samples < 1:
             raise ValueError(f"samples must be a positive integer, got {samples!r}")
         lo, hi = jnp.asarray(region.lo), jnp.asarray(region.hi)
+        if self._chunk is None:
+            self._chunk = int(chunk)
+        chunk = self._chunk  # one chunk shape per Bounds: one compile
         thetas, vals = [], []
         done = 0
         while done < samples:
