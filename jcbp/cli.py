@@ -166,7 +166,7 @@ def main(argv=None) -> int:
     p_demo.add_argument("--short", action="store_true", help="short horizons (CI)")
     sub.add_parser("list", help="the thesis cases `reproduce` knows")
     p_rep = sub.add_parser("reproduce", help="run a thesis case: figures (PNG) and <case>.json")
-    p_rep.add_argument("case")
+    p_rep.add_argument("case", help="a case key (jcbp list) or fig4.24 | tab4.7 | fig4.26 | fig4.29 | theorem1")
     p_rep.add_argument("--out", type=Path, default=Path("reproduce_out"))
     p_rep.add_argument("--method", default=None, choices=("basic", "fast", "opt"),
                        help="eSNS method (default: the one the thesis used for the case)")
@@ -183,6 +183,12 @@ def main(argv=None) -> int:
         return 0
     if args.cmd == "reproduce":
         from . import cases
+        from .analysis import reproduce as analysis_reproduce
+
+        if args.case in analysis_reproduce.KEYS:  # thesis Sec. 4.4 (jcbp.analysis)
+            rep = analysis_reproduce.run(args.case, args.out, short=args.short)
+            print(f"{args.case}: {rep['figure']} and {args.case}.json in {args.out}/")
+            return 0
 
         if args.case not in cases.KEYS:
             print(f"unknown case {args.case!r}; known: {', '.join(cases.KEYS)}", file=sys.stderr)

@@ -2,8 +2,8 @@
 equality task, the 4.4.1 case studies on the iiwa7, Theorem 1's constants and admissible sets
 (4.62)-(4.75) against vmapped rollouts, gain sweeps over any case and gradient-based tuning."""
 
-from . import clik, studies
+from . import clik, reproduce, studies, sweep, theorem1
 from .clik import INTEGRATORS, Clik, ClikLog, amplification, diverged, iterations_to_converge, stable_gamma_T
 
 __all__ = ["INTEGRATORS", "Clik", "ClikLog", "amplification", "clik", "diverged", "iterations_to_converge",
-           "stable_gamma_T", "studies"]
+           "stable_gamma_T", "studies", "reproduce", "sweep", "theorem1"]
