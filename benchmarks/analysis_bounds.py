@@ -47,12 +47,17 @@ def star_sweep(n: int, seconds: float, chunk: int):
     ro = scen.phases[0].rollout
     k = int(round(np.sqrt(n)))
     grid = dict(K=np.geomspace(5, 100, k), K1=np.geomspace(1, 30, max(1, n // k)))
+    chunk = min(chunk, int(np.prod([len(v) for v in grid.values()])))
     t0 = time.perf_counter()
-    sweep.sweep(ro, scen.q0, duration=ro.T * 10, grid=dict(K=[50.0] * chunk), chunk=chunk, progress=False)
-    compile_s = time.perf_counter() - t0
+    first = dict(K=grid["K"][:1], K1=grid["K1"][:chunk])  # one chunk: compile + one chunk's run
+    sweep.sweep(ro, scen.q0, duration=seconds, grid=first, chunk=chunk, progress=False)
+    first_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     out = sweep.sweep(ro, scen.q0, duration=seconds, grid=grid, chunk=chunk, progress=True)
-    return dict(compile_s=compile_s, run_s=time.perf_counter() - t0, rollouts=int(np.prod(out["shape"])), best=out["best"])
+    run_s = time.perf_counter() - t0
+    n_first = int(np.prod([len(v) for v in first.values()]))
+    compile_s = max(first_s - run_s * n_first / int(np.prod(out["shape"])), 0.0)
+    return dict(compile_s=compile_s, run_s=run_s, rollouts=int(np.prod(out["shape"])), best=out["best"])
 
 
 def main():

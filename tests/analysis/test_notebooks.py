@@ -10,7 +10,6 @@ ROOT = Path(__file__).resolve().parents[2] / "notebooks"
 NOTEBOOKS = ("euler_vs_rk4.ipynb", "convergence_bounds.ipynb")
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name", NOTEBOOKS)
 def test_notebook_executes(name):
     nb = nbformat.read(ROOT / name, as_version=4)
