@@ -31,12 +31,18 @@ demo: $(STAMP_CORE)
 
 # One pytest process per test folder: a single process that had compiled every folder's functions
 # once died in XLA's CPU compiler (segfault compiling MJX's box-box collision, jaxlib 0.10.2) after
-# ~20 min; the same tests pass in their own process.
+# ~20 min; the same tests pass in their own process. Two folders run at a time (JAX compilation,
+# which dominates, is mostly single-threaded): each folder's output is printed when it ends, and
+# the target fails if any folder fails.
+JOBS ?= 2
+RUN_DIRS = printf '%s\n' $(TEST_DIRS) | xargs -P $(JOBS) -I{} sh -c \
+	'log=$$(mktemp); $(BIN)/python -m pytest $(1) -q {} > $$log 2>&1; rc=$$?; echo "== {} (exit $$rc)"; cat $$log; rm -f $$log; exit $$rc'
+
 test: $(STAMP_TEST)
-	@set -e; for d in $(TEST_DIRS); do echo "== $$d"; $(BIN)/python -m pytest -m "not slow" -q $$d; done
+	@$(call RUN_DIRS,-m "not slow")
 
 test-all: $(STAMP_TEST)
-	@set -e; for d in $(TEST_DIRS); do echo "== $$d"; $(BIN)/python -m pytest -q $$d; done
+	@$(call RUN_DIRS,)
 
 bench: $(STAMP_TEST)
 	$(BIN)/python benchmarks/kin_fk_jacobian.py

@@ -1,0 +1,81 @@
+"""Geometric approach tasks (issue 6 §5), where pose IK does not apply: the t = 0 constraints of
+the welding (3.4.2-B: tip on the seam start, torch ≥ 60°; 4 of 8 DoF constrained), deburring
+(3.4.2-C: the cylinder tangent to the surface along the edge; 5 of 7) and the three-laser iiwa
+(3.4.2-A-iiwa: three beams through their targets; 6 of 7) cases. N starts (Halton) per task through
+`search.Approach` (limits hard, until="all"), collision-checked in MuJoCo C (the robots' own and
+mutual pairs; the welding allows the torch–plate contact). Reported: success rate (valid =
+converged ∧ in limits ∧ collision-free), distinct valid targets (max-norm tolerance 1e-2 rad),
+mean iterations, wall time (first call, incl. compile, and a second call).
+
+    python benchmarks/search_geometric.py [--starts 10000] [--append]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import time
+from pathlib import Path
+
+import jcbp  # noqa: F401
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import numpy as np  # noqa: E402
+
+from jcbp import kin, search  # noqa: E402
+from jcbp.cases import deburring, laser, welding  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def tasks():
+    w = welding.system()
+    yield "3.4.2-B welding", w, welding.process_task(w)[0], kin.Scene(w, allow=(welding.TORCH_ON_PLATE,))
+    d = deburring.system()
+    yield "3.4.2-C deburring", d, [deburring.constraints(d)], kin.Scene(d)
+    scen = laser.iiwa.build(short=True)
+    sys_ = scen.system
+    yield "3.4.2-A three lasers (iiwa)", sys_, scen.phases[0].rollout.levels, kin.Scene(sys_)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--starts", type=int, default=10_000)
+    ap.add_argument("--iters", type=int, default=150)
+    ap.add_argument("--append", action="store_true")
+    args = ap.parse_args()
+    dev = jax.devices()[0]
+    header = (f"### search_geometric — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores), "
+              f"JAX device {getattr(dev, 'device_kind', dev)}, float64, {args.starts} Halton starts, iters ≤ {args.iters}")
+    rows = ["| task | constrained DoF | converged | valid (success) | distinct valid | mean iters | first call [s] | "
+            "second call [s] |", "|---|---|---|---|---|---|---|---|"]
+    print(header)
+    for name, sys_, levels, scene in tasks():
+        approach = search.Approach(sys_, levels, iters=args.iters, scene=scene, collision_check="mujoco", d_safe=0.0)
+        starts = search.starts(sys_, args.starts, jax.random.key(0), "halton")
+        t0 = time.perf_counter()
+        r = approach(starts)
+        jax.block_until_ready(r.q)
+        first = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        r = approach(starts)
+        jax.block_until_ready(r.q)
+        second = time.perf_counter() - t0
+        rows_e = sum(c.dim for lv in levels for c in lv if c.bound_on == "value" and c.kind == "equality")
+        distinct = len(search.select(r, "distance", tol=1e-2))
+        rows.append(f"| {name} | {rows_e} eq. rows of {sys_.dof} | {np.mean(np.asarray(r.converged)):.3f} | "
+                    f"{np.mean(np.asarray(r.valid)):.3f} | {distinct} | {np.mean(np.asarray(r.iterations)):.1f} | "
+                    f"{first:.1f} | {second:.1f} |")
+        print(rows[-1], flush=True)
+    table = "\n".join([header, "", *rows, ""])
+    print(table)
+    if args.append:
+        with open(ROOT / "BENCHMARKS.md", "a") as f:
+            f.write("\n" + table)
+
+
+if __name__ == "__main__":
+    main()
