@@ -82,10 +82,8 @@ def run_jcbp(robot, body, pos, quat, S, iters, tol, dtype, repeats, seed, until)
     P = len(pos)
     starts = search.starts(system, P * S, jax.random.key(seed), "uniform").reshape(P, S, -1).astype(dtype)
     params = (jnp.asarray(pos, dtype), jnp.asarray(quat, dtype))
-    run = jax.jit(lambda s, p: ap._batch(s, p))  # the same compiled search `ap(…)` runs, without input checks
-
     def call():
-        r = run(starts, params)
+        r = ap._run(starts, params)  # the compiled search `ap(…)` runs, without its input checks
         jax.block_until_ready(r.error)
         return r
 

@@ -78,7 +78,7 @@ def approach_target(sys_, n: int = 64, seed: int = 0):
     """The KSMG approach target: the valid configuration nearest to home among n Gaussian starts
     (σ = 0.5 rad around home) solved by `search.Approach` on the process task at t = 0, with the
     robots' collision pairs ≥ 1 cm apart (`kin.Scene(sys_)` less the torch–plate pair the weld
-    needs; MuJoCo C). Returns (q, info)."""
+    needs; MuJoCo C). Returns (the distinct valid targets, best first; info; the scene)."""
     import time
 
     levels, _, _ = process_task(sys_)
@@ -95,7 +95,7 @@ def approach_target(sys_, n: int = 64, seed: int = 0):
         raise RuntimeError(f"approach search: no valid target among {n} starts ({info})")
     i = int(chosen[0])
     info.update(distance=float(np.asarray(res.distance)[i]), min_distance=float(np.asarray(res.min_distance)[i]))
-    return np.asarray(res.q)[i], info, scene, [np.asarray(res.q)[j] for j in chosen]
+    return np.asarray(res.q)[chosen], info, scene
 
 
 def approach_path(scene, q_home, candidates, info):
@@ -161,7 +161,7 @@ def build(short: bool = False, method: str = "fast", pipeline: bool = False) -> 
     q0, extra = Q0, dict(seam=seam)
     if pipeline:
         q_home = home(sys_)
-        _, info, scene, candidates = approach_target(sys_)
+        candidates, info, scene = approach_target(sys_)
         traj, target = approach_path(scene, q_home, candidates, info)
         extra["approach"] = info
         if traj is None:

@@ -122,6 +122,7 @@ class Scene:
         return _layout(self._key).kinds
 
 
+@functools.lru_cache(maxsize=16)
 def _compile(key, margin: float | None = None):
     import mujoco
 
@@ -147,9 +148,6 @@ def _compile(key, margin: float | None = None):
     if margin is not None:
         m.geom_margin[:] = margin
     return m
-
-
-_compile = functools.lru_cache(maxsize=16)(_compile)
 
 
 @dataclass(frozen=True)
@@ -184,6 +182,8 @@ def _static_contact_geoms(m):
     """The same slots computed from MJX's static grouping (its `_geom_groups` and collision
     functions' `ncon`, contacts concatenated by condim as `mjx.collision` does) in numpy, or None
     when this MJX has no such internals (then `_traced_contact_geoms`). A test checks both agree."""
+    import mujoco
+
     try:
         from mujoco.mjx._src import collision_driver as cd
     except ImportError:
@@ -196,19 +196,13 @@ def _static_contact_geoms(m):
     by_condim = {}
     for k, ids in groups(m).items():
         func = funcs.get(k.types)
-        if func is None or k.types[0] == int(mujoco_geom("HFIELD")):
+        if func is None or k.types[0] == int(mujoco.mjtGeom.mjGEOM_HFIELD):
             return None
         g = np.repeat(np.asarray(ids)[:, :2], func.ncon, axis=0)
         by_condim.setdefault(k.condim, []).append(g)
     if not by_condim:
         return np.zeros((0, 2), dtype=int)
     return np.concatenate([g for c in sorted(by_condim) for g in by_condim[c]])
-
-
-def mujoco_geom(name):
-    import mujoco
-
-    return getattr(mujoco.mjtGeom, f"mjGEOM_{name}")
 
 
 @functools.lru_cache(maxsize=16)

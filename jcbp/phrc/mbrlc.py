@@ -22,7 +22,7 @@ import optax
 
 from . import models
 from .cem import CEMConfig, cem
-from .qlmpvic import Batch, _keep_finite, model_loss
+from .qlmpvic import Batch, model_steps
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,16 +97,8 @@ def act(agent: MAgent, z, key, cfg: MConfig):
 
 def train(agent: MAgent, b: Batch, key, cfg: MConfig):
     """Model update on the buffer (Adam)."""
-    opt = optax.adam(cfg.lr_model)
-
-    def mstep(carry, _):
-        m, s = carry
-        loss, g = jax.value_and_grad(model_loss)(m, agent.norm, b)
-        upd, s = opt.update(g, s, m)
-        return (optax.apply_updates(m, upd), s), loss
-
-    (model, mo), loss = jax.lax.scan(mstep, (agent.model, agent.model_opt), None, cfg.model_epochs)
-    (model, mo), ok = _keep_finite((model, mo), (agent.model, agent.model_opt))
+    model, mo, loss, ok = model_steps(agent.model, agent.model_opt, agent.norm, b, optax.adam(cfg.lr_model),
+                                    cfg.model_epochs)
     return agent._replace(model=model, model_opt=mo), {"model_loss": loss[-1], "finite": ok}
 
 

@@ -199,19 +199,27 @@ def model_loss(model, norm, b: Batch):
     return 0.5 * jnp.sum(e**2, -1).mean(-1).sum()
 
 
+def model_steps(model, opt_state, norm, b: Batch, opt, epochs: int):
+    """`epochs` optimiser steps of the ensemble on the batch (one lax.scan); a non-finite result
+    keeps the previous weights. Returns (model, opt_state, losses (epochs,), finite)."""
+
+    def mstep(carry, _):
+        m, st = carry
+        loss, g = jax.value_and_grad(model_loss)(m, norm, b)
+        upd, st = opt.update(g, st, m)
+        return (optax.apply_updates(m, upd), st), loss
+
+    (new, new_state), losses = jax.lax.scan(mstep, (model, opt_state), None, epochs)
+    (new, new_state), ok = _keep_finite((new, new_state), (model, opt_state))
+    return new, new_state, losses, ok
+
+
 def train(agent: Agent, b: Batch, key, cfg: QConfig):
     """One training block (Alg. 3 lines 9-19). Returns (agent, info dict of scalars)."""
     om, oa, oc = _opts(cfg)
     u_min, u_max = _bounds(cfg, b.z.dtype)
     # line 10: model approximators
-    def mstep(carry, _):
-        m, s = carry
-        loss, g = jax.value_and_grad(model_loss)(m, agent.norm, b)
-        upd, s = om.update(g, s, m)
-        return (optax.apply_updates(m, upd), s), loss
-
-    (model, model_opt), mloss = jax.lax.scan(mstep, (agent.model, agent.model_opt), None, cfg.model_epochs)
-    (model, model_opt), ok_m = _keep_finite((model, model_opt), (agent.model, agent.model_opt))
+    model, model_opt, mloss, ok_m = model_steps(agent.model, agent.model_opt, agent.norm, b, om, cfg.model_epochs)
     agent = agent._replace(model=model, model_opt=model_opt)
 
     # lines 11-16: critic, one SGD step per transition, in acquisition order

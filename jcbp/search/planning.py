@@ -147,16 +147,23 @@ class _Checker:
         d.qpos[:] = q
         self._mujoco.mj_kinematics(self.m, d)
         self._mujoco.mj_collision(self.m, d)
-        n = d.ncon
-        if n and self.allowed:
-            keep = [tuple(sorted(g)) not in self.allowed for g in np.asarray(d.contact.geom[:n]).tolist()]
-            return not any(k and dist <= self.d_safe for k, dist in zip(keep, d.contact.dist[:n]))
-        return n == 0 or bool(np.min(d.contact.dist[:n]) > self.d_safe)
+        return _contacts_clear(d, self.allowed, self.d_safe)
 
     def closest(self, q):
         """(minimum signed distance [m] over the pairs, capped at d_safe + 1 m, and that pair's names)."""
         pairs, names = _pairs(self.scene)
         return _closest(self.m, self.d, pairs, names, q, self.d_safe + _DISTMAX)
+
+
+def _contacts_clear(d, allowed, d_safe) -> bool:
+    """After mj_collision: every contact, less the `allowed` geom pairs, farther than d_safe."""
+    n = d.ncon
+    if n == 0:
+        return True
+    if not allowed:
+        return bool(np.min(d.contact.dist[:n]) > d_safe)
+    geoms = np.asarray(d.contact.geom[:n]).tolist()
+    return all(dist > d_safe or tuple(sorted(g)) in allowed for g, dist in zip(geoms, d.contact.dist[:n]))
 
 
 def _allowed_ids(scene, m):
@@ -304,10 +311,7 @@ def plan(scene, q_start, q_goal, *, planner: str = "rrtconnect", time_limit: flo
                 qpos[i] = state[i]
             mj.mj_kinematics(m, d)
             mj.mj_collision(m, d)
-            n = d.ncon
-            if n and allowed:
-                return checker.valid(np.array([state[i] for i in range(dof)]))
-            return n == 0 or bool(np.min(d.contact.dist[:n]) > d_min)
+            return _contacts_clear(d, allowed, d_min)
 
         ss.setStateValidityChecker(valid)
         si = ss.getSpaceInformation()

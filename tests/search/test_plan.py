@@ -54,15 +54,21 @@ def test_pairs_from_mujoco_c_are_the_scene_pairs():
     assert names == list(SCENE.pairs[1])
 
 
+def _validity_matches(scene, q, d_min, at_least):
+    """collision_free(q, d_safe) == (d_min > d_safe) away from the threshold, for d_safe 0 and 3 cm,
+    with both outcomes occurring at least `at_least` times."""
+    for d_safe in (0.0, 0.03):
+        valid = P.collision_free(scene, q, d_safe)
+        far = np.abs(d_min - d_safe) > DIST_TOL
+        assert valid.sum() >= at_least and (~valid).sum() >= at_least  # both outcomes occur
+        np.testing.assert_array_equal(valid[far], d_min[far] > d_safe)
+
+
 def test_validity_in_mujoco_c_equals_scene_distances_above_d_safe():
     assert "contact-only" not in SCENE.pair_kinds  # every pair's scene_distances value is exact
     q = np.random.default_rng(0).uniform(Q_MIN, Q_MAX, (2 * BATCH, SCENE.system.dof))
     d_min = scene_distances(q).min(axis=1)
-    for d_safe in (0.0, 0.03):
-        valid = P.collision_free(SCENE, q, d_safe)
-        far = np.abs(d_min - d_safe) > DIST_TOL
-        assert valid.sum() >= 50 and (~valid).sum() >= 50  # both outcomes occur
-        np.testing.assert_array_equal(valid[far], d_min[far] > d_safe)
+    _validity_matches(SCENE, q, d_min, at_least=50)
 
 
 def test_straight_line_collides_so_the_planning_test_is_not_vacuous():
@@ -159,11 +165,7 @@ def test_validity_in_mujoco_c_is_exact_for_box_pairs_too():
     # near the start, between the crate (box–box) and the ring's south wall (box–capsule)
     q = np.random.default_rng(1).uniform((-0.1, -0.1, -0.5), (0.15, 0.1, 0.5), (400, 3))
     d_min = np.array([P.check_path(cage, x[None]) for x in q])  # mj_geomDistance: box–box pairs exact
-    for d_safe in (0.0, 0.03):
-        valid = P.collision_free(cage, q, d_safe)
-        far = np.abs(d_min - d_safe) > DIST_TOL
-        assert valid.sum() >= 20 and (~valid).sum() >= 20  # both outcomes occur
-        np.testing.assert_array_equal(valid[far], d_min[far] > d_safe)
+    _validity_matches(cage, q, d_min, at_least=20)
 
 
 def test_enclosed_goal_or_tiny_time_limit_gives_none():
