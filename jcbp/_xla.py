@@ -7,12 +7,21 @@ jax 0.10.2; measured by benchmarks/kin_fk_jacobian.py). jcbp's own kinematics al
 without them. So `--xla_cpu_use_fusion_emitters=false` is appended to XLA_FLAGS unless the user
 set that flag or JCBP_KEEP_XLA_FLAGS=1, and only for jaxlib ≤ 0.10 (jaxlib 0.11 aborts on it). It
 only takes effect if no JAX computation has run before `import jcbp`; otherwise a warning says so.
+
+`--xla_cpu_multi_thread_eigen=false` is appended on the same terms: XLA's multi-threaded Eigen
+pool wedged (0 % CPU, never returns) on batched `vmap`/`while_loop` graphs here — first as a
+deadlock at batch sizes around 300 in the eSNS solver, then as a CI run whose eSNS tests did not end
+in 80 minutes (2-core runner, jaxlib 0.10.2). The same hang and the same cure are reported for
+other JAX projects' CI (PyAutoLabs/PyAutoFit#1528). jcbp's matrices are small, so single-threaded
+Eigen costs little; XLA still runs independent operations in parallel.
 """
 
 import os
 import warnings
 
 FLAG = "--xla_cpu_use_fusion_emitters=false"
+EIGEN_FLAG = "--xla_cpu_multi_thread_eigen=false"
+FLAGS = (FLAG, EIGEN_FLAG)
 
 
 def _flag_known() -> bool:
@@ -29,7 +38,8 @@ def _flag_known() -> bool:
 
 def configure():
     current = os.environ.get("XLA_FLAGS", "")
-    if os.environ.get("JCBP_KEEP_XLA_FLAGS") or "xla_cpu_use_fusion_emitters" in current or not _flag_known():
+    missing = [f for f in FLAGS if f.split("=")[0] not in current]
+    if os.environ.get("JCBP_KEEP_XLA_FLAGS") or not missing or not _flag_known():
         return
     try:
         from jax._src import xla_bridge
@@ -40,11 +50,11 @@ def configure():
     if started:
         warnings.warn(
             "jcbp was imported after JAX started its backend, so XLA_FLAGS could not get "
-            f"{FLAG}; MJX dynamics on the CPU will be very slow. Import jcbp first, or set it yourself.",
+            f"{' '.join(missing)}; MJX dynamics on the CPU will be very slow. Import jcbp first, or set it yourself.",
             stacklevel=3,
         )
         return
-    os.environ["XLA_FLAGS"] = f"{current} {FLAG}".strip()
+    os.environ["XLA_FLAGS"] = " ".join([current, *missing]).strip()
 
 
 def configure_gl():
