@@ -1,4 +1,5 @@
-"""Command line: `jcbp demo` (the main job), `jcbp list`, `jcbp reproduce <case>`, `jcbp zoo`."""
+"""Command line: `jcbp demo` (the main job), `jcbp run scene.toml task.task`, `jcbp list`,
+`jcbp reproduce <case>`, `jcbp zoo`."""
 
 from __future__ import annotations
 
@@ -169,6 +170,47 @@ def demo(out: Path, short: bool = False) -> int:
     return 0
 
 
+def run_files(scene_path: Path, task_path: Path, out: Path, short: bool = False, animate: bool = True,
+              check: bool = False) -> int:
+    """`jcbp run`: exit status 0, or 2 with one clear line on stderr (bad file, no target, no path)."""
+    import time
+
+    from .ksmg import TaskFileError, load_tasks
+    from .ksmg.pipeline import PipelineError, run, write_outputs
+    from .ksmg.scenefile import SceneFileError, load_scene
+
+    t0 = time.perf_counter()
+    try:
+        loaded = load_scene(scene_path)
+        tasks = load_tasks(task_path, loaded.names, start_poses=loaded.start_poses)
+    except (SceneFileError, TaskFileError) as err:
+        print(f"jcbp run: {err}", file=sys.stderr)
+        return 2
+    for tk in tasks:
+        print(f"task {tk.name}: " + "; ".join(f"level {k + 1}: " + ", ".join(c.name for c in lvl)
+                                              for k, lvl in enumerate(tk.levels)))
+    if check:
+        return 0
+    try:
+        phases = run(loaded, tasks, short=short, progress=lambda msg: print("  " + msg, flush=True))
+    except PipelineError as err:
+        print(f"jcbp run: {err}", file=sys.stderr)
+        return 2
+    rep = write_outputs(loaded, phases, out, animate=animate)
+    for ph in rep["phases"]:
+        extra = ""
+        if "e_eq_final" in ph:
+            extra += f", final |e_eq| {ph['e_eq_final']:.2e}"
+        if "e_iq_violation_max_second_half" in ph:
+            extra += f", inequality violation {ph['e_iq_violation_max_second_half']:.2e}"
+        md = ph["min_distance_m"]
+        print(f"  {ph['task']} {ph['phase']}: {ph['duration_s']:.2f} s{extra}, min distance "
+              f"{'n/a' if md is None else f'{md * 1e3:.1f} mm'}, joint limits exceeded by "
+              + ", ".join(f"{k} {v:.2g}" for k, v in ph["limit_violation"].items()))
+    print(f"  outputs in {out}/: {', '.join(rep['outputs'])}; wall time {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
 def list_cases() -> str:
     from . import cases
 
@@ -183,6 +225,13 @@ def main(argv=None) -> int:
     p_demo = sub.add_parser("demo", help="the main job: multi-robot welding end to end (approach, process, retreat)")
     p_demo.add_argument("--out", type=Path, default=Path("demo_out"))
     p_demo.add_argument("--short", action="store_true", help="short horizons (CI)")
+    p_run = sub.add_parser("run", help="a task file on a scene file: approach search, OMPL path, process, retreat")
+    p_run.add_argument("scene", type=Path, help="scene file (TOML; schema in jcbp/ksmg/scenefile.py)")
+    p_run.add_argument("task", type=Path, help="task file (KSMG layout, or .toml with [[task]] tables)")
+    p_run.add_argument("--out", type=Path, default=Path("run_out"))
+    p_run.add_argument("--short", action="store_true", help="at most 2 s of each process (CI)")
+    p_run.add_argument("--no-animation", action="store_true", help="skip the GIF")
+    p_run.add_argument("--check", action="store_true", help="only load and compile the files, print the task")
     sub.add_parser("list", help="the thesis cases `reproduce` knows")
     p_rep = sub.add_parser("reproduce", help="run a thesis case: figures (PNG) and <case>.json")
     p_rep.add_argument("case", help="a case key (jcbp list) or fig4.24 | tab4.7 | fig4.26 | fig4.29 | theorem1")
@@ -203,6 +252,9 @@ def main(argv=None) -> int:
     jax.config.update("jax_enable_x64", True)  # reproductions and the demo run in float64
     if args.cmd == "demo":
         return demo(args.out, short=args.short)
+    if args.cmd == "run":
+        return run_files(args.scene, args.task, args.out, short=args.short, animate=not args.no_animation,
+                         check=args.check)
     if args.cmd == "list":
         print(list_cases())
         return 0

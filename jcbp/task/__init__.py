@@ -24,6 +24,7 @@ from .constraints import (
     parallel,
     tangent,
     point_on_line,
+    point_distance,
     second_order,
     collision,
     self_collision,

@@ -121,6 +121,20 @@ def inside_sphere(p: Point, sphere: Sphere, radius: Callable | None = None) -> C
     return Constraint(fn, 1, pocs_of(p, sphere), INEQUALITY, -np.inf, 0.0, name="inside_sphere")
 
 
+def point_distance(a: Point, b: Point, lower=0.0, upper=np.inf) -> Constraint:
+    """lower ≤ ‖A − B‖ ≤ upper [m] (a stand-off, a reach); lower = upper > 0 makes it an equality.
+    The norm is not differentiable at A = B: keep lower > 0 or the points apart."""
+    _require(a, (Point,), "point_distance", b)
+    _require(b, (Point,), "point_distance", a)
+
+    def fn(poses, q, t):
+        return jnp.atleast_1d(jnp.linalg.norm(resolve(a, poses, t) - resolve(b, poses, t)))
+
+    if np.isfinite(lower) and lower == upper:
+        return Constraint(lambda poses, q, t: fn(poses, q, t) - lower, 1, pocs_of(a, b), name="point_distance")
+    return Constraint(fn, 1, pocs_of(a, b), INEQUALITY, lower, upper, name="point_distance")
+
+
 ANGLE_CLIP = 1.0 - 1e-12  # asin' is unbounded at ±1 (line along the normal): the argument is clipped
 
 
@@ -274,7 +288,11 @@ def tangent(cylinder: Cylinder, plane: Plane, segment: Segment):
         a, b = resolve(segment, poses, t)
         return jnp.atleast_1d(axis @ ((a + b) / 2 - base))
 
-    length = float(np.linalg.norm(np.asarray(segment.end) - np.asarray(segment.start))) if segment.motion is None else 0.0
+    if segment.motion is None:
+        length = float(np.linalg.norm(np.asarray(segment.end) - np.asarray(segment.start)))
+    else:  # a moving segment (a deburring segment shifted along the edge): its length at t = 0
+        a0, b0 = segment.motion(0.0)
+        length = float(np.linalg.norm(np.asarray(b0) - np.asarray(a0)))
     if length > cylinder.height:
         raise ValueError(f"tangent: the segment ({length:.4g} m) is longer than the cylinder ({cylinder.height:.4g} m)")
     return (

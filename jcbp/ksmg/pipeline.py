@@ -1,0 +1,290 @@
+"""The KSMG pipeline of thesis 5.2 for tasks from files (`jcbp run scene.toml task.task`).
+
+For each task in order, from the configuration the previous one ended in:
+1. **Approach** — unless the task's constraints already hold at t = 0: `search.Approach` solves the
+   task at t = 0 from `starts` Gaussian starts (σ = 0.5 rad) around the current configuration,
+   within the joint limits and with every collision pair of the scene ≥ d_safe apart (MuJoCo C;
+   the scene's `allow` pairs excluded); the valid targets are ranked by joint distance; OMPL
+   RRT-Connect plans a collision-free path to the first of the 10 best it can reach (the retry
+   policy), time-parameterised at 80 % of the speed and 40 % of the acceleration limits and
+   tracked at velocity level (K = 50).
+2. **Process** — the task's levels under a top level holding the scene's collision distances ≥
+   d_safe (MJX, `task.collision`) and every robot's joint position (K = 10, v̄ = q̇_max) and
+   velocity limits; run until the Stop Condition first holds (it depends on time only, so its
+   time is found before the rollout on the cycle grid); a task whose condition stays false for
+   `max_duration` fails.
+3. **Retreat** (optional, after the last task) — an OMPL path back to the start configuration.
+
+`PipelineError` (a clear message; `jcbp run` exits with status 2) when no valid target or no path
+exists, or the stop condition never holds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import kin, search, sim, task
+from ..cases._base import limit_violation
+
+APPROACH_K = 50.0
+LIMIT_K = 10.0
+CANDIDATES = 10
+PLAN_TIME = 1.0  # [s] per candidate
+EQ_TOL = 1e-3  # [m | rad]: the task holds at t = 0 (no approach needed)
+
+
+class PipelineError(RuntimeError):
+    """The pipeline cannot go on (no valid target, no path, stop condition never true)."""
+
+
+@dataclass
+class Phase:
+    task: str
+    label: str  # approach / process / retreat
+    rollout: sim.Rollout
+    log: object
+    info: dict = field(default_factory=dict)
+
+
+def _numpy(log):
+    return jax.tree.map(np.asarray, log)
+
+
+def holds_at(system, levels, q, t=0.0, tol=EQ_TOL):
+    """Whether every constraint of `levels` holds at (q, t): equalities within tol, inequalities
+    within their bounds (+ tol)."""
+    cons = [c for lvl in levels for c in lvl]
+    e = np.asarray(task.evaluate(system, cons, jnp.asarray(q), t))
+    row = 0
+    for c in cons:
+        x = e[row:row + c.dim]
+        row += c.dim
+        if c.bound_on != "value":
+            continue
+        if c.kind == task.EQUALITY and np.max(np.abs(x)) > tol:
+            return False
+        if c.kind == task.INEQUALITY and (np.any(x < c.lower - tol) or np.any(x > c.upper + tol)):
+            return False
+    return True
+
+
+def approach_targets(scene: kin.Scene, levels, q_current, n: int = 64, d_safe: float = 0.01, seed: int = 0):
+    """Valid approach targets (K, dof) best first (nearest to q_current) and the search's numbers."""
+    system = scene.system
+    ap = search.Approach(system, levels, iters=100, q_current=q_current, d_safe=d_safe, scene=scene,
+                         collision_check="mujoco")
+    t0 = time.perf_counter()
+    res = ap(search.starts(system, n, jax.random.key(seed), "gaussian", seed=np.asarray(q_current), sigma=0.5))
+    jax.block_until_ready(res.q)
+    chosen = search.select(res, "distance", tol=1e-2)
+    info = dict(starts=n, converged=int(np.sum(res.converged)), valid=int(np.sum(res.valid)), distinct=len(chosen),
+                seconds=round(time.perf_counter() - t0, 2))
+    return np.asarray(res.q)[chosen], info
+
+
+def plan_trajectory(scene: kin.Scene, q_from, candidates, cycle: float, d_safe: float):
+    """(index, trajectory) to the first candidate OMPL reaches, or None."""
+    found = search.first_plannable(q_from, candidates[:CANDIDATES], lambda a, b: search.plan(
+        scene, a, b, planner="rrtconnect", time_limit=PLAN_TIME, d_safe=d_safe, seed=0))
+    if found is None:
+        return None
+    k, _, path = found
+    qd = scene.system.limits("qd_max")
+    qdd = scene.system.limits("qdd_max")
+    return k, search.time_parameterise(path, qd_max=0.8 * qd, qdd_max=0.4 * qdd, dt=cycle), path
+
+
+def trajectory_levels(system, traj):
+    """Joint targets q_d(t) following a sampled trajectory (held at its end)."""
+    t = jnp.asarray(traj.t)
+    Q = jnp.asarray(traj.q)
+    return [[task.joint_target(system, r.name, (lambda sl: lambda s: jax.vmap(lambda col: jnp.interp(s, t, col))(
+        Q[:, sl].T))(system.slice(r.name))) for r in system.robots]]
+
+
+def guard_level(scene: kin.Scene, d_safe: float):
+    """The top level KSMG adds: collision distances ≥ d_safe, joint position and velocity limits.
+    Returns (constraints, gains overrides)."""
+    system = scene.system
+    cons, gains = [], {}
+    if len(scene.pairs[0]):
+        cons.append(task.collision(scene, d_min=d_safe))
+    for r in system.robots:
+        lim = dataclasses.replace(task.joint_position_limits(system, r.name), name=f"position_limits_{r.name}")
+        vel = dataclasses.replace(task.joint_velocity_limits(system, r.name), name=f"velocity_limits_{r.name}")
+        cons += [lim, vel]
+        gains[lim.name] = task.Gains(K=LIMIT_K, v_max=r.qd_max)
+    return cons, gains
+
+
+def stop_time(tk, cycle: float, max_duration: float):
+    """The first cycle time at which the task's Stop Condition holds, or PipelineError."""
+    ts = np.arange(0.0, max_duration + cycle / 2, cycle)
+    hit = np.asarray(jax.jit(jax.vmap(tk.stop))(jnp.asarray(ts)))
+    if not hit.any():
+        raise PipelineError(f"task {tk.name}: the Stop Condition does not hold within max_duration = {max_duration:g} s")
+    return float(ts[int(np.argmax(hit))])
+
+
+def _rollout_phase(name, label, ro, q, steps, info=None):
+    t0 = time.perf_counter()
+    log, (qf, _, _) = ro(q, None, steps=steps)
+    log = _numpy(log)
+    info = dict(info or {})
+    info["wall_s"] = round(time.perf_counter() - t0, 2)
+    if np.isnan(log.q).any():
+        raise PipelineError(f"task {name} {label}: the rollout produced NaN")
+    return Phase(name, label, ro, log, info), np.asarray(qf)
+
+
+def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0):
+    """Run the tasks on the loaded scene. short: at most 2 s of each process (CI). Returns the phases."""
+    cfg = loaded.run
+    system, scene = loaded.system, loaded.scene
+    cycle, d_safe = float(cfg["cycle"]), float(cfg["d_safe"])
+    q = np.asarray(loaded.q_start, float)
+    phases = []
+    note = progress or (lambda msg: None)
+    for tk in tasks:
+        # 1. approach
+        if holds_at(system, tk.levels, q):
+            note(f"{tk.name}: the constraints hold at t = 0, no approach")
+        else:
+            note(f"{tk.name}: approach search ({cfg['starts']} starts)")
+            cands, info = approach_targets(scene, tk.levels, q, n=int(cfg["starts"]), d_safe=d_safe, seed=seed)
+            if not len(cands):
+                raise PipelineError(f"task {tk.name}: no valid approach target among {cfg['starts']} starts "
+                                    f"({info['converged']} converged, {info['valid']} valid: within the joint limits "
+                                    f"and ≥ {d_safe:g} m from every collision)")
+            note(f"{tk.name}: {len(cands)} distinct targets; planning (OMPL RRT-Connect)")
+            found = plan_trajectory(scene, q, cands, cycle, d_safe=min(d_safe, 0.005))
+            if found is None:
+                raise PipelineError(f"task {tk.name}: no collision-free path to any of the {min(len(cands), CANDIDATES)} "
+                                    f"best approach targets")
+            k, traj, path = found
+            info.update(target_rank=k, waypoints=len(path.q), path_s=round(float(traj.t[-1]), 3),
+                        path_min_distance=round(float(search.check_path(scene, path.q)), 4))
+            ro = sim.Rollout(system, trajectory_levels(system, traj), T=cycle, method=cfg["method"],
+                             gains=task.Gains(K=APPROACH_K))
+            ph, q = _rollout_phase(tk.name, "approach", ro, q, int(round((float(traj.t[-1]) + 0.5) / cycle)), info)
+            phases.append(ph)
+        # 2. process
+        t_stop = stop_time(tk, cycle, float(cfg["max_duration"]))
+        duration = min(t_stop, 2.0) if short else t_stop
+        guard, gains = guard_level(scene, d_safe)
+        gains.update(tk.gains)
+        ro = sim.Rollout(system, [guard] + tk.levels, T=cycle, method=cfg["method"],
+                         gains=task.Gains(K=float(cfg["K"])), overrides=gains)
+        note(f"{tk.name}: process {duration:g} s (stop condition at {t_stop:g} s)")
+        steps = max(1, int(round(duration / cycle)))
+        ph, q = _rollout_phase(tk.name, "process", ro, q, steps, dict(stop_time_s=t_stop))
+        phases.append(ph)
+    # 3. retreat
+    if cfg["retreat"] and not np.allclose(q, loaded.q_start, atol=1e-3):
+        note("retreat: planning back to the start configuration")
+        found = plan_trajectory(scene, q, np.asarray(loaded.q_start)[None], cycle, d_safe=0.0)
+        if found is None:
+            note("retreat: no path found; the motion ends at the last task")
+        else:
+            _, traj, path = found
+            ro = sim.Rollout(system, trajectory_levels(system, traj), T=cycle, method=cfg["method"],
+                             gains=task.Gains(K=APPROACH_K))
+            ph, q = _rollout_phase("retreat", "retreat", ro, q, int(round((float(traj.t[-1]) + 0.5) / cycle)),
+                                   dict(path_s=round(float(traj.t[-1]), 3)))
+            phases.append(ph)
+    return phases
+
+
+def _rows(ph, kind):
+    """Indices into the log's e of the task's (not the guard's) constraints of a kind."""
+    out = []
+    for lvl, name, sl in ph.rollout.rows:
+        c = next(c for c in ph.rollout.constraints if c.name == name)
+        if lvl >= 1 and c.kind == kind and c.bound_on == "value":
+            out.append((c, sl))
+    return out
+
+
+def summary(loaded, phases) -> dict:
+    """Per phase: duration, constraint errors (final, max over the last half), inequality
+    violations, joint limit violations, minimum distance along the motion (MuJoCo C)."""
+    out = []
+    for ph in phases:
+        log = ph.log
+        d = dict(task=ph.task, phase=ph.label, t0=float(log.t[0]), duration_s=float(log.t[-1] - log.t[0] + ph.rollout.T),
+                 **ph.info, limit_violation=limit_violation(loaded.system, log),
+                 min_distance_m=round(float(search.check_path(loaded.scene, log.q[:: max(1, len(log.q) // 200)])), 5)
+                 if len(loaded.scene.pairs[0]) else None,
+                 min_scale=[float(x) for x in log.scales.min(axis=0)])
+        if ph.label == "process":
+            half = log.e[len(log.e) // 2:]
+            eq = _rows(ph, task.EQUALITY)
+            if eq:
+                idx = np.concatenate([np.arange(sl.start, sl.stop) for _, sl in eq])
+                d.update(e_eq_initial=float(np.abs(log.e[0, idx]).max()), e_eq_final=float(np.abs(log.e[-1, idx]).max()),
+                         e_eq_max_second_half=float(np.abs(half[:, idx]).max()))
+            iq = _rows(ph, task.INEQUALITY)
+            if iq:
+                v = max(float(np.max(np.maximum(np.maximum(c.lower - half[:, sl], half[:, sl] - c.upper), 0.0)))
+                        for c, sl in iq)
+                d.update(e_iq_violation_max_second_half=v)
+        out.append(d)
+    return dict(scene=loaded.file, robots=list(loaded.system.names), phases=out)
+
+
+def write_outputs(loaded, phases, out: Path, animate: bool = True) -> dict:
+    """motion.csv and motion.npz (t, phase, q), figures per process phase, an animation
+    (MuJoCo offscreen where OpenGL exists, else matplotlib) and summary.json. Returns the summary."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .. import plot
+
+    out.mkdir(parents=True, exist_ok=True)
+    system = loaded.system
+    t = np.concatenate([ph.log.t + sum(p.log.t[-1] + p.rollout.T for p in phases[:i]) for i, ph in enumerate(phases)])
+    q = np.concatenate([ph.log.q for ph in phases])
+    qd = np.concatenate([ph.log.qd for ph in phases])
+    which = np.concatenate([np.full(len(ph.log.t), i) for i, ph in enumerate(phases)])
+    labels = [f"{ph.task}:{ph.label}" for ph in phases]
+    cols = [f"{r.name}/{j}" for r in system.robots for j in r.joint_names]
+    with open(out / "motion.csv", "w") as f:
+        f.write("t,phase," + ",".join(cols) + "\n")
+        for ti, w, qi in zip(t, which, q):
+            f.write(f"{ti:.6f},{labels[w]}," + ",".join(f"{x:.9g}" for x in qi) + "\n")
+    np.savez(out / "motion.npz", t=t, q=q, qd=qd, phase=which, labels=np.asarray(labels), joints=np.asarray(cols))
+    figs = []
+    for i, ph in enumerate(phases):
+        if ph.label != "process":
+            continue
+        title = f"{ph.task} process: {ph.rollout.method}-eSNS, T = {ph.rollout.T * 1e3:g} ms"
+        for name, fig in (("joints", plot.joints_figure(system, ph.log, title)),
+                          ("task", plot.task_figure(ph.rollout, ph.log, title))):
+            path = out / f"{ph.task}_{name}.png"
+            fig.savefig(path, dpi=90)
+            plt.close(fig)
+            figs.append(str(path))
+    rep = summary(loaded, phases)
+    if animate:
+        from types import SimpleNamespace
+
+        whole = SimpleNamespace(t=t, q=q)
+        try:
+            figs.append(str(plot.render(loaded.scene, q, out / "motion_mujoco.gif", frames=48)))
+            rep["animation"] = "motion_mujoco.gif (MuJoCo)"
+        except RuntimeError as err:
+            figs.append(str(plot.animate(system, whole, out / "motion.gif", frames=36, title=Path(loaded.file).stem)))
+            rep["animation"] = f"motion.gif (matplotlib; no MuJoCo rendering: {err})"
+    rep["outputs"] = ["motion.csv", "motion.npz", "summary.json"] + [Path(p).name for p in figs]
+    (out / "summary.json").write_text(json.dumps(rep, indent=1))
+    return rep

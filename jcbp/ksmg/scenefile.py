@@ -1,0 +1,329 @@
+"""Scene files (TOML): robots, tools, objects with collision geometry, named primitives, and the
+defaults of `jcbp run`. Schema (every key is checked; unknown keys are errors):
+
+    [run]                               # optional; defaults shown
+    cycle = 0.005                       # control cycle T [s]
+    method = "fast"                     # eSNS method
+    max_duration = 30.0                 # a task whose Stop Condition stays false this long fails [s]
+    d_safe = 0.01                       # minimum distance of every collision pair [m] (approach and process)
+    starts = 64                         # approach-search starts (Gaussian, σ = 0.5 rad around the current q)
+    retreat = true                      # back to the start configuration after the last task
+    K = 10.0                            # default gain of the task constraints [1/s]
+
+    [[robot]]
+    model = "iiwa7"                     # a zoo name, or a .xml (MJCF) / .urdf path relative to this file
+    name = "iiwa7"                      # optional (default: the zoo name / file stem)
+    base_pos = [0, 0, 0]                # optional base placement [m], base_quat = [η, εx, εy, εz]
+    q_start = [...]                     # optional start configuration (default: the model's home)
+
+    [[tool]]                            # a tool on a robot frame: its primitives live in that frame
+    name = "DeburringTool"
+    robot = "iiwa7"
+    frame = "flange"
+    pos = [0, 0, 0]                     # optional offset of the tool frame in the robot frame, quat likewise
+    primitives.TCP = { type = "point", pos = [0, 0, 0.06] }
+
+    [[object]]                          # a workpiece, a table, an obstacle: fixed in the world …
+    name = "Workpiece"
+    pos = [0.5, 0, 0.3]                 # the object frame in the world; quat likewise
+    geoms = [{ type = "box", size = [0.05, 0.05, 0.05], pos = [0, 0, 0] }]   # collision geometry
+    primitives.Edge = { type = "edge", start = [...], end = [...], normals = [[...], [...]] }
+    # … or carried by a robot: attach = { robot = "dkp400", frame = "table_centre" } (no geoms then)
+
+    allow = [["iiwa7/tool_col", "Workpiece"]]   # intended contacts: geom names or object names
+
+Primitive types and their fields (coordinates in the tool's / object's frame): point (pos), line
+(origin, direction), plane (point, normal), segment (start, end), cylinder (base, axis, radius,
+height), sphere (centre, radius), frame (pos, quat), rectangle (centre, normal, u, length, width),
+edge (start, end, normals: the two faces' outward normals). Geom types: sphere (size = [r]),
+capsule ([r, half-length] along z), box (half-extents), plane (half-extents of the drawn patch).
+
+In a task, an object is `Workpiece`, a primitive `Workpiece.Edge`, a field `Workpiece.Edge.start`;
+a primitive name that is unique in the scene may also be written alone (`Edge`).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import kin
+from ..kin.quat import quat_mul, quat_to_mat
+from ..task.geometry import Cylinder, Frame, Line, Plane, Point, Segment, Sphere
+from .values import Edge, Namespace, Rectangle
+
+RUN_DEFAULTS = dict(cycle=0.005, method="fast", max_duration=30.0, d_safe=0.01, starts=64, retreat=True, K=10.0)
+_PRIM_FIELDS = {
+    "point": ("pos",), "line": ("origin", "direction"), "plane": ("point", "normal"), "segment": ("start", "end"),
+    "cylinder": ("base", "axis", "radius", "height"), "sphere": ("centre", "radius"), "frame": ("pos", "quat"),
+    "rectangle": ("centre", "normal", "u", "length", "width"), "edge": ("start", "end", "normals"),
+}
+_POINTS = {"pos", "origin", "point", "start", "end", "centre", "base"}  # transformed as points
+_DIRS = {"direction", "normal", "axis", "u"}  # transformed as directions
+
+
+class SceneFileError(ValueError):
+    """A scene file that cannot be loaded: `file: where: message`."""
+
+    def __init__(self, message, file="<scene>", where=""):
+        self.file, self.where = str(file), where
+        super().__init__(f"{file}: {where + ': ' if where else ''}{message}")
+
+
+@dataclass
+class LoadedScene:
+    """What a scene file describes: the System, the collision Scene, the names a task may use,
+    the start configuration, the run settings and the objects (for drawing)."""
+
+    system: kin.System
+    scene: kin.Scene
+    names: dict
+    q_start: np.ndarray
+    run: dict
+    file: str = "<scene>"
+    primitives: dict = field(default_factory=dict)  # "Object.Primitive" → primitive
+
+    def start_poses(self, poc):
+        pos, quat = kin.system_frame_pose(self.system, self.q_start, poc[0], poc[1])
+        return {poc: (np.asarray(pos), np.asarray(quat))}
+
+
+def _vec(v, n, file, where):
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise SceneFileError(f"expected {n} numbers, got {v!r}", file, where) from None
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise SceneFileError(f"expected {n} finite numbers, got {v!r}", file, where)
+    return a
+
+
+def _num(v, file, where, positive=True):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or (positive and not v > 0):
+        raise SceneFileError(f"expected a {'positive ' if positive else ''}finite number, got {v!r}", file, where)
+    return float(v)
+
+
+def _keys(d, allowed, file, where, required=()):
+    if not isinstance(d, dict):
+        raise SceneFileError(f"expected a table, got {type(d).__name__}", file, where)
+    bad = set(d) - set(allowed)
+    if bad:
+        raise SceneFileError(f"unknown keys {sorted(bad)}; allowed: {', '.join(allowed)}", file, where)
+    missing = [k for k in required if k not in d]
+    if missing:
+        raise SceneFileError(f"missing keys {missing}", file, where)
+
+
+def _primitive(name, spec, pose, poc, file, where):
+    """A jcbp.task (or ksmg) primitive from its table, its coordinates mapped by `pose` = (p, R)
+    from the tool/object frame to the world (fixed) or to the robot frame (poc)."""
+    _keys(spec, ("type",) + sum(_PRIM_FIELDS.values(), ()), file, where, required=("type",))
+    kind = spec["type"]
+    if kind not in _PRIM_FIELDS:
+        raise SceneFileError(f"unknown primitive type {kind!r}; types: {', '.join(_PRIM_FIELDS)}", file, where)
+    _keys(spec, ("type",) + _PRIM_FIELDS[kind], file, where, required=("type",) + _PRIM_FIELDS[kind])
+    p, R, _ = pose
+    vals = {}
+    for k in _PRIM_FIELDS[kind]:
+        v = spec[k]
+        if k in ("radius", "height", "length", "width"):
+            vals[k] = _num(v, file, f"{where}.{k}")
+        elif k == "quat":
+            vals[k] = np.asarray(quat_mul(pose[2], _vec(v, 4, file, f"{where}.{k}")))
+        elif k == "normals":
+            n = np.asarray(v, dtype=np.float64) if isinstance(v, list) else None
+            if n is None or n.shape != (2, 3) or not np.all(np.isfinite(n)):
+                raise SceneFileError("normals must be two 3-vectors", file, f"{where}.{k}")
+            vals[k] = np.stack([R @ (x / np.linalg.norm(x)) for x in n])
+        elif k in _POINTS:
+            vals[k] = p + R @ _vec(v, 3, file, f"{where}.{k}")
+        else:
+            d = _vec(v, 3, file, f"{where}.{k}")
+            if np.linalg.norm(d) < 1e-12:
+                raise SceneFileError("a direction must be non-zero", file, f"{where}.{k}")
+            vals[k] = R @ (d / np.linalg.norm(d))
+    try:
+        if kind == "point":
+            return Point(vals["pos"], poc=poc)
+        if kind == "line":
+            return Line(vals["origin"], vals["direction"], poc=poc)
+        if kind == "plane":
+            return Plane(vals["point"], vals["normal"], poc=poc)
+        if kind == "segment":
+            return Segment(vals["start"], vals["end"], poc=poc)
+        if kind == "cylinder":
+            return Cylinder(vals["base"], vals["axis"], vals["radius"], vals["height"], poc=poc)
+        if kind == "sphere":
+            return Sphere(vals["centre"], vals["radius"], poc=poc)
+        if kind == "frame":
+            return Frame(vals["pos"], vals["quat"], poc=poc)
+        if kind == "rectangle":
+            n, u = vals["normal"], vals["u"]
+            if abs(n @ u) > 1e-9:
+                raise ValueError("a rectangle's u must be orthogonal to its normal")
+            return Rectangle(vals["centre"], n, u, vals["length"], vals["width"], poc=poc)
+        na, nb = vals["normals"]
+        if np.linalg.norm(vals["end"] - vals["start"]) < 1e-12:
+            raise ValueError("an edge has zero length")
+        if abs(na @ nb) > 1 - 1e-6:
+            raise ValueError("an edge's two face normals must not be parallel")
+        return Edge(vals["start"], vals["end"], vals["normals"], poc=poc)
+    except ValueError as err:
+        raise SceneFileError(str(err), file, where) from None
+
+
+def _pose_of(d, file, where):
+    pos = _vec(d.get("pos", [0.0, 0.0, 0.0]), 3, file, f"{where}.pos")
+    quat = _vec(d.get("quat", [1.0, 0.0, 0.0, 0.0]), 4, file, f"{where}.quat")
+    if np.linalg.norm(quat) < 1e-12:
+        raise SceneFileError("quat must be non-zero", file, f"{where}.quat")
+    quat = quat / np.linalg.norm(quat)
+    return pos, np.asarray(quat_to_mat(quat)), quat
+
+
+def load_scene(path) -> LoadedScene:
+    """Read a scene file (TOML, schema in the module docstring)."""
+    path = Path(path)
+    file = str(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise SceneFileError(f"cannot read: {err.strerror}", file) from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise SceneFileError(f"not a valid TOML file: {err}", file) from None
+    return scene_from_dict(data, base_dir=path.parent, file=file)
+
+
+def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
+    _keys(data, ("run", "robot", "tool", "object", "allow"), file, "top level", required=("robot",))
+    run = dict(RUN_DEFAULTS)
+    if "run" in data:
+        _keys(data["run"], tuple(RUN_DEFAULTS), file, "[run]")
+        for k, v in data["run"].items():
+            if k in ("method",):
+                if v not in ("basic", "fast", "opt"):
+                    raise SceneFileError(f"method must be basic, fast or opt, got {v!r}", file, "[run].method")
+            elif k == "retreat":
+                if not isinstance(v, bool):
+                    raise SceneFileError("retreat must be true or false", file, "[run].retreat")
+            elif k == "starts":
+                if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 100_000:
+                    raise SceneFileError(f"starts must be a whole number in 1..100000, got {v!r}", file, "[run].starts")
+            else:
+                v = _num(v, file, f"[run].{k}", positive=k != "d_safe")
+            run[k] = v
+    robots, q_start = [], []
+    if not isinstance(data["robot"], list) or not data["robot"]:
+        raise SceneFileError("at least one [[robot]] is needed", file, "robot")
+    for i, r in enumerate(data["robot"]):
+        where = f"[[robot]] {i + 1}"
+        _keys(r, ("model", "name", "base_pos", "base_quat", "q_start"), file, where, required=("model",))
+        model = r["model"]
+        kw = {}
+        if "base_pos" in r:
+            kw["base_pos"] = _vec(r["base_pos"], 3, file, f"{where}.base_pos")
+        if "base_quat" in r:
+            kw["base_quat"] = _vec(r["base_quat"], 4, file, f"{where}.base_quat")
+        try:
+            if isinstance(model, str) and model in kin.ZOO:
+                robot = kin.load(model, **kw)
+                if r.get("name", model) != model:
+                    robot = robot.renamed(str(r["name"]))
+            elif isinstance(model, str) and model.endswith((".xml", ".urdf")):
+                robot = kin.from_file(Path(base_dir) / model, name=r.get("name"), **kw)
+            else:
+                raise SceneFileError(f"model must be a zoo robot ({', '.join(kin.ZOO)}) or a .xml/.urdf file, got "
+                                     f"{model!r}", file, where)
+        except (KeyError, ValueError, FileNotFoundError) as err:
+            raise SceneFileError(f"cannot load the robot: {err}", file, where) from None
+        robots.append(robot)
+        q_start.append(_vec(r["q_start"], robot.dof, file, f"{where}.q_start") if "q_start" in r else kin.home(robot))
+    try:
+        system = kin.System(tuple(robots))
+    except ValueError as err:
+        raise SceneFileError(str(err), file, "robot") from None
+    q0 = np.concatenate(q_start)
+    lo, hi = system.limits("q_min"), system.limits("q_max")
+    if np.any(q0 < lo) or np.any(q0 > hi):
+        raise SceneFileError("q_start is outside the joint limits", file, "robot")
+
+    entries, obstacles, object_geoms, flat = {}, [], {}, {}
+    for section in ("tool", "object"):
+        items = data.get(section, [])
+        if not isinstance(items, list):
+            raise SceneFileError(f"use [[{section}]] tables", file, section)
+        for i, o in enumerate(items):
+            where = f"[[{section}]] {i + 1}"
+            allowed = ("name", "pos", "quat", "primitives") + (("robot", "frame") if section == "tool" else
+                                                               ("geoms", "attach"))
+            _keys(o, allowed, file, where, required=("name",) + (("robot", "frame") if section == "tool" else ()))
+            name = o["name"]
+            if not (isinstance(name, str) and name.isidentifier() and not name.startswith("_")):
+                raise SceneFileError(f"name must be an identifier, got {name!r}", file, where)
+            if name in entries:
+                raise SceneFileError(f"two tools/objects named {name!r}", file, where)
+            where = f"{section} {name}"
+            pos, R, quat = _pose_of(o, file, where)
+            poc = None
+            attach = (o["robot"], o["frame"]) if section == "tool" else None
+            if section == "object" and "attach" in o:
+                _keys(o["attach"], ("robot", "frame"), file, f"{where}.attach", required=("robot", "frame"))
+                attach = (o["attach"]["robot"], o["attach"]["frame"])
+                if "geoms" in o:
+                    raise SceneFileError("an attached object cannot have geoms (collision geometry moves with the "
+                                         "robot model: put it in the robot's MJCF)", file, where)
+            if attach is not None:
+                if attach[0] not in system.names:
+                    raise SceneFileError(f"no robot {attach[0]!r}; robots: {list(system.names)}", file, where)
+                if attach[1] not in system.robot(attach[0]).frame_names:
+                    raise SceneFileError(f"robot {attach[0]} has no frame {attach[1]!r}; frames: "
+                                         f"{list(system.robot(attach[0]).frame_names)}", file, where)
+                poc = attach
+            prims = {}
+            for pname, spec in (o.get("primitives") or {}).items():
+                if not (pname.isidentifier() and not pname.startswith("_")):
+                    raise SceneFileError(f"primitive name must be an identifier, got {pname!r}", file, where)
+                prims[pname] = _primitive(pname, spec, (pos, R, quat), poc, file, f"{where}.{pname}")
+                flat[f"{name}.{pname}"] = prims[pname]
+            geoms = []
+            for k, g in enumerate(o.get("geoms", [])):
+                gw = f"{where}.geoms[{k}]"
+                _keys(g, ("type", "size", "pos", "quat", "rgba", "name"), file, gw, required=("type", "size"))
+                gpos, gR, gquat = _pose_of(g, file, gw)
+                gname = g.get("name", f"{name}_{k}" if len(o.get("geoms", [])) > 1 else name)
+                try:
+                    obstacles.append(kin.Obstacle(gname, g["type"], g["size"], tuple(pos + R @ gpos),
+                                                  tuple(np.asarray(quat_mul(quat, gquat))),
+                                                  **({"rgba": tuple(g["rgba"])} if "rgba" in g else {})))
+                except (ValueError, TypeError) as err:
+                    raise SceneFileError(str(err), file, gw) from None
+                geoms.append(f"obstacle/{gname}")
+            object_geoms[name] = geoms
+            entries[name] = Namespace(name, prims)
+
+    # bare primitive names: those unique in the scene and not an object's name
+    counts = {}
+    for key in flat:
+        counts.setdefault(key.split(".")[1], []).append(key)
+    names = dict(entries)
+    for pname, keys in counts.items():
+        if pname not in names and len(keys) == 1:
+            names[pname] = flat[keys[0]]
+
+    allow = []
+    for i, pair in enumerate(data.get("allow", [])):
+        if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(x, str) for x in pair)):
+            raise SceneFileError("each allow entry is a pair of names", file, f"allow[{i}]")
+        sides = [object_geoms.get(x, [x]) for x in pair]
+        if not all(sides):
+            raise SceneFileError(f"{pair}: an object without geoms", file, f"allow[{i}]")
+        allow += [(a, b) for a in sides[0] for b in sides[1]]
+    try:
+        scene = kin.Scene(system, tuple(obstacles), allow=tuple(allow))
+    except ValueError as err:
+        raise SceneFileError(str(err), file, "allow") from None
+    return LoadedScene(system, scene, names, q0, run, file, flat)
