@@ -1,14 +1,72 @@
-"""`jcbp reproduce fig4.24` writes its figure and the iterations per γ per integrator (short run)."""
+"""`jcbp reproduce <key> --short` for every Sec. 4.4 key of `jcbp.analysis.reproduce.KEYS`: one CLI
+run per key writes the figure and the JSON, and the JSON holds the claim of its study (the full
+studies are checked in test_clik_studies.py and test_theorem1.py). A key added to KEYS without a
+check here fails `test_every_reproduce_key_has_a_check`. Each --short run takes 10–30 s on 2 cores."""
 
 import json
 
+import numpy as np
+import pytest
+
 from jcbp import cli
+from jcbp.analysis import reproduce
 
 
-def test_reproduce_fig4_24_writes_json_and_figure(tmp_path):
-    assert cli.main(["reproduce", "fig4.24", "--out", str(tmp_path), "--short"]) == 0
-    rep = json.loads((tmp_path / "fig4.24.json").read_text())
+def check_fig4_24(rep):
     assert set(rep["iterations"]) == {"euler", "rk4"}
     assert len(rep["iterations"]["euler"]) == len(rep["gamma_T"])
     assert rep["max_stable_gamma_T"]["rk4"] > rep["max_stable_gamma_T"]["euler"]
-    assert (tmp_path / "fig4_24.png").stat().st_size > 0
+
+
+def check_tab4_7(rep):
+    it = {k: np.asarray(v) for k, v in rep["iterations"].items()}
+    assert set(it) == {"euler", "rk4"} and len(it["euler"]) == len(it["rk4"]) == len(rep["e_p0"]) == len(rep["q0"])
+    assert np.all(np.diff(rep["e_p0"]) >= 0)  # rows sorted by the initial position error
+    assert np.all(it["euler"] > 0) and np.all(it["rk4"] > 0)  # every start converges at γ = 1/T with both
+    assert rep["gamma"] == pytest.approx(1 / rep["T"])
+
+
+def check_fig4_26(rep):
+    ff, no_ff = rep["feedforward"], rep["no_feedforward"]
+    e, r = np.asarray(ff["euler"]["max_e_p"]), np.asarray(ff["rk4"]["max_e_p"])
+    assert len(e) == len(rep["T"]) and np.all(r < 0.1 * e)  # with feed-forward RK4 is far more accurate …
+    ratio = np.asarray(no_ff["rk4"]["max_e_p"]) / np.asarray(no_ff["euler"]["max_e_p"])
+    assert np.all((ratio > 0.5) & (ratio < 1.5))  # … without it about the same
+    assert np.all(np.diff(e) > 0)  # the error grows with T
+    assert not any(ff["euler"]["diverged"] + ff["rk4"]["diverged"])
+
+
+def check_fig4_29(rep):
+    g = rep["gamma_T"]
+    for ff in ("feedforward", "no_feedforward"):
+        assert not any(rep[ff]["rk4"]["unstable"])  # RK4 stays stable through the singularity at every γT …
+        assert np.all(np.asarray(rep[ff]["rk4"]["max_dqd"]) <= np.asarray(rep[ff]["euler"]["max_dqd"]) * (1 + 1e-9))  # … and smoother
+    assert rep["no_feedforward"]["euler"]["unstable"][g.index(2.0)]  # Euler diverges at γ = 2/T
+    assert rep["feedforward"]["rk4"]["min_abs_q4"] < 0.01  # the path goes through the stretched elbow
+
+
+def check_theorem1(rep):
+    n = rep["counts"]
+    assert n["grid"] == len(rep["gamma_T"]) * len(rep["e0"])
+    assert n["admissible"] > 0 and n["admitted_but_diverged"] == 0  # sound: every admitted point converges
+    assert rep["constants"]["status"] == "ok" and rep["constants"]["sigma_star"] > 0
+    adm = np.asarray(rep["admissible_469"]) | np.asarray(rep["admissible_470"])  # the sets (4.69) ∪ (4.70)
+    assert adm.shape == np.shape(rep["converged"]) == (len(rep["gamma_T"]), len(rep["e0"])) and adm.sum() == n["admissible"]
+
+
+CHECKS = {"fig4.24": check_fig4_24, "tab4.7": check_tab4_7, "fig4.26": check_fig4_26, "fig4.29": check_fig4_29,
+          "theorem1": check_theorem1}
+
+
+def test_every_reproduce_key_has_a_check():
+    assert set(CHECKS) == set(reproduce.KEYS)
+
+
+@pytest.mark.parametrize("key", reproduce.KEYS)
+def test_reproduce_short_writes_json_and_figure(key, tmp_path):
+    assert cli.main(["reproduce", key, "--out", str(tmp_path), "--short"]) == 0
+    rep = json.loads((tmp_path / f"{key}.json").read_text())
+    assert rep["key"] == key and rep["short"] is True
+    png = tmp_path / f"{key.replace('.', '_')}.png"
+    assert png.stat().st_size > 0 and rep["figure"] == str(png)
+    CHECKS[key](rep)
