@@ -78,6 +78,8 @@ def with_params(ro: sim.Rollout, params: dict, T=None) -> sim.Rollout:
         r._u_ref = sim.damping_reference(params["k_damp"], ro.control)
     if T is not None:
         r.T = T
+    # the copy's own compiled entry point: `ro._run` is bound to `ro` and would run the old parameters
+    r._run = jax.jit(r._scan, static_argnames=("steps",))
     return r
 
 

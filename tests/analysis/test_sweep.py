@@ -49,6 +49,18 @@ def test_sweep_matches_single_rollouts_built_directly():
     assert out["best"]["params"]["K"] == 40.0
 
 
+def test_with_params_copy_runs_its_own_parameters_when_called():
+    sys_, pose, joints, ro = setup()
+    r5 = SW.with_params(ro, dict(K=5.0))
+    steps = int(round(DUR / T))
+    log5, _ = r5(Q0 + 0.02, steps=steps)
+    log20, _ = ro(Q0 + 0.02, steps=steps)
+    direct, _ = sim.Rollout(sys_, [[pose, joints]], T=T, gains=task.Gains(K=5.0), overrides=ro.overrides)(
+        Q0 + 0.02, steps=steps)
+    np.testing.assert_allclose(np.asarray(log5.e), np.asarray(direct.e), rtol=0, atol=1e-12)
+    assert np.abs(np.asarray(log5.e) - np.asarray(log20.e)).max() > 1e-4  # not the original K = 20
+
+
 def test_forward_mode_gradient_matches_finite_differences_when_unsaturated():
     sys_, pose, joints, ro = setup()
     p = dict(K=12.0)
