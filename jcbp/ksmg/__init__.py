@@ -6,6 +6,7 @@ optional retreat)."""
 
 from .actions import Deburring, LaserTracing, Welding, deburring_surface
 from .lang import Task, TaskFileError, load_tasks, parse_tasks
+from . import scenefile
 from .values import Edge, Namespace, Rectangle
 
 __all__ = ["Deburring", "Edge", "LaserTracing", "Namespace", "Rectangle", "Task", "TaskFileError", "Welding",

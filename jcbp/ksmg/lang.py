@@ -48,7 +48,7 @@ import numpy as np
 
 from .. import task
 from ..task.geometry import Frame, Line, Plane, Point, Segment, Sphere
-from .values import (PRIMITIVES, ConstraintSet, Namespace, Rectangle, Src, TaskFileError, Varying, _field, _kind,
+from .values import (PRIMITIVES, Ambiguous, ConstraintSet, Namespace, Rectangle, Src, TaskFileError, Varying, _field, _kind,
                      _name_arg, _num)
 
 MAX_FILE_BYTES = 1_000_000
@@ -259,7 +259,7 @@ def _compile(node, ctx, depth=0):
         if isinstance(v, bool):
             return v
         if isinstance(v, (int, float)):
-            if not (np.isfinite(v) and abs(v) <= MAX_MAGNITUDE):
+            if not (abs(v) <= MAX_MAGNITUDE):  # (NaN and ±inf fail too; huge ints never reach NumPy)
                 raise src.error(f"number {v!r} is out of range (|x| ≤ {MAX_MAGNITUDE:g})", node)
             return np.asarray(float(v))
         if isinstance(v, str):
@@ -335,6 +335,8 @@ def _compile(node, ctx, depth=0):
         if not isinstance(node.func, ast.Name):
             raise src.error("only the built-in functions can be called (a name followed by arguments)", node)
         name = node.func.id
+        if name.startswith("_"):
+            raise src.error(f"{name!r}: names starting with '_' are not accessible", node.func)
         if name not in BUILTINS:
             raise src.error(f"unknown function {name!r}; known: {', '.join(sorted(BUILTINS))}", node.func)
         args = [rec(a) for a in node.args]
@@ -497,7 +499,10 @@ class Program:
         if name in self.varying:
             return Varying(lambda env, name=name: env[name])
         if name in self.scene_names:
-            return self.scene_names[name]
+            v = self.scene_names[name]
+            if isinstance(v, Ambiguous):
+                raise ctx.src.error(f"{name!r} is ambiguous: write one of {', '.join(v.options)}", node)
+            return v
         if name in CONSTANTS:
             return CONSTANTS[name]
         if name in BUILTINS:
@@ -590,6 +595,11 @@ class Program:
             ctx.index = len(self.motion)
             v = _compile(tree, ctx)
             _bool(v, s_expr, tree.body)
+            if isinstance(v, Varying):  # what it yields at t = 0 must be a boolean too
+                val = np.asarray(v.fn(self.env_at(jnp.asarray(0.0))))
+                if val.dtype != bool or val.ndim:
+                    raise s_expr.error(f"expected a boolean (a comparison such as s >= 1), got a time-varying "
+                                       f"{'number' if val.ndim == 0 else 'vector'}", tree.body)
             conds.append(v)
         return conds
 
@@ -617,7 +627,7 @@ def _sections_from_text(text: str, file: str):
     lines = text.split("\n")
     for k, raw in enumerate(lines, start=1):
         head = raw.strip().rstrip(":").strip().lower()
-        m = re.fullmatch(r"task\s+([A-Za-z_][A-Za-z0-9_]*)", raw.strip().rstrip(":").strip())
+        m = re.fullmatch(r"task\s+([A-Za-z_][A-Za-z0-9_]*)", raw.strip().rstrip(":").strip(), re.I)
         if m or head == "task":
             flush()
             if cur or name is not None:

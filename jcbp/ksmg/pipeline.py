@@ -213,6 +213,27 @@ def _rows(ph, kind):
     return out
 
 
+def object_distances(loaded, q) -> dict:
+    """{object: minimum distance [m] over the configurations q (S, dof) between the robots and that
+    object's geoms} (MuJoCo C `mj_geomDistance`, exact for boxes; the scene's `allow` pairs left out;
+    reported up to 1 m)."""
+    import mujoco
+
+    from ..search import planning
+
+    pairs, names = planning._pairs(loaded.scene)
+    m = loaded.scene.model
+    d = mujoco.MjData(m)
+    out = {}
+    for obj, geoms in loaded.object_geoms.items():
+        sel = [i for i, (a, b) in enumerate(names) if (a in geoms) != (b in geoms)]
+        if not sel:
+            continue
+        sub_pairs, sub_names = pairs[sel], [names[i] for i in sel]
+        out[obj] = round(float(min(planning._closest(m, d, sub_pairs, sub_names, x)[0] for x in q)), 5)
+    return out
+
+
 def summary(loaded, phases) -> dict:
     """Per phase: duration, constraint errors (final, max over the last half), inequality
     violations, joint limit violations, minimum distance along the motion (MuJoCo C)."""
@@ -223,6 +244,7 @@ def summary(loaded, phases) -> dict:
                  **ph.info, limit_violation=limit_violation(loaded.system, log),
                  min_distance_m=round(float(search.check_path(loaded.scene, log.q[:: max(1, len(log.q) // 200)])), 5)
                  if len(loaded.scene.pairs[0]) else None,
+                 min_distance_to=object_distances(loaded, log.q[:: max(1, len(log.q) // 200)]),
                  min_scale=[float(x) for x in log.scales.min(axis=0)])
         if ph.label == "process":
             half = log.e[len(log.e) // 2:]

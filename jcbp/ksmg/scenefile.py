@@ -53,7 +53,7 @@ import numpy as np
 from .. import kin
 from ..kin.quat import quat_mul, quat_to_mat
 from ..task.geometry import Cylinder, Frame, Line, Plane, Point, Segment, Sphere
-from .values import Edge, Namespace, Rectangle
+from .values import Ambiguous, Edge, Namespace, Rectangle
 
 RUN_DEFAULTS = dict(cycle=0.005, method="fast", max_duration=30.0, d_safe=0.01, starts=64, retreat=True, K=10.0)
 _PRIM_FIELDS = {
@@ -85,6 +85,7 @@ class LoadedScene:
     run: dict
     file: str = "<scene>"
     primitives: dict = field(default_factory=dict)  # "Object.Primitive" → primitive
+    object_geoms: dict = field(default_factory=dict)  # object → its geoms' names in the scene model
 
     def start_poses(self, poc):
         pos, quat = kin.system_frame_pose(self.system, self.q_start, poc[0], poc[1])
@@ -311,8 +312,8 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
         counts.setdefault(key.split(".")[1], []).append(key)
     names = dict(entries)
     for pname, keys in counts.items():
-        if pname not in names and len(keys) == 1:
-            names[pname] = flat[keys[0]]
+        if pname not in names:
+            names[pname] = flat[keys[0]] if len(keys) == 1 else Ambiguous(pname, tuple(keys))
 
     allow = []
     for i, pair in enumerate(data.get("allow", [])):
@@ -326,4 +327,4 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
         scene = kin.Scene(system, tuple(obstacles), allow=tuple(allow))
     except ValueError as err:
         raise SceneFileError(str(err), file, "allow") from None
-    return LoadedScene(system, scene, names, q0, run, file, flat)
+    return LoadedScene(system, scene, names, q0, run, file, flat, object_geoms)

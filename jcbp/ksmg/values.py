@@ -77,6 +77,14 @@ FIELDS = {
 }
 
 
+@dataclass(frozen=True)
+class Ambiguous:
+    """A bare primitive name that more than one scene object has (write `Object.Name`)."""
+
+    name: str
+    options: tuple
+
+
 class Namespace:
     """A scene object (or the scene itself): named primitives and numbers, read-only. The task
     language reads these tables only; Python attributes of the object are never reachable."""
