@@ -23,8 +23,6 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-import jax
-
 from .. import kin, search, sim, task
 from ._base import Phase, Scenario, row_slice
 
@@ -75,61 +73,35 @@ def _joint_motion(sys_, qa, qb, duration):
 
 
 def approach_target(sys_, n: int = 64, seed: int = 0):
-    """The KSMG approach target: the valid configuration nearest to home among n Gaussian starts
-    (σ = 0.5 rad around home) solved by `search.Approach` on the process task at t = 0, with the
-    robots' collision pairs ≥ 1 cm apart (`kin.Scene(sys_)` less the torch–plate pair the weld
-    needs; MuJoCo C). Returns (the distinct valid targets, best first; info; the scene)."""
-    import time
-
+    """The KSMG approach targets: the valid configurations among n Gaussian starts (σ = 0.5 rad
+    around home) solved by `search.Approach` on the process task at t = 0, with the robots'
+    collision pairs ≥ 1 cm apart (`kin.Scene(sys_)` less the torch–plate pair the weld needs;
+    MuJoCo C), nearest to home first (`search.approach_targets`). Returns (targets, info, scene)."""
     levels, _, _ = process_task(sys_)
-    q_home = home(sys_)
     scene = kin.Scene(sys_, allow=(TORCH_ON_PLATE,))
-    ap = search.Approach(sys_, levels, iters=100, q_current=q_home, d_safe=0.01, scene=scene, collision_check="mujoco")
-    t0 = time.perf_counter()
-    res = ap(search.starts(sys_, n, jax.random.key(seed), "gaussian", seed=q_home, sigma=0.5))
-    jax.block_until_ready(res.q)
-    chosen = search.select(res, "distance", tol=1e-2)
-    info = dict(starts=n, converged=int(np.sum(res.converged)), valid=int(np.sum(res.valid)), distinct=len(chosen),
-                seconds=round(time.perf_counter() - t0, 2))
-    if not len(chosen):
+    targets, info = search.approach_targets(scene, levels, home(sys_), n=n, d_safe=0.01, seed=seed)
+    if not len(targets):
         raise RuntimeError(f"approach search: no valid target among {n} starts ({info})")
-    i = int(chosen[0])
-    info.update(distance=float(np.asarray(res.distance)[i]), min_distance=float(np.asarray(res.min_distance)[i]))
-    return np.asarray(res.q)[chosen], info, scene
+    return targets, info, scene
 
 
 def approach_path(scene, q_home, candidates, info):
     """KSMG: an OMPL RRT-Connect path from home to the first candidate it can plan to (the retry
-    policy), time-parameterised within the joint velocity and acceleration limits. Returns
-    (trajectory, target) or (None, first candidate) when OMPL is not installed."""
+    policy), time-parameterised within the joint velocity and acceleration limits
+    (`search.plan_to_first`). Returns (trajectory, target) or (None, first candidate) when OMPL is
+    not installed."""
     try:
         import ompl  # noqa: F401
     except ImportError:
         info["planner"] = "none (ompl not installed: joint motion)"
         return None, candidates[0]
-    found = search.first_plannable(q_home, candidates[:10], lambda a, b: search.plan(
-        scene, a, b, planner="rrtconnect", time_limit=1.0, d_safe=0.005, seed=0))
+    found = search.plan_to_first(scene, q_home, candidates, CYCLE, d_safe=0.005, seed=0)
     if found is None:
         raise RuntimeError("approach: no collision-free path to any of the 10 best targets")
-    k, target, path = found
-    # 80 % of the speed limits and 40 % of the acceleration limits: the velocity-level tracking of
-    # the sampled path (feed-forward of its secant slopes + K = 50 feedback) reaches about twice the
-    # profile's acceleration in single cycles
-    qd = np.concatenate([r.qd_max for r in scene.system.robots])
-    qdd = np.concatenate([r.qdd_max for r in scene.system.robots])
-    traj = search.time_parameterise(path, qd_max=0.8 * qd, qdd_max=0.4 * qdd, dt=CYCLE)
+    k, traj, path = found
     info.update(planner="OMPL RRT-Connect", target_rank=k, waypoints=len(path.q), path_s=float(traj.t[-1]),
                 path_min_distance=float(search.check_path(scene, path.q)))
-    return traj, target
-
-
-def _trajectory_motion(sys_, traj):
-    """Joint targets q_d(t) following a sampled trajectory (held at its end)."""
-    t = jnp.asarray(traj.t)
-    Q = jnp.asarray(traj.q)
-    cons = [task.joint_target(sys_, r.name, (lambda sl: lambda s: jax.vmap(lambda col: jnp.interp(s, t, col))(Q[:, sl].T))(
-        sys_.slice(r.name))) for r in sys_.robots]
-    return [cons]
+    return traj, candidates[k]
 
 
 def _claims(res):
@@ -168,7 +140,7 @@ def build(short: bool = False, method: str = "fast", pipeline: bool = False) -> 
             move = 1.0 if short else 2.0
             motion = _joint_motion(sys_, q_home, target, move)
         else:
-            move, motion = float(traj.t[-1]), _trajectory_motion(sys_, traj)
+            move, motion = float(traj.t[-1]), search.tracking_levels(sys_, traj)
         phases.insert(0, Phase("approach", sim.Rollout(sys_, motion, T=CYCLE, method=method, gains=task.Gains(K=50.0)),
                                move + 0.5))
         q0 = q_home

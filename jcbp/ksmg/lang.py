@@ -617,7 +617,7 @@ def _sections_from_text(text: str, file: str):
     tasks, cur, name, field_, buf, buf_src = [], {}, None, None, [], None
 
     def flush():
-        nonlocal buf, field_
+        nonlocal buf
         if field_ is not None:
             if field_ in cur:
                 raise TaskFileError(f"the field {field_.title()!r} appears twice in one task", file, buf_src.line - 1, 1)
@@ -640,8 +640,8 @@ def _sections_from_text(text: str, file: str):
             continue
         if field_ is None:
             if raw.strip() and not raw.strip().startswith(("#", "//")):
-                raise TaskFileError(f"text before the first field; expected one of: Context, Motion Description, "
-                                    f"Constraints, Stop Condition (or 'Task <name>')", file, k, 1)
+                raise TaskFileError("text before the first field; expected one of: Context, Motion Description, "
+                                    "Constraints, Stop Condition (or 'Task <name>')", file, k, 1)
             continue
         buf.append(raw)
     flush()

@@ -36,8 +36,6 @@ from ..cases._base import limit_violation
 
 APPROACH_K = 50.0
 LIMIT_K = 10.0
-CANDIDATES = 10
-PLAN_TIME = 1.0  # [s] per candidate
 EQ_TOL = 1e-3  # [m | rad]: the task holds at t = 0 (no approach needed)
 
 
@@ -74,40 +72,6 @@ def holds_at(system, levels, q, t=0.0, tol=EQ_TOL):
         if c.kind == task.INEQUALITY and (np.any(x < c.lower - tol) or np.any(x > c.upper + tol)):
             return False
     return True
-
-
-def approach_targets(scene: kin.Scene, levels, q_current, n: int = 64, d_safe: float = 0.01, seed: int = 0):
-    """Valid approach targets (K, dof) best first (nearest to q_current) and the search's numbers."""
-    system = scene.system
-    ap = search.Approach(system, levels, iters=100, q_current=q_current, d_safe=d_safe, scene=scene,
-                         collision_check="mujoco")
-    t0 = time.perf_counter()
-    res = ap(search.starts(system, n, jax.random.key(seed), "gaussian", seed=np.asarray(q_current), sigma=0.5))
-    jax.block_until_ready(res.q)
-    chosen = search.select(res, "distance", tol=1e-2)
-    info = dict(starts=n, converged=int(np.sum(res.converged)), valid=int(np.sum(res.valid)), distinct=len(chosen),
-                seconds=round(time.perf_counter() - t0, 2))
-    return np.asarray(res.q)[chosen], info
-
-
-def plan_trajectory(scene: kin.Scene, q_from, candidates, cycle: float, d_safe: float):
-    """(index, trajectory) to the first candidate OMPL reaches, or None."""
-    found = search.first_plannable(q_from, candidates[:CANDIDATES], lambda a, b: search.plan(
-        scene, a, b, planner="rrtconnect", time_limit=PLAN_TIME, d_safe=d_safe, seed=0))
-    if found is None:
-        return None
-    k, _, path = found
-    qd = scene.system.limits("qd_max")
-    qdd = scene.system.limits("qdd_max")
-    return k, search.time_parameterise(path, qd_max=0.8 * qd, qdd_max=0.4 * qdd, dt=cycle), path
-
-
-def trajectory_levels(system, traj):
-    """Joint targets q_d(t) following a sampled trajectory (held at its end)."""
-    t = jnp.asarray(traj.t)
-    Q = jnp.asarray(traj.q)
-    return [[task.joint_target(system, r.name, (lambda sl: lambda s: jax.vmap(lambda col: jnp.interp(s, t, col))(
-        Q[:, sl].T))(system.slice(r.name))) for r in system.robots]]
 
 
 def guard_level(scene: kin.Scene, d_safe: float):
@@ -159,20 +123,21 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0):
             note(f"{tk.name}: the constraints hold at t = 0, no approach")
         else:
             note(f"{tk.name}: approach search ({cfg['starts']} starts)")
-            cands, info = approach_targets(scene, tk.levels, q, n=int(cfg["starts"]), d_safe=d_safe, seed=seed)
+            cands, info = search.approach_targets(scene, tk.levels, q, n=int(cfg["starts"]), d_safe=d_safe, seed=seed)
             if not len(cands):
                 raise PipelineError(f"task {tk.name}: no valid approach target among {cfg['starts']} starts "
                                     f"({info['converged']} converged, {info['valid']} valid: within the joint limits "
                                     f"and ≥ {d_safe:g} m from every collision)")
             note(f"{tk.name}: {len(cands)} distinct targets; planning (OMPL RRT-Connect)")
-            found = plan_trajectory(scene, q, cands, cycle, d_safe=min(d_safe, 0.005))
+            found = search.plan_to_first(scene, q, cands, cycle, d_safe=min(d_safe, 0.005), seed=seed)
             if found is None:
-                raise PipelineError(f"task {tk.name}: no collision-free path to any of the {min(len(cands), CANDIDATES)} "
+                raise PipelineError(f"task {tk.name}: no collision-free path to any of the "
+                                    f"{min(len(cands), search.ksmg.CANDIDATES)} "
                                     f"best approach targets")
             k, traj, path = found
             info.update(target_rank=k, waypoints=len(path.q), path_s=round(float(traj.t[-1]), 3),
                         path_min_distance=round(float(search.check_path(scene, path.q)), 4))
-            ro = sim.Rollout(system, trajectory_levels(system, traj), T=cycle, method=cfg["method"],
+            ro = sim.Rollout(system, search.tracking_levels(system, traj), T=cycle, method=cfg["method"],
                              gains=task.Gains(K=APPROACH_K))
             ph, q = _rollout_phase(tk.name, "approach", ro, q, int(round((float(traj.t[-1]) + 0.5) / cycle)), info)
             phases.append(ph)
@@ -190,12 +155,12 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0):
     # 3. retreat
     if cfg["retreat"] and not np.allclose(q, loaded.q_start, atol=1e-3):
         note("retreat: planning back to the start configuration")
-        found = plan_trajectory(scene, q, np.asarray(loaded.q_start)[None], cycle, d_safe=0.0)
+        found = search.plan_to_first(scene, q, np.asarray(loaded.q_start)[None], cycle, d_safe=0.0, seed=seed)
         if found is None:
             note("retreat: no path found; the motion ends at the last task")
         else:
             _, traj, path = found
-            ro = sim.Rollout(system, trajectory_levels(system, traj), T=cycle, method=cfg["method"],
+            ro = sim.Rollout(system, search.tracking_levels(system, traj), T=cycle, method=cfg["method"],
                              gains=task.Gains(K=APPROACH_K))
             ph, q = _rollout_phase("retreat", "retreat", ro, q, int(round((float(traj.t[-1]) + 0.5) / cycle)),
                                    dict(path_s=round(float(traj.t[-1]), 3)))

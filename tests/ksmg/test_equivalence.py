@@ -40,18 +40,18 @@ def test_deburring_file_action_and_plain_python_agree():
     (act,) = ksmg.load_tasks(ROOT / "deburring" / "task_action.task", L.names, start_poses=L.start_poses)
     cyl, edge = L.primitives["DeburringTool.Cylinder"], L.primitives["Workpiece.Edge"]
     py_action = ksmg.Deburring(tool=cyl, edge=edge, depth=DEPTH, angle=ANGLE, vel=VEL, acc=ACC)
-    # plain Python, from the geometry by hand: the faces are the top (+z) and the front (−x)
+    # plain Python, from the geometry by hand: the faces are the top (+z) and the back (+x)
     a, b = np.asarray(edge.start), np.asarray(edge.end)
     length = float(np.linalg.norm(b - a))
-    p1 = a + DEPTH / np.sin(ANGLE) * np.array([1.0, 0.0, 0.0])
-    p2 = a + DEPTH / np.cos(ANGLE) * np.array([0.0, 0.0, -1.0])
+    p1 = a + DEPTH / np.sin(ANGLE) * np.array([-1.0, 0.0, 0.0])  # on the top face
+    p2 = a + DEPTH / np.cos(ANGLE) * np.array([0.0, 0.0, -1.0])  # on the back face
     path = task.segment_path(a, b, ACC, VEL)
 
     def seg(t):
         shift = path(t)[0] - a
         return jnp.asarray(p1) + shift, jnp.asarray(p2) + shift
 
-    plane = task.Plane((p1 + p2) / 2, [-np.sin(ANGLE), 0.0, np.cos(ANGLE)])
+    plane = task.Plane((p1 + p2) / 2, [np.sin(ANGLE), 0.0, np.cos(ANGLE)])
     plain = task.tangent(cyl, plane, task.Segment(np.zeros(3), np.ones(3), motion=seg))
     assert [c.name for c in low.levels[0]] == [c.name for c in act.levels[0]] == ["tangent_eq", "tangent_iq"]
     for c in (low.levels[0][1], act.levels[0][1], py_action.constraints[1]):  # l/2 ≤ n_B·(P_m − P_B) ≤ h − l/2

@@ -192,8 +192,8 @@ def test_a_payload_never_runs(tmp_path):
     marker = tmp_path / "pwned"
     payloads = [f"x := __import__('os').system('touch {marker}')",
                 f"x := open('{marker}', 'w')",
-                f"x := [c for c in ().__class__.__base__.__subclasses__()]",
-                f"x := getattr(DeburringTool, '_entries')"]
+                "x := [c for c in ().__class__.__base__.__subclasses__()]",
+                "x := getattr(DeburringTool, '_entries')"]
     for p in payloads:
         with pytest.raises(TaskFileError):
             parse_tasks(_c(p, "Context"), NAMES)
