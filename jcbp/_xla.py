@@ -8,20 +8,16 @@ without them. So `--xla_cpu_use_fusion_emitters=false` is appended to XLA_FLAGS 
 set that flag or JCBP_KEEP_XLA_FLAGS=1, and only for jaxlib ≤ 0.10 (jaxlib 0.11 aborts on it). It
 only takes effect if no JAX computation has run before `import jcbp`; otherwise a warning says so.
 
-`--xla_cpu_multi_thread_eigen=false` is appended on the same terms: XLA's multi-threaded Eigen
-pool wedged (0 % CPU, never returns) on batched `vmap`/`while_loop` graphs here — first as a
-deadlock at batch sizes around 300 in the eSNS solver, then as a CI run whose eSNS tests did not end
-in 80 minutes (2-core runner, jaxlib 0.10.2). The same hang and the same cure are reported for
-other JAX projects' CI (PyAutoLabs/PyAutoFit#1528). jcbp's matrices are small, so single-threaded
-Eigen costs little; XLA still runs independent operations in parallel.
+(`--xla_cpu_multi_thread_eigen=false`, which other JAX projects use against CPU hangs, is not set:
+here it made the hang it is meant to cure — a vmapped Opt-eSNS solve of 2000 problems — happen
+every time; `esns.solve` chunks large CPU batches instead, see jcbp/esns/solver.py.)
 """
 
 import os
 import warnings
 
 FLAG = "--xla_cpu_use_fusion_emitters=false"
-EIGEN_FLAG = "--xla_cpu_multi_thread_eigen=false"
-FLAGS = (FLAG, EIGEN_FLAG)
+FLAGS = (FLAG,)
 
 
 def _flag_known() -> bool:

@@ -567,7 +567,44 @@ def solve(problem: Problem, method: str = "fast", max_iter: int | None = None, w
         raise ValueError("warm= is only used by method='opt' (Opt-eSNS, Alg. 4.3)")
     if nb == 0:
         return _solve(problem, warm, method=method, max_iter=max_iter)
+    if _chunked(problem):
+        return _solve_in_chunks(problem, warm, method, max_iter)
     return _batched(nb, method, max_iter, warm is not None)(problem, warm)
+
+
+# On the CPU a batch larger than this is solved chunk by chunk (each chunk one call of the same
+# compiled, vmapped solver; the last chunk padded with copies of the last problem). XLA's CPU
+# runtime deadlocked here — every worker idle, the caller waiting in BlockUntilReady — on one
+# vmapped Opt-eSNS solve of 2000 problems (jaxlib 0.10.2, 2 cores; twice in a row with
+# --xla_cpu_multi_thread_eigen=false, and once in CI with the default flags), while the same
+# problems in chunks of 250 always finished, and faster (each chunk runs only to its own slowest
+# problem). GPU batches and solves under the caller's jit/vmap are not chunked.
+CPU_CHUNK = 256
+
+
+def _chunked(problem) -> bool:
+    size = int(np.prod(problem.batch_shape))
+    if size <= CPU_CHUNK or jax.default_backend() != "cpu":
+        return False
+    return not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(problem))
+
+
+def _solve_in_chunks(problem, warm, method, max_iter):
+    shape = problem.batch_shape
+    size = int(np.prod(shape))
+    nchunks = -(-size // CPU_CHUNK)
+    pad = nchunks * CPU_CHUNK - size
+
+    def prepare(x):
+        x = jnp.reshape(x, (size,) + x.shape[len(shape):])
+        return jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]) if pad else x
+
+    flat_p = jax.tree.map(prepare, problem)
+    flat_w = None if warm is None else jax.tree.map(prepare, warm)
+    run = _batched(1, method, max_iter, warm is not None)
+    outs = [run(*(jax.tree.map(lambda x, i=i: x[i * CPU_CHUNK:(i + 1) * CPU_CHUNK], t) if t is not None else None
+                  for t in (flat_p, flat_w))) for i in range(nchunks)]
+    return jax.tree.map(lambda *xs: jnp.reshape(jnp.concatenate(xs)[:size], shape + xs[0].shape[1:]), *outs)
 
 
 @functools.lru_cache(maxsize=None)

@@ -67,6 +67,23 @@ def few_specs():
     return out
 
 
+@pytest.mark.parametrize("method", ["fast", "opt"])
+def test_cpu_chunking_of_large_batches_gives_the_unchunked_answers(few_specs, method, monkeypatch):
+    """Batches above esns.solver.CPU_CHUNK are solved chunk by chunk on the CPU (the last chunk
+    padded): same u, scales and statuses as one vmapped call, for a 2-D batch too."""
+    batch = pr.stacked_problem(few_specs)
+    whole = jax.tree.map(np.asarray, esns.solve(batch, method=method))
+    monkeypatch.setattr(esns.solver, "CPU_CHUNK", 5)  # 24 problems: 4 full chunks and a padded one
+    assert esns.solver._chunked(batch)
+    chunked = jax.tree.map(np.asarray, esns.solve(batch, method=method))
+    for a, b in zip(jax.tree.leaves(whole), jax.tree.leaves(chunked)):
+        np.testing.assert_array_equal(a, b)
+    grid = jax.tree.map(lambda x: x.reshape((4, 6) + x.shape[1:]), batch)
+    sol2 = jax.tree.map(np.asarray, esns.solve(grid, method=method))
+    np.testing.assert_array_equal(sol2.u.reshape(whole.u.shape), whole.u)
+    assert not bool(jax.jit(lambda p: jnp.asarray(esns.solver._chunked(p)))(batch))  # under jit: one vmapped solve
+
+
 @pytest.mark.parametrize("method", esns.METHODS)
 def test_vmap_equals_loop_and_second_call_compiles_nothing(few_specs, method):
     batch = pr.stacked_problem(few_specs)

@@ -18,18 +18,19 @@ def test_fusion_emitter_flag_is_only_set_for_jaxlib_that_knows_it(monkeypatch):
     assert os.environ["XLA_FLAGS"] == "--foo"
 
 
-def test_flags_are_appended_once_and_a_user_setting_wins(monkeypatch):
-    monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.10.2")
-    monkeypatch.delenv("JCBP_KEEP_XLA_FLAGS", raising=False)
-    monkeypatch.setattr(_xla, "configure", _xla.configure)
-    from jax._src import xla_bridge
-
-    monkeypatch.setattr(xla_bridge, "_backends", {})  # as before JAX starts
-    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=true")
-    _xla.configure()
+def test_flag_is_appended_once_and_a_user_setting_wins(monkeypatch):
     import os
 
-    flags = os.environ["XLA_FLAGS"].split()
-    assert flags == ["--xla_cpu_multi_thread_eigen=true", _xla.FLAG]  # the user's eigen setting is kept
+    from jax._src import xla_bridge
+
+    monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.10.2")
+    monkeypatch.delenv("JCBP_KEEP_XLA_FLAGS", raising=False)
+    monkeypatch.setattr(xla_bridge, "_backends", {})  # as before JAX starts
+    monkeypatch.setenv("XLA_FLAGS", "--foo")
     _xla.configure()
-    assert os.environ["XLA_FLAGS"].split() == flags  # nothing appended twice
+    assert os.environ["XLA_FLAGS"].split() == ["--foo", _xla.FLAG]
+    _xla.configure()
+    assert os.environ["XLA_FLAGS"].split() == ["--foo", _xla.FLAG]  # nothing appended twice
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=true")
+    _xla.configure()
+    assert os.environ["XLA_FLAGS"] == "--xla_cpu_use_fusion_emitters=true"  # the user's setting wins
