@@ -36,7 +36,9 @@ from ..cases._base import limit_violation
 
 APPROACH_K = 50.0
 LIMIT_K = 10.0
-EQ_TOL = 1e-3  # [m | rad]: the task holds at t = 0 (no approach needed)
+EQ_TOL = 1e-3  # [m | rad]: the task holds at t = 0 (no approach needed); the process met the task
+RETRIES = 4  # process failures tolerated, each followed by the next approach target
+DIVERSE = 0.5  # [rad] max-norm: after a failure, targets this close to a failed one are skipped
 
 
 class PipelineError(RuntimeError):
@@ -109,8 +111,22 @@ def _rollout_phase(name, label, ro, q, steps, info=None):
     return Phase(name, label, ro, log, info), np.asarray(qf)
 
 
-def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0):
-    """Run the tasks on the loaded scene. short: at most 2 s of each process (CI). Returns the phases."""
+def _process_ok(ph, tol=EQ_TOL):
+    """The process met its task: the equality rows of the task levels within tol over its last
+    tenth (a task the guard level blocked is scaled towards 0 and drifts away)."""
+    eq = _rows(ph, task.EQUALITY)
+    if not eq:
+        return True
+    idx = np.concatenate([np.arange(sl.start, sl.stop) for _, sl in eq])
+    tail = ph.log.e[-max(1, len(ph.log.e) // 10):, idx]
+    return bool(np.all(np.isfinite(tail)) and np.abs(tail).max() <= tol)
+
+
+def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0, retries: int = RETRIES):
+    """Run the tasks on the loaded scene. short: at most 2 s of each process (CI). Returns the phases.
+    KSMG's retry policy (thesis 5.2): a target OMPL cannot reach is skipped; a process that fails
+    from a target (its equalities off by more than EQ_TOL at the end: the collision or limit rows
+    blocked it) is run again from the next target, up to `retries` more times."""
     cfg = loaded.run
     system, scene = loaded.system, loaded.scene
     cycle, d_safe = float(cfg["cycle"]), float(cfg["d_safe"])
@@ -118,44 +134,79 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0):
     phases = []
     note = progress or (lambda msg: None)
     for tk in tasks:
-        # 1. approach
-        if holds_at(system, tk.levels, q):
-            note(f"{tk.name}: the constraints hold at t = 0, no approach")
-        else:
-            note(f"{tk.name}: approach search ({cfg['starts']} starts)")
-            cands, info = search.approach_targets(scene, tk.levels, q, n=int(cfg["starts"]), d_safe=d_safe, seed=seed)
-            if not len(cands):
-                raise PipelineError(f"task {tk.name}: no valid approach target among {cfg['starts']} starts "
-                                    f"({info['converged']} converged, {info['valid']} valid: within the joint limits "
-                                    f"and ≥ {d_safe:g} m from every collision)")
-            note(f"{tk.name}: {len(cands)} distinct targets; planning (OMPL RRT-Connect)")
-            found = search.plan_to_first(scene, q, cands, cycle, d_safe=min(d_safe, 0.005), seed=seed)
-            if found is None:
-                raise PipelineError(f"task {tk.name}: no collision-free path to any of the "
-                                    f"{min(len(cands), search.ksmg.CANDIDATES)} "
-                                    f"best approach targets")
-            k, traj, path = found
-            info.update(target_rank=k, waypoints=len(path.q), path_s=round(float(traj.t[-1]), 3),
-                        path_min_distance=round(float(search.check_path(scene, path.q)), 4))
-            ro = sim.Rollout(system, search.tracking_levels(system, traj), T=cycle, method=cfg["method"],
-                             gains=task.Gains(K=APPROACH_K))
-            ph, q = _rollout_phase(tk.name, "approach", ro, q, int(round((float(traj.t[-1]) + 0.5) / cycle)), info)
-            phases.append(ph)
-        # 2. process
         t_stop = stop_time(tk, cycle, float(cfg["max_duration"]))
         duration = min(t_stop, 2.0) if short else t_stop
         guard, gains = guard_level(scene, d_safe)
         gains.update(tk.gains)
-        ro = sim.Rollout(system, [guard] + tk.levels, T=cycle, method=cfg["method"],
-                         gains=task.Gains(K=float(cfg["K"])), overrides=gains)
-        note(f"{tk.name}: process {duration:g} s (stop condition at {t_stop:g} s)")
+        process = sim.Rollout(system, [guard] + tk.levels, T=cycle, method=cfg["method"],
+                              gains=task.Gains(K=float(cfg["K"])), overrides=gains)
         steps = max(1, int(round(duration / cycle)))
-        ph, q = _rollout_phase(tk.name, "process", ro, q, steps, dict(stop_time_s=t_stop))
-        phases.append(ph)
+        if holds_at(system, tk.levels, q):
+            note(f"{tk.name}: the constraints hold at t = 0, no approach; process {duration:g} s")
+            ph, q = _rollout_phase(tk.name, "process", process, q, steps, dict(stop_time_s=t_stop))
+            phases.append(ph)
+            if not _process_ok(ph):
+                raise PipelineError(f"task {tk.name}: the process did not meet the task from where the previous "
+                                    f"task ended (|e| > {EQ_TOL:g} at the end)")
+            continue
+        note(f"{tk.name}: approach search ({cfg['starts']} starts)")
+        cands, info = search.approach_targets(scene, tk.levels, q, n=int(cfg["starts"]), d_safe=d_safe, seed=seed)
+        if not len(cands):
+            raise PipelineError(f"task {tk.name}: no valid approach target among {cfg['starts']} starts "
+                                f"({info['converged']} converged, {info['valid']} valid: within the joint limits "
+                                f"and ≥ {d_safe:g} m from every collision)")
+        note(f"{tk.name}: {len(cands)} distinct targets; planning (OMPL RRT-Connect)")
+        ranks = np.arange(len(cands))  # the targets' ranks in the search's order (cands gets filtered)
+        first, failed = 0, []
+        while True:
+            try:
+                found = search.plan_to_first(scene, q, cands[first:], cycle, d_safe=min(d_safe, 0.005), seed=seed)
+            except ValueError as err:  # the configuration the approach starts from is not collision-free
+                raise PipelineError(f"task {tk.name}: cannot plan the approach: {err}"
+                                    + (" (set q_start in the scene's [[robot]])" if not phases else "")) from None
+            if found is None:
+                raise PipelineError(f"task {tk.name}: no collision-free path to any of the "
+                                    f"{min(len(cands) - first, search.ksmg.CANDIDATES)} next approach targets"
+                                    + (f" (the process failed from targets {[int(ranks[f]) for f in failed]})"
+                                       if failed else ""))
+            k, traj, path = found
+            k += first
+            info.update(target_rank=int(ranks[k]), waypoints=len(path.q), path_s=round(float(traj.t[-1]), 3),
+                        path_min_distance=round(float(search.check_path(scene, path.q)), 4),
+                        process_failed_from=[int(ranks[f]) for f in failed])
+            ro = sim.Rollout(system, search.tracking_levels(system, traj), T=cycle, method=cfg["method"],
+                             gains=task.Gains(K=APPROACH_K))
+            ap, q_target = _rollout_phase(tk.name, "approach", ro, q, int(round((float(traj.t[-1]) + 0.5) / cycle)),
+                                          dict(info))
+            note(f"{tk.name}: process {duration:g} s from target {ranks[k]} (stop condition at {t_stop:g} s)")
+            ph, q_end = _rollout_phase(tk.name, "process", process, q_target, steps, dict(stop_time_s=t_stop))
+            if _process_ok(ph):
+                phases += [ap, ph]
+                q = q_end
+                break
+            failed.append(k)
+            failed_ranks = [int(ranks[f]) for f in failed]
+            info["process_failed_from"] = failed_ranks
+            if len(failed) > retries or k + 1 >= len(cands):
+                raise PipelineError(f"task {tk.name}: the process failed from approach targets {failed_ranks} (the "
+                                    f"collision or joint-limit rows blocked the task; |e| > {EQ_TOL:g} at the end)")
+            # the next target that differs from every failed one (a near copy would fail the same way)
+            rest = [j for j in range(k + 1, len(cands))
+                    if min(np.max(np.abs(cands[j] - cands[f])) for f in failed) > DIVERSE]
+            if not rest:
+                raise PipelineError(f"task {tk.name}: the process failed from approach targets {failed_ranks} and no "
+                                    f"other target differs from them by more than {DIVERSE:g} rad")
+            note(f"{tk.name}: the process failed from target {ranks[k]}; next: target {ranks[rest[0]]}")
+            cands, ranks = np.concatenate([cands[:k + 1], cands[rest]]), np.concatenate([ranks[:k + 1], ranks[rest]])
+            first = k + 1
     # 3. retreat
     if cfg["retreat"] and not np.allclose(q, loaded.q_start, atol=1e-3):
         note("retreat: planning back to the start configuration")
-        found = search.plan_to_first(scene, q, np.asarray(loaded.q_start)[None], cycle, d_safe=0.0, seed=seed)
+        try:
+            found = search.plan_to_first(scene, q, np.asarray(loaded.q_start)[None], cycle, d_safe=0.0, seed=seed)
+        except ValueError as err:
+            note(f"retreat: not planned ({err})")
+            found = None
         if found is None:
             note("retreat: no path found; the motion ends at the last task")
         else:
@@ -267,7 +318,9 @@ def write_outputs(loaded, phases, out: Path, animate: bool = True) -> dict:
 
         whole = SimpleNamespace(t=t, q=q)
         try:
-            figs.append(str(plot.render(loaded.scene, q, out / "motion_mujoco.gif", frames=48)))
+            m = loaded.scene.model  # closer than render's default 2.2 × extent: the cell fills the frame
+            figs.append(str(plot.render(loaded.scene, q, out / "motion_mujoco.gif", frames=48,
+                                        distance=1.3 * float(m.stat.extent))))
             rep["animation"] = "motion_mujoco.gif (MuJoCo)"
         except RuntimeError as err:
             figs.append(str(plot.animate(system, whole, out / "motion.gif", frames=36, title=Path(loaded.file).stem)))

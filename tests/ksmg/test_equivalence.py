@@ -82,7 +82,7 @@ def test_welding_action_is_the_thesis_constraint_pair():
     L = load_scene(ROOT / "welding" / "scene.toml")
     (tk,) = ksmg.load_tasks(ROOT / "welding" / "task.toml", L.names, start_poses=L.start_poses)
     torch, seam, top = (L.primitives[k] for k in ("Torch.Axis", "Plate.Seam", "Plate.Top"))
-    path = task.segment_path(seam.start, seam.end, 0.16, 0.08)
+    path = task.segment_path(seam.start, seam.end, 0.32, 0.16)
     target = task.Point(np.zeros(3), poc=seam.poc, motion=lambda t: path(t)[0])
     plain = [task.coincident(task.Point(np.zeros(3), poc=torch.poc), target), task.angle_line_plane(torch, top, np.pi / 3)]
     _compare(L.system, [plain, tk.levels[0]])

@@ -27,10 +27,18 @@ def _run(name, out, animate=False):
 
 
 @pytest.mark.parametrize("name", list(EXAMPLES))
-def test_example_runs_end_to_end_and_meets_its_constraints(name, tmp_path):
+def test_example_runs_end_to_end_and_meets_its_constraints(name, tmp_path, monkeypatch):
+    if name == "deburring_cluttered":  # KSMG's retry: the first process is declared failed, the next
+        from jcbp.ksmg import pipeline  # target that differs from it by > DIVERSE is tried
+
+        real, calls = pipeline._process_ok, []
+        monkeypatch.setattr(pipeline, "_process_ok", lambda ph: bool(calls.append(1) or len(calls) > 1) and real(ph))
     rep = _run(name, tmp_path, animate=name == "deburring_cluttered")
     phases = {ph["phase"]: ph for ph in rep["phases"]}
     assert set(phases) == {"approach", "process", "retreat"}
+    if name == "welding":  # two tasks in sequence: the second starts where the first ends, no approach
+        assert [(ph["task"], ph["phase"]) for ph in rep["phases"]] == [
+            ("weld", "approach"), ("weld", "process"), ("weld2", "process"), ("retreat", "retreat")]
     proc = phases["process"]
     assert proc["e_eq_final"] < 1e-3
     assert proc.get("e_iq_violation_max_second_half", 0.0) < 1e-6
@@ -47,6 +55,7 @@ def test_example_runs_end_to_end_and_meets_its_constraints(name, tmp_path):
     for f in rep["outputs"]:
         assert (tmp_path / f).stat().st_size > 0
     if name == "deburring_cluttered":
+        assert phases["approach"]["process_failed_from"] == [0] and phases["approach"]["target_rank"] > 0
         assert "Cube" in proc["min_distance_to"]
         assert min(ph["min_distance_to"]["Cube"] for ph in rep["phases"]) > 0.0
         assert any(f.endswith(".gif") for f in rep["outputs"])
