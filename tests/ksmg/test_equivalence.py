@@ -80,13 +80,20 @@ def test_laser_tracing_file_action_and_plain_python_agree():
 
 def test_welding_action_is_the_thesis_constraint_pair():
     L = load_scene(ROOT / "welding" / "scene.toml")
-    (tk,) = ksmg.load_tasks(ROOT / "welding" / "task.toml", L.names, start_poses=L.start_poses)
+    tk, tk2 = ksmg.load_tasks(ROOT / "welding" / "task.toml", L.names, start_poses=L.start_poses)
     torch, seam, top = (L.primitives[k] for k in ("Torch.Axis", "Plate.Seam", "Plate.Top"))
     path = task.segment_path(seam.start, seam.end, 0.32, 0.16)
     target = task.Point(np.zeros(3), poc=seam.poc, motion=lambda t: path(t)[0])
     plain = [task.coincident(task.Point(np.zeros(3), poc=torch.poc), target), task.angle_line_plane(torch, top, np.pi / 3)]
     _compare(L.system, [plain, tk.levels[0]])
     assert tk.gains["coincident"].K == 5.0 and tk.gains["angle_line_plane"].K == 3.0
+    # the second task: the seam's second leg, starting where the first ends
+    seam2 = L.primitives["Plate.Seam2"]
+    np.testing.assert_allclose(seam2.start, seam.end)
+    path2 = task.segment_path(seam2.start, seam2.end, 0.32, 0.16)
+    target2 = task.Point(np.zeros(3), poc=seam2.poc, motion=lambda t: path2(t)[0])
+    plain2 = [task.coincident(task.Point(np.zeros(3), poc=torch.poc), target2), plain[1]]
+    _compare(L.system, [plain2, tk2.levels[0]], seed=1)
 
 
 def test_actions_check_their_elements():
