@@ -17,7 +17,6 @@ import os
 import warnings
 
 FLAG = "--xla_cpu_use_fusion_emitters=false"
-FLAGS = (FLAG,)
 
 
 def _flag_known() -> bool:
@@ -34,8 +33,7 @@ def _flag_known() -> bool:
 
 def configure():
     current = os.environ.get("XLA_FLAGS", "")
-    missing = [f for f in FLAGS if f.split("=")[0] not in current]
-    if os.environ.get("JCBP_KEEP_XLA_FLAGS") or not missing or not _flag_known():
+    if os.environ.get("JCBP_KEEP_XLA_FLAGS") or "xla_cpu_use_fusion_emitters" in current or not _flag_known():
         return
     try:
         from jax._src import xla_bridge
@@ -46,11 +44,11 @@ def configure():
     if started:
         warnings.warn(
             "jcbp was imported after JAX started its backend, so XLA_FLAGS could not get "
-            f"{' '.join(missing)}; MJX dynamics on the CPU will be very slow. Import jcbp first, or set it yourself.",
+            f"{FLAG}; MJX dynamics on the CPU will be very slow. Import jcbp first, or set it yourself.",
             stacklevel=3,
         )
         return
-    os.environ["XLA_FLAGS"] = " ".join([current, *missing]).strip()
+    os.environ["XLA_FLAGS"] = f"{current} {FLAG}".strip()
 
 
 def configure_gl():

@@ -31,21 +31,36 @@ from ..task.geometry import Cylinder, Line, Plane, Point, Segment
 from .values import Edge, Rectangle
 
 
-def _profile(length, vel, acc, what):
-    if not (np.isfinite(vel) and vel > 0 and np.isfinite(acc) and acc > 0):
-        raise ValueError(f"{what}: vel and acc must be finite and > 0, got {vel}, {acc}")
-    return task.trapezoidal_duration(acc, vel, length)
+def _check_profile(action):
+    if not (np.isfinite(action.vel) and action.vel > 0 and np.isfinite(action.acc) and action.acc > 0):
+        raise ValueError(f"{type(action).__name__}: vel and acc must be finite and > 0, got {action.vel}, {action.acc}")
 
 
-def _moving_point(seg: Segment, vel, acc):
-    """A point from seg.start to seg.end (in seg's frame, so on a moving table too), trapezoidal."""
-    a, b = np.asarray(seg.start, float), np.asarray(seg.end, float)
-    path = task.segment_path(a, b, acc, vel)
-    return Point(np.zeros(3), poc=seg.poc, motion=lambda t: path(t)[0]), path.duration
+def _need(action, name, types, what):
+    value = getattr(action, name)
+    if not isinstance(value, types):
+        raise TypeError(f"{type(action).__name__}: {name} must be {what}, got {type(value).__name__}")
+
+
+def _target(where, vel, acc):
+    """(the point to reach, the profile's duration): a Point is held (None); a Segment's point runs
+    start → end with a trapezoidal profile, in the segment's frame (so on a moving table too)."""
+    if isinstance(where, Point):
+        return where, None
+    path = task.segment_path(np.asarray(where.start, float), np.asarray(where.end, float), acc, vel)
+    return Point(np.zeros(3), poc=where.poc, motion=lambda t: path(t)[0]), path.duration
+
+
+class _Action:
+    """What the actions share: their constraints make one level."""
+
+    @property
+    def levels(self):
+        return [list(self.constraints)]
 
 
 @dataclass(frozen=True)
-class LaserTracing:
+class LaserTracing(_Action):
     """The laser beam `tool` (a Line on the device) passes through `target`: a Point (held), or a
     Segment traced start → end with a trapezoidal profile (vel [m/s], acc [m/s²]). (2.2, 3.37)"""
 
@@ -56,38 +71,25 @@ class LaserTracing:
     K: float | None = None
 
     def __post_init__(self):
-        if not isinstance(self.tool, Line):
-            raise TypeError(f"LaserTracing: tool must be a Line (the beam), got {type(self.tool).__name__}")
-        if not isinstance(self.target, (Point, Segment)):
-            raise TypeError(f"LaserTracing: target must be a Point or a Segment, got {type(self.target).__name__}")
-        if isinstance(self.target, Segment):
-            _profile(1.0, self.vel, self.acc, "LaserTracing")
-
-    @property
-    def _target(self):
-        if isinstance(self.target, Point):
-            return self.target, None
-        return _moving_point(self.target, self.vel, self.acc)
+        _need(self, "tool", Line, "a Line (the beam)")
+        _need(self, "target", (Point, Segment), "a Point or a Segment")
+        _check_profile(self)
 
     @property
     def duration(self):
-        return self._target[1]
+        return _target(self.target, self.vel, self.acc)[1]
 
     @property
     def constraints(self):
-        return (task.point_on_line(self._target[0], self.tool),)
+        return (task.point_on_line(_target(self.target, self.vel, self.acc)[0], self.tool),)
 
     @property
     def gains(self):
         return {} if self.K is None else {"point_on_line": task.Gains(K=self.K)}
 
-    @property
-    def levels(self):
-        return [list(self.constraints)]
-
 
 @dataclass(frozen=True)
-class Welding:
+class Welding(_Action):
     """The torch tip — the origin of `torch`, a Line along the torch axis pointing from the tip up
     the torch — on the seam (a Segment run start → end with a trapezoidal profile, or a Point), with
     the torch axis at least `min_angle` [rad] from the workpiece `plane` (2.4, 3.4.2-B).
@@ -103,31 +105,22 @@ class Welding:
     K_iq: float | None = None
 
     def __post_init__(self):
-        if not isinstance(self.torch, Line):
-            raise TypeError(f"Welding: torch must be a Line (tip = origin), got {type(self.torch).__name__}")
-        if not isinstance(self.seam, (Segment, Point)):
-            raise TypeError(f"Welding: seam must be a Segment or a Point, got {type(self.seam).__name__}")
-        if not isinstance(self.plane, Plane):
-            raise TypeError(f"Welding: plane must be a Plane, got {type(self.plane).__name__}")
+        _need(self, "torch", Line, "a Line (tip = origin)")
+        _need(self, "seam", (Segment, Point), "a Segment or a Point")
+        _need(self, "plane", Plane, "a Plane")
         if not (np.isfinite(self.min_angle) and 0 <= self.min_angle < np.pi / 2):
             raise ValueError(f"Welding: min_angle must be in [0, π/2), got {self.min_angle}")
-        if isinstance(self.seam, Segment):
-            _profile(1.0, self.vel, self.acc, "Welding")
-
-    @property
-    def _target(self):
-        if isinstance(self.seam, Point):
-            return self.seam, None
-        return _moving_point(self.seam, self.vel, self.acc)
+        _check_profile(self)
 
     @property
     def duration(self):
-        return self._target[1]
+        return _target(self.seam, self.vel, self.acc)[1]
 
     @property
     def constraints(self):
         tip = Point(np.asarray(self.torch.origin), poc=self.torch.poc)
-        return (task.coincident(tip, self._target[0]), task.angle_line_plane(self.torch, self.plane, self.min_angle))
+        return (task.coincident(tip, _target(self.seam, self.vel, self.acc)[0]),
+                task.angle_line_plane(self.torch, self.plane, self.min_angle))
 
     @property
     def gains(self):
@@ -137,10 +130,6 @@ class Welding:
         if self.K_iq is not None:
             g["angle_line_plane"] = task.Gains(K=self.K_iq)
         return g
-
-    @property
-    def levels(self):
-        return [list(self.constraints)]
 
 
 def deburring_surface(edge: Edge, depth: float, angle: float):
@@ -171,10 +160,10 @@ def deburring_surface(edge: Edge, depth: float, angle: float):
 
 
 @dataclass(frozen=True)
-class Deburring:
+class Deburring(_Action):
     """The drill bit `tool` (a Cylinder) slides tangent (2.5)-(2.6) to the deburring surface of
-    `edge` (an Edge with its two face normals) found from `depth` and `angle` (Fig. 2.8), the
-    tangency segment P1P2 moving along the edge with a trapezoidal profile (vel, acc)."""
+    `edge` (an Edge with its two face normals, on a fixed object) found from `depth` and `angle`
+    (Fig. 2.8), the tangency segment P1P2 moving along the edge with a trapezoidal profile (vel, acc)."""
 
     tool: Cylinder
     edge: Edge
@@ -185,12 +174,13 @@ class Deburring:
     K: float | None = None
 
     def __post_init__(self):
-        if not isinstance(self.tool, Cylinder):
-            raise TypeError(f"Deburring: tool must be a Cylinder (the drill bit), got {type(self.tool).__name__}")
-        if not isinstance(self.edge, Edge):
-            raise TypeError(f"Deburring: edge must be an Edge (with its face normals), got {type(self.edge).__name__}")
-        _profile(1.0, self.vel, self.acc, "Deburring")
-        p1, p2, _ = deburring_surface(self.edge, self.depth, self.angle)
+        _need(self, "tool", Cylinder, "a Cylinder (the drill bit)")
+        _need(self, "edge", Edge, "an Edge (with its face normals)")
+        if self.edge.poc is not None:
+            raise ValueError("Deburring: an edge on a moving object is not supported (its segment would need a "
+                             "motion in the PoC frame)")
+        _check_profile(self)
+        p1, p2, _ = self.surface
         if np.linalg.norm(p2 - p1) > self.tool.height:
             raise ValueError(f"Deburring: the deburring surface is {np.linalg.norm(p2 - p1):.4g} m wide, more than the "
                              f"drill bit's height {self.tool.height:.4g} m (less depth or an angle nearer 45°)")
@@ -200,36 +190,30 @@ class Deburring:
         return deburring_surface(self.edge, self.depth, self.angle)
 
     @property
+    def _length(self):
+        return float(np.linalg.norm(np.asarray(self.edge.end) - np.asarray(self.edge.start)))
+
+    @property
     def duration(self):
-        length = float(np.linalg.norm(np.asarray(self.edge.end) - np.asarray(self.edge.start)))
-        return task.trapezoidal_duration(self.acc, self.vel, length)
+        return task.trapezoidal_duration(self.acc, self.vel, self._length)
 
     @property
     def constraints(self):
         p1, p2, rect = self.surface
         a, b = np.asarray(self.edge.start, float), np.asarray(self.edge.end, float)
-        length = float(np.linalg.norm(b - a))
-        direction = (b - a) / length
+        length, direction = self._length, (b - a) / self._length
         acc, vel = self.acc, self.vel
 
         def motion(t):
             s = task.trapezoidal(t, acc, vel, length)[0] / length
             return jnp.asarray(p1) + s * length * direction, jnp.asarray(p2) + s * length * direction
 
-        seg = Segment(np.zeros(3), np.ones(3), poc=self.edge.poc, motion=motion) if self.edge.poc is None else None
-        if seg is None:
-            raise ValueError("Deburring: an edge on a moving object is not supported (its Segment would need a PoC "
-                             "and a motion in the PoC frame)")
-        plane = Plane(np.asarray(rect.centre), np.asarray(rect.normal))
-        return task.tangent(self.tool, plane, seg)
+        seg = Segment(np.zeros(3), np.ones(3), motion=motion)
+        return task.tangent(self.tool, Plane(np.asarray(rect.centre), np.asarray(rect.normal)), seg)
 
     @property
     def gains(self):
         return {} if self.K is None else {"tangent_eq": task.Gains(K=self.K), "tangent_iq": task.Gains(K=self.K)}
-
-    @property
-    def levels(self):
-        return [list(self.constraints)]
 
 
 ACTIONS = {"LaserTracing": LaserTracing, "Welding": Welding, "Deburring": Deburring}

@@ -18,12 +18,14 @@ does not apply to are errors with the call's position.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from .. import task
 from ..task.geometry import Cylinder, Frame, Line, Plane, Point, Segment, Sphere
 from . import actions
-from .values import ConstraintSet, Edge, Varying, _kind, _num
+from .values import ConstraintSet, Varying, _kind, _num
 
 MAX_PRIORITY = 16
 
@@ -177,43 +179,27 @@ def _inside(ctx, args, kw, node):
     return _set([task.inside_sphere(a, s)], prio, K, "Inside")
 
 
-_ACTION_ARGS = {  # keyword: (kind, expected type(s))
-    "LaserTracing": {"tool": Line, "target": (Point, Segment), "vel": None, "acc": None},
-    "Welding": {"torch": Line, "seam": (Segment, Point), "plane": Plane, "min_angle": None, "vel": None, "acc": None,
-                "K_eq": None, "K_iq": None},
-    "Deburring": {"tool": Cylinder, "edge": Edge, "depth": None, "angle": None, "vel": None, "acc": None},
-}
-
-
 def _action(name):
+    """An action's call: keyword arguments only, named as the action's fields; its float fields
+    must be constant numbers, the others go to the action, which checks their types."""
     cls = actions.ACTIONS[name]
-    spec = _ACTION_ARGS[name]
+    fields = tuple(f.name for f in dataclasses.fields(cls))
+    numbers = {f.name for f in dataclasses.fields(cls) if str(f.type).startswith("float")}  # the process parameters
 
     def call(ctx, args, kw, node):
         if args:
-            raise ctx.src.error(f"{name} takes keyword arguments only: {name}({', '.join(f'{k}=…' for k in spec)})", node)
-        prio, K, opt = _options(ctx, kw, tuple(spec), node)
-        values = {}
-        for k, want in spec.items():
-            if k not in opt:
-                continue
-            v, vnode = opt[k]
-            if want is None:
-                values[k] = float(_num(v, k, ctx.src, vnode))
-            elif not isinstance(v, want):
-                names = "/".join(t.__name__ for t in (want if isinstance(want, tuple) else (want,)))
-                raise ctx.src.error(f"{name}: {k} must be a {names}, got a {_kind(v)}", vnode)
-            else:
-                values[k] = v
-        if K is not None and name != "Welding":
+            raise ctx.src.error(f"{name} takes keyword arguments only: {name}({', '.join(f'{k}=…' for k in fields)})", node)
+        prio, K, opt = _options(ctx, kw, fields, node)
+        values = {k: float(_num(v, k, ctx.src, vnode)) if k in numbers else v for k, (v, vnode) in opt.items()}
+        if K is not None and "K" in fields:
             values["K"] = K
         try:
             act = cls(**values)
             cons = act.constraints
         except (TypeError, ValueError) as err:
-            raise ctx.src.error(f"{name}: {err}", node) from None
+            raise ctx.src.error(str(err) if str(err).startswith(name) else f"{name}: {err}", node) from None
         gains = dict(act.gains)
-        if K is not None and name == "Welding":
+        if K is not None and "K" not in fields:  # Welding: K for both rows unless K_eq / K_iq say otherwise
             gains = {c.name: task.Gains(K=K) for c in cons} | gains
         return ConstraintSet(tuple(cons), prio, gains, act.duration, name)
 

@@ -187,6 +187,21 @@ def test_hostile_and_malformed_task_files_are_refused_with_a_position(text, mess
     assert str(e).startswith(f"bad.task:{line}:{col}: ")
 
 
+def test_action_calls_check_their_arguments():
+    w = "Welding(torch=LaserDevice.Beam, seam=DeburringTool.TCP, plane=LaserDevice.Beam, min_angle=DeburringTool.TCP)"
+    cases = [("Deburring(tool=DeburringTool.TCP, edge=LaserDevice.Beam, depth=0.002, angle=0.5)",
+              "Deburring: tool must be a Cylinder (the drill bit), got Point", 1),
+             (w, "min_angle must be a number, got a Point", w.index("DeburringTool.TCP)") + 1),
+             ("Welding(torch=LaserDevice.Beam, seam=DeburringTool.TCP, plane=LaserDevice.Beam)",
+              "Welding: plane must be a Plane, got Line", 1),
+             ("LaserTracing(LaserDevice.Beam, DeburringTool.TCP)", "LaserTracing takes keyword arguments only", 1),
+             ("LaserTracing(tool=LaserDevice.Beam, target=DeburringTool.TCP, speed=1)", "unknown keyword 'speed'", 69)]
+    for src, message, col in cases:
+        with pytest.raises(TaskFileError) as err:
+            parse_tasks(_c(src), NAMES, file="a.task")
+        assert message in err.value.message and (err.value.line, err.value.col) == (2, col), str(err.value)
+
+
 def test_a_payload_never_runs(tmp_path):
     """Statements that would touch the file system in Python are refused and leave no trace."""
     marker = tmp_path / "pwned"
