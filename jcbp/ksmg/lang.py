@@ -48,7 +48,7 @@ import numpy as np
 
 from .. import task
 from ..task.geometry import Frame, Line, Plane, Point, Segment, Sphere
-from .values import (PRIMITIVES, Ambiguous, ConstraintSet, Namespace, Rectangle, Src, TaskFileError, Varying, _field, _kind,
+from .values import (NOT_NUMBERS, Ambiguous, ConstraintSet, Rectangle, Src, TaskFileError, Varying, _field, _kind,
                      _name_arg, _num)
 
 MAX_FILE_BYTES = 1_000_000
@@ -61,13 +61,6 @@ SECTIONS = ("context", "motion description", "constraints", "stop condition")
 _TOML_FIELDS = {"context": "context", "motion": "motion description", "constraints": "constraints", "stop": "stop condition"}
 
 
-def _vec_or_varying(x, what, src, node):
-    """A (3,) constant or a Varying; returns (is_varying, value)."""
-    if isinstance(x, Varying):
-        return True, x
-    return False, _num(x, what, src, node, shape=(3,))
-
-
 def _at(x, env):
     return x.fn(env) if isinstance(x, Varying) else jnp.asarray(x)
 
@@ -77,10 +70,10 @@ def _create(kind):
         src = ctx.src
         if kw:
             raise src.error(f"create{kind} takes no keyword arguments", node)
-        need = {"Point": 2, "Line": 3, "LineSegment": 3, "Plane": (2, 3)}[kind]
-        if (len(args) not in need) if isinstance(need, tuple) else len(args) != need:
-            raise src.error(f"create{kind}('name', …) takes {need if not isinstance(need, tuple) else ' or '.join(map(str, need))} "
-                            f"arguments, got {len(args)}", node)
+        need = {"Point": (2,), "Line": (3,), "LineSegment": (3,), "Plane": (2, 3)}[kind]
+        if len(args) not in need:
+            raise src.error(f"create{kind}('name', …) takes {' or '.join(map(str, need))} arguments, got {len(args)}",
+                            node)
         _name_arg(args[0], src, node)
         if kind == "Plane" and len(args) == 2:  # createPlane('name', Rectangle): the rectangle's plane
             r = args[1]
@@ -89,11 +82,10 @@ def _create(kind):
             if isinstance(r, Plane):
                 return r
             return Plane(np.asarray(r.centre), np.asarray(r.normal), poc=r.poc)
-        parts = [_vec_or_varying(a, f"argument {i + 2} of create{kind}", src, node) for i, a in enumerate(args[1:])]
-        varying = any(v for v, _ in parts)
-        vals = [p for _, p in parts]
+        vals = [a if isinstance(a, Varying) else _num(a, f"argument {i + 2} of create{kind}", src, node, shape=(3,))
+                for i, a in enumerate(args[1:])]
         cls = {"Point": Point, "Line": Line, "LineSegment": Segment, "Plane": Plane}[kind]
-        if not varying:
+        if not any(isinstance(v, Varying) for v in vals):
             try:
                 return cls(*vals)
             except ValueError as err:
@@ -120,15 +112,15 @@ def _world_position(ctx, args, kw, node):
     p = args[0]
     if not isinstance(p, (Point, Frame, Sphere)):
         raise src.error(f"getWorldPosition needs a Point, Frame or Sphere, got a {_kind(p)}", node)
-    if p.motion is not None and p.poc is None:
-        prim = p
-        return Varying(lambda env: jnp.asarray(task.resolve(prim, {}, env["time"])[0] if isinstance(prim, (Frame, Sphere))
-                                               else task.resolve(prim, {}, env["time"])))
-    if p.poc is not None:
-        poses = ctx.start_poses(p.poc, src, node)
-        v = task.resolve(p, poses, 0.0)
-        return np.asarray(v[0] if isinstance(p, (Frame, Sphere)) else v)
-    return np.asarray(p.centre if isinstance(p, Sphere) else p.pos)
+    def position(poses, t):
+        r = task.resolve(p, poses, t)
+        return r[0] if isinstance(p, (Frame, Sphere)) else r
+
+    if p.poc is not None:  # on a robot: where the robots start
+        return np.asarray(position(ctx.start_poses(p.poc, src, node), 0.0))
+    if p.motion is not None:
+        return Varying(lambda env: position({}, env["time"]))
+    return np.asarray(position({}, 0.0))
 
 
 def _trapezoidal(ctx, args, kw, node):
@@ -176,9 +168,7 @@ def _math(name, nargs):
         if len(args) != nargs or kw:
             raise ctx.src.error(f"{name} takes {nargs} argument{'s' if nargs > 1 else ''}, got {len(args)}", node)
         for a in args:
-            if not isinstance(a, Varying):
-                _num(a, f"the argument of {name}", ctx.src, node, shape=np.asarray(a).shape
-                     if not isinstance(a, (str, Namespace, ConstraintSet) + PRIMITIVES) else None)
+            _arith(a, ctx.src, node)
         return ctx.check(_lift(f, args), node)
 
     return call
@@ -200,8 +190,8 @@ BUILTINS = {
     **{n: _math(n, 1) for n in _MATH}, **{n: _math(n, 2) for n in _MATH2},
     **constraints_lib.FUNCTIONS,
 }
-CONSTANTS = {"pi": np.asarray(np.pi), "true": True, "false": False, "inf": None}
-del CONSTANTS["inf"]  # no infinities in task files: a one-sided bound is written by leaving it out
+# no infinities: a one-sided bound is written by leaving the other side out
+CONSTANTS = {"pi": np.asarray(np.pi), "true": True, "false": False}
 
 
 # --- compiling expressions ---------------------------------------------------------------------
@@ -227,6 +217,7 @@ class _Ctx:
 
     def __init__(self, program, src, time_ok):
         self.program, self.src, self.time_ok = program, src, time_ok
+        self.index = len(program.motion)  # the Motion Description statements before this one
 
     def env_at(self, t):
         return self.program.env_at(t, upto=self.index)
@@ -352,7 +343,7 @@ def _compile(node, ctx, depth=0):
 def _arith(v, src, node):
     if isinstance(v, Varying):
         return
-    if isinstance(v, (str, Namespace, ConstraintSet) + PRIMITIVES) or isinstance(v, (bool, np.bool_)):
+    if isinstance(v, NOT_NUMBERS):
         raise src.error(f"arithmetic on a {_kind(v)}", node)
 
 
@@ -466,10 +457,8 @@ class Task:
     gains: dict
     stop: Callable
     variables: dict  # the Context and constant Motion Description values (numbers, primitives)
-    motion_names: tuple  # the time-varying Motion Description variables
-    env_at: Callable  # t → {variable: value} of the Motion Description
+    env_at: Callable  # t → {variable: value} of the time-varying Motion Description (e.g. to draw targets)
     durations: tuple  # the durations of the actions' profiles, if any
-    file: str = "<task>"
 
 
 class Program:
@@ -483,8 +472,7 @@ class Program:
         self._start_poses = start_poses
         self.file = file
         self.consts: dict = {}
-        self.motion: list = []  # (name, Varying)
-        self.varying: set = set()
+        self.motion: dict = {}  # name → Varying, in the order of the Motion Description
 
     # names ---------------------------------------------------------------------------------
     def lookup(self, name, ctx, node):
@@ -496,7 +484,7 @@ class Program:
             return Varying(lambda env: env["time"])
         if name in self.consts:
             return self.consts[name]
-        if name in self.varying:
+        if name in self.motion:
             return Varying(lambda env, name=name: env[name])
         if name in self.scene_names:
             v = self.scene_names[name]
@@ -507,12 +495,12 @@ class Program:
             return CONSTANTS[name]
         if name in BUILTINS:
             raise ctx.src.error(f"{name!r} is a function: call it with arguments", node)
-        known = sorted(set(self.consts) | self.varying | set(self.scene_names))
+        known = sorted(set(self.consts) | set(self.motion) | set(self.scene_names))
         raise ctx.src.error(f"unknown name {name!r}; defined here: {', '.join(known) or 'nothing yet'}", node)
 
     def env_at(self, t, upto=None):
         env = {"time": t}
-        for k, (name, v) in enumerate(self.motion):
+        for k, (name, v) in enumerate(self.motion.items()):
             if upto is not None and k >= upto:
                 break
             env[name] = v.fn(env)
@@ -524,9 +512,8 @@ class Program:
                             f"configuration (load the task with a scene)", node)
         return self._start_poses(poc)
 
-    # fields ----------------------------------------------------------------------------------
-    def assignments(self, text, src, time_ok):
-        stmts = split_statements(text, src)
+    # fields (each a list of (statement, Src) from `split_statements`) ---------------------------
+    def assignments(self, stmts, time_ok):
         for s, where in stmts:
             m = _ASSIGN.match(s)
             if not m:
@@ -536,28 +523,24 @@ class Program:
                 raise where.error(f"{name!r} is reserved and cannot be assigned")
             if name in self.scene_names:
                 raise where.error(f"{name!r} is a scene name and cannot be assigned")
-            if name in self.consts or name in self.varying:
+            if name in self.consts or name in self.motion:
                 raise where.error(f"{name!r} is already defined")
             tree, s_expr = _parse(s[m.end():], where, m.end())
-            ctx = _Ctx(self, s_expr, time_ok)
-            ctx.index = len(self.motion)
-            v = _compile(tree, ctx)
+            v = _compile(tree, _Ctx(self, s_expr, time_ok))
             if isinstance(v, ConstraintSet):
                 raise s_expr.error("a constraint belongs in the Constraints field")
             if isinstance(v, Varying):
                 self._probe(v, s_expr, name)
-                self.motion.append((name, v))
-                self.varying.add(name)
+                self.motion[name] = v
             else:
                 self.consts[name] = v
 
     def _probe(self, v, src, name):
         """Evaluate a time-varying value at t = 0 (and trace it under jit) so a bad formula fails
-        at load time with its position, not inside a rollout."""
+        at load time with its position, not inside a rollout. Returns the value at t = 0."""
         n = len(self.motion)
         try:
-            env = self.env_at(jnp.asarray(0.0), upto=n)
-            val = np.asarray(v.fn(env))
+            val = np.asarray(v.fn(self.env_at(jnp.asarray(0.0), upto=n)))
             jax.eval_shape(lambda t: v.fn(self.env_at(t, upto=n)), jnp.asarray(0.0))
         except TaskFileError:
             raise
@@ -565,38 +548,37 @@ class Program:
             raise src.error(f"{name} cannot be evaluated: {type(err).__name__}: {str(err).splitlines()[0][:200]}") from None
         if val.dtype.kind == "f" and not np.all(np.isfinite(val)):
             raise src.error(f"{name} is not finite at time = 0 ({val})")
+        return val
 
-    def constraints(self, text, src):
-        out = []
-        for s, where in split_statements(text, src):
+    def _expressions(self, stmts, no_assignment, time_ok):
+        """(value, parsed tree, Src) of each statement of a field that holds expressions only;
+        `no_assignment` is the error for a `name := …` there."""
+        for s, where in stmts:
             if _ASSIGN.match(s):
-                raise where.error("the Constraints field holds constraint calls, not assignments")
+                raise where.error(no_assignment)
             tree, s_expr = _parse(s, where, 0)
-            if not isinstance(tree.body, ast.Call):
-                raise s_expr.error("expected a constraint such as Coincident(A, B)")
-            ctx = _Ctx(self, s_expr, time_ok=False)
-            ctx.index = len(self.motion)
-            v = _compile(tree, ctx)
+            yield _compile(tree, _Ctx(self, s_expr, time_ok)), tree, s_expr
+
+    def constraints(self, stmts, src):
+        out = []
+        for v, tree, s_expr in self._expressions(stmts, "the Constraints field holds constraint calls, not assignments",
+                                                 time_ok=False):
             if not isinstance(v, ConstraintSet):
-                raise s_expr.error(f"expected a constraint or an action, got a {_kind(v)}", tree.body)
+                what = "expected a constraint such as Coincident(A, B)"
+                raise s_expr.error(what if not isinstance(tree.body, ast.Call) else
+                                   f"expected a constraint or an action, got a {_kind(v)}", tree.body)
             out.append(v)
         if not out:
             raise TaskFileError("the Constraints field is empty", src.file, src.line, src.col)
         return out
 
-    def stop(self, text, src):
-        stmts = split_statements(text, src)
+    def stop(self, stmts):
         conds = []
-        for s, where in stmts:
-            if _ASSIGN.match(s):
-                raise where.error("the Stop Condition is a boolean expression, not an assignment")
-            tree, s_expr = _parse(s, where, 0)
-            ctx = _Ctx(self, s_expr, time_ok=True)
-            ctx.index = len(self.motion)
-            v = _compile(tree, ctx)
+        for v, tree, s_expr in self._expressions(stmts, "the Stop Condition is a boolean expression, not an assignment",
+                                                 time_ok=True):
             _bool(v, s_expr, tree.body)
             if isinstance(v, Varying):  # what it yields at t = 0 must be a boolean too
-                val = np.asarray(v.fn(self.env_at(jnp.asarray(0.0))))
+                val = self._probe(v, s_expr, "the Stop Condition")
                 if val.dtype != bool or val.ndim:
                     raise s_expr.error(f"expected a boolean (a comparison such as s >= 1), got a time-varying "
                                        f"{'number' if val.ndim == 0 else 'vector'}", tree.body)
@@ -606,7 +588,8 @@ class Program:
 
 @dataclass(frozen=True)
 class Section:
-    kind: str
+    """A field's text and where it starts in the file."""
+
     text: str
     src: Src
 
@@ -621,7 +604,7 @@ def _sections_from_text(text: str, file: str):
         if field_ is not None:
             if field_ in cur:
                 raise TaskFileError(f"the field {field_.title()!r} appears twice in one task", file, buf_src.line - 1, 1)
-            cur[field_] = Section(field_, "\n".join(buf), buf_src)
+            cur[field_] = Section("\n".join(buf), buf_src)
         buf = []
 
     lines = text.split("\n")
@@ -686,7 +669,7 @@ def _sections_from_toml(text: str, file: str):
                 line, col = line + 1, 1
             else:
                 col = off - text.rfind("\n", 0, off)
-            secs[_TOML_FIELDS[key]] = Section(_TOML_FIELDS[key], t[key], Src(file, line, col))
+            secs[_TOML_FIELDS[key]] = Section(t[key], Src(file, line, col))
         out.append((str(t.get("name", f"task{i + 1}")), secs))
     return out
 
@@ -703,29 +686,29 @@ def parse_tasks(text: str, names: dict | None = None, *, file: str = "<task>", s
     if not raw:
         raise TaskFileError("no task: expected the fields Context, Motion Description, Constraints, Stop Condition",
                             file, 1, 1)
-    count = sum(len(split_statements(sec.text, sec.src)) for _, secs in raw for sec in secs.values())
-    if count > MAX_STATEMENTS:
+    fields = [(name, {k: (split_statements(sec.text, sec.src), sec.src) for k, sec in secs.items()}) for name, secs in raw]
+    if sum(len(stmts) for _, f in fields for stmts, _ in f.values()) > MAX_STATEMENTS:
         raise TaskFileError(f"more than {MAX_STATEMENTS} statements", file, 1, 1)
     tasks = []
     seen = set()
-    for name, secs in raw:
+    for name, f in fields:
         if name in seen:
             raise TaskFileError(f"two tasks named {name!r}", file, 1, 1)
         seen.add(name)
-        if "constraints" not in secs:
+        if "constraints" not in f:
             raise TaskFileError(f"task {name}: the Constraints field is missing", file, 1, 1)
         prog = Program(names or {}, start_poses, file)
-        if "context" in secs:
-            prog.assignments(secs["context"].text, secs["context"].src, time_ok=False)
-        if "motion description" in secs:
-            prog.assignments(secs["motion description"].text, secs["motion description"].src, time_ok=True)
-        sets = prog.constraints(secs["constraints"].text, secs["constraints"].src)
-        conds = prog.stop(secs["stop condition"].text, secs["stop condition"].src) if "stop condition" in secs else []
-        tasks.append(_assemble(name, prog, sets, conds, file, secs["constraints"].src))
+        if "context" in f:
+            prog.assignments(f["context"][0], time_ok=False)
+        if "motion description" in f:
+            prog.assignments(f["motion description"][0], time_ok=True)
+        sets = prog.constraints(*f["constraints"])
+        conds = prog.stop(f["stop condition"][0]) if "stop condition" in f else []
+        tasks.append(_assemble(name, prog, sets, conds, f["constraints"][1]))
     return tasks
 
 
-def _assemble(name, prog, sets, conds, file, src):
+def _assemble(name, prog, sets, conds, src):
     """Levels by priority (1 first); every constraint gets a unique name (`coincident`,
     `coincident_2`, …) so its gains and its rows in the log can be told apart."""
     levels, gains, used = [], {}, {}
@@ -754,9 +737,8 @@ def _assemble(name, prog, sets, conds, file, src):
             return jnp.asarray(t) >= t_end
     else:
         raise TaskFileError(f"task {name}: the Stop Condition field is missing (needed unless an action gives the "
-                            f"duration)", file, src.line, src.col)
-    return Task(name, levels, gains, stop, dict(prog.consts), tuple(n for n, _ in prog.motion), prog.env_at, durations,
-                file)
+                            f"duration)", src.file, src.line, src.col)
+    return Task(name, levels, gains, stop, dict(prog.consts), prog.env_at, durations)
 
 
 def load_tasks(path, names: dict | None = None, start_poses=None) -> list:

@@ -112,11 +112,9 @@ def _field(value, key, src, node):
             if getattr(value, "motion", None) is not None:
                 raise src.error(f"{key!r} of a moving {t.__name__} depends on time; use getWorldPosition or the "
                                 f"Motion Description variables it was made from", node)
-            if key == "length":
-                return np.asarray(np.linalg.norm(np.asarray(value.end) - np.asarray(value.start)), float) \
-                    if t in (Segment, Edge) else np.asarray(value.length, float)
-            return np.asarray(getattr(value, key), float) if key in ("radius", "height", "width") else \
-                np.asarray(getattr(value, key))
+            if key == "length" and t in (Segment, Edge):
+                return np.asarray(np.linalg.norm(np.asarray(value.end) - np.asarray(value.start)), float)
+            return np.asarray(getattr(value, key), float)
     raise src.error(f"field access {key!r} on a {_kind(value)}: only scene objects and primitives have fields", node)
 
 
@@ -151,13 +149,16 @@ class ConstraintSet:
     label: str = ""
 
 
+NOT_NUMBERS = (str, bool, np.bool_, Namespace, ConstraintSet) + PRIMITIVES  # what arithmetic refuses
+
+
 # --- the built-ins ---------------------------------------------------------------------------
 
 def _num(x, what, src, node, shape=None):
     """A constant number/vector (np.ndarray) or an error naming what was expected."""
     if isinstance(x, Varying):
         raise src.error(f"{what} must not depend on time", node)
-    if isinstance(x, (str, Namespace, ConstraintSet) + PRIMITIVES) or isinstance(x, (bool, np.bool_)):
+    if isinstance(x, NOT_NUMBERS):
         raise src.error(f"{what} must be a number{'' if shape is None else ' vector'}, got a {_kind(x)}", node)
     a = np.asarray(x, dtype=np.float64)
     if shape is not None and a.shape != shape:
