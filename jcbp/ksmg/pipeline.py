@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import kin, search, sim, task
-from ..cases._base import limit_violation
+from ..cases._base import _numpy, limit_violation
 
 APPROACH_K = 50.0
 LIMIT_K = 10.0
@@ -52,10 +52,6 @@ class Phase:
     rollout: sim.Rollout
     log: object
     info: dict = field(default_factory=dict)
-
-
-def _numpy(log):
-    return jax.tree.map(np.asarray, log)
 
 
 def holds_at(system, levels, q, t=0.0, tol=EQ_TOL):
@@ -229,39 +225,44 @@ def _rows(ph, kind):
     return out
 
 
-def object_distances(loaded, q) -> dict:
-    """{object: minimum distance [m] over the configurations q (S, dof) between the robots and that
-    object's geoms} (MuJoCo C `mj_geomDistance`, exact for boxes; the scene's `allow` pairs left out;
-    reported up to 1 m)."""
+def distances(loaded, q):
+    """(the minimum distance [m] over every collision pair of the scene, {object: the minimum
+    between the robots and that object's geoms}) over the configurations q (S, dof), one MuJoCo C
+    `mj_geomDistance` per pair and configuration (exact for boxes; `allow` pairs left out; reported
+    up to 1 m); (None, {}) for a scene without pairs."""
     import mujoco
 
     from ..search import planning
 
     pairs, names = planning._pairs(loaded.scene)
+    if not len(pairs):
+        return None, {}
     m = loaded.scene.model
     d = mujoco.MjData(m)
-    out = {}
-    for obj, geoms in loaded.object_geoms.items():
-        sel = [i for i, (a, b) in enumerate(names) if (a in geoms) != (b in geoms)]
-        if not sel:
-            continue
-        sub_pairs, sub_names = pairs[sel], [names[i] for i in sel]
-        out[obj] = round(float(min(planning._closest(m, d, sub_pairs, sub_names, x)[0] for x in q)), 5)
-    return out
+    owner = [next((o for o, g in loaded.object_geoms.items() if (a in g) != (b in g)), None) for a, b in names]
+    best = np.full(len(pairs), planning._DISTMAX)
+    for x in q:
+        d.qpos[:] = x
+        mujoco.mj_kinematics(m, d)
+        for i, (a, b) in enumerate(pairs):
+            best[i] = min(best[i], mujoco.mj_geomDistance(m, d, int(a), int(b), planning._DISTMAX, None))
+    per_object = {}
+    for o, dist in zip(owner, best):
+        if o is not None:
+            per_object[o] = round(float(min(dist, per_object.get(o, np.inf))), 5)
+    return round(float(best.min()), 5), per_object
 
 
 def summary(loaded, phases) -> dict:
     """Per phase: duration, constraint errors (final, max over the last half), inequality
-    violations, joint limit violations, minimum distance along the motion (MuJoCo C)."""
+    violations, joint limit violations, minimum distances at every logged cycle (MuJoCo C)."""
     out = []
     for ph in phases:
         log = ph.log
+        closest, per_object = distances(loaded, log.q)
         d = dict(task=ph.task, phase=ph.label, t0=float(log.t[0]), duration_s=float(log.t[-1] - log.t[0] + ph.rollout.T),
-                 **ph.info, limit_violation=limit_violation(loaded.system, log),
-                 min_distance_m=round(float(search.check_path(loaded.scene, log.q[:: max(1, len(log.q) // 200)])), 5)
-                 if len(loaded.scene.pairs[0]) else None,
-                 min_distance_to=object_distances(loaded, log.q[:: max(1, len(log.q) // 200)]),
-                 min_scale=[float(x) for x in log.scales.min(axis=0)])
+                 **ph.info, limit_violation=limit_violation(loaded.system, log), min_distance_m=closest,
+                 min_distance_to=per_object, min_scale=[float(x) for x in log.scales.min(axis=0)])
         if ph.label == "process":
             half = log.e[len(log.e) // 2:]
             eq = _rows(ph, task.EQUALITY)
@@ -290,7 +291,8 @@ def write_outputs(loaded, phases, out: Path, animate: bool = True) -> dict:
 
     out.mkdir(parents=True, exist_ok=True)
     system = loaded.system
-    t = np.concatenate([ph.log.t + sum(p.log.t[-1] + p.rollout.T for p in phases[:i]) for i, ph in enumerate(phases)])
+    ends = np.cumsum([ph.log.t[-1] + ph.rollout.T for ph in phases])  # each phase's clock starts at 0
+    t = np.concatenate([ph.log.t + t0 for ph, t0 in zip(phases, np.concatenate([[0.0], ends[:-1]]))])
     q = np.concatenate([ph.log.q for ph in phases])
     qd = np.concatenate([ph.log.qd for ph in phases])
     which = np.concatenate([np.full(len(ph.log.t), i) for i, ph in enumerate(phases)])

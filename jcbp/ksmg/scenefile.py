@@ -122,7 +122,8 @@ def _keys(d, allowed, file, where, required=()):
 def _primitive(name, spec, pose, poc, file, where):
     """A jcbp.task (or ksmg) primitive from its table, its coordinates mapped by `pose` = (p, R)
     from the tool/object frame to the world (fixed) or to the robot frame (poc)."""
-    _keys(spec, ("type",) + sum(_PRIM_FIELDS.values(), ()), file, where, required=("type",))
+    if not isinstance(spec, dict) or "type" not in spec:
+        raise SceneFileError("a primitive is a table with a type and its fields", file, where)
     kind = spec["type"]
     if kind not in _PRIM_FIELDS:
         raise SceneFileError(f"unknown primitive type {kind!r}; types: {', '.join(_PRIM_FIELDS)}", file, where)
