@@ -1,61 +1,108 @@
-"""Full-pose IK through the approach search (issue 6): Panda and iiwa7, P problems × S starts, joint
-limits hard, against pytorch-kinematics' PseudoInverseIK on the same device and the same targets.
+"""Batched pose IK side by side: jcbp `search.solve_ik` against PyRoki (+ jaxls) and
+pytorch-kinematics, same device, same model file, same targets, one scoring FK (MuJoCo C, float64).
 
-    python benchmarks/search_ik.py [--robots panda,iiwa7] [--problems 1,10,100] [--starts 64]
-                                   [--dtype float32] [--append]
+    python benchmarks/search_ik.py [--robots panda,iiwa7] [--sizes 1,10,100,1000,2000,4096]
+                                   [--jcbp pallas,xla] [--peers pyroki,pk] [--append]
 
-Targets: the flange body's pose at random configurations inside the limits (reachable by
-construction). jcbp: `search.Approach` on `task.cartesian_pose` (one compiled search for every
-target: the target is a parameter), iterations capped at --iters, per-start stop at |e|∞ < --tol, a problem's
-loop ending when one start has converged (--until any; --until all runs every start out);
-the returned solution of a problem is its start with the smallest error. pytorch-kinematics:
-`PseudoInverseIK(num_retries=S, joint_limits=…)` with its defaults otherwise (its default limit
-handling: enforce_joint_limits=True), its best retry per problem. Success: position error < 5 mm
-and rotation error < 0.05 rad. Reported: median wall time of repeated calls after a warm-up
-(compile excluded and reported apart), success rate, p98 errors, the largest joint-limit
-violation of the returned solutions. Prints a markdown table; --append adds it to BENCHMARKS.md.
+Models: `panda` is the kinematics-only Panda URDF in benchmarks/data/panda_kin.urdf
+(example-robot-data's panda.urdf without meshes and fingers; end effector panda_hand_tcp),
+loaded by every solver from that file; `iiwa7` is jcbp's zoo MJCF (flange), for jcbp and
+pytorch-kinematics only (PyRoki reads URDF). Targets: uniform random q inside the limits (seed
+= problem count), pose of the end effector by MuJoCo C `mj_kinematics`. 64 starts per problem.
+
+jcbp: `search.IK` (LM-damped SNS steps, hard limits, 64 uniform starts × 8 iterations → best 4
+refined in chunks of 8 up to 64 iterations, stop per problem at 0.1 mm / 1e-3 rad), with the
+Pallas kernel (GPU) and/or the XLA path. PyRoki: the setting of its own benchmark
+(benchmark/ik_benchmark.py): 64 Roberts seeds × 6 LM iterations → best 4 × 10 more, pose cost
+(10, 5) + soft limit cost (50), dense Cholesky, `jax.jit(jax.vmap(...))`. pytorch-kinematics:
+`PseudoInverseIK(num_retries=64, joint_limits=…)`, its defaults otherwise, best retry per problem.
+
+Success: position error < 5 mm and rotation error < 0.05 rad (MuJoCo C FK of the returned q).
+Reported: median wall time of repeated whole-batch calls after a warm-up (the first call, with
+compilation, apart), success, p98 errors over the successes, the largest joint-limit violation
+and the number of problems violating, and ratio = peer time / jcbp time. Also the float32 FK
+accuracy of jcbp (kin.frame_pose and the IK kernel's SoA FK) and PyRoki against MuJoCo C over
+4096 configurations. Prints markdown tables; writes them to $OUT when set; --append adds them to
+BENCHMARKS.md.
+
+PyRoki is not on PyPI: put chungmin99/pyroki's and brentyi/jaxls's src/ folders on PYTHONPATH
+(jaxls at commit e43d482) with their wheels installed (see BENCHMARKS.md for the list).
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
-import jcbp  # noqa: F401  (XLA CPU flag before JAX starts)
+import jcbp  # noqa: F401  (XLA flags before JAX starts)
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jcbp import kin, search, task
+from jcbp import kin, search
 
 ROOT = Path(__file__).resolve().parents[1]
+PANDA_URDF = ROOT / "benchmarks" / "data" / "panda_kin.urdf"
 POS_OK, ROT_OK = 5e-3, 0.05
+STARTS = 64
+
+
+class MujocoFK:
+    """Float64 pose of a body or site through MuJoCo C (fixed links kept as bodies)."""
+
+    def __init__(self, path, frame):
+        import mujoco
+
+        self.mj = mujoco
+        self.m = kin.compile_model(str(path))
+        self.d = mujoco.MjData(self.m)
+        self.body = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_BODY, frame)
+        self.site = -1 if self.body >= 0 else mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_SITE, frame)
+        if self.body < 0 and self.site < 0:
+            raise KeyError(frame)
+        self.q_min, self.q_max = np.array(self.m.jnt_range[:, 0]), np.array(self.m.jnt_range[:, 1])
+
+    def __call__(self, q):
+        q = np.atleast_2d(np.asarray(q, np.float64))
+        pos, quat = np.empty((len(q), 3)), np.empty((len(q), 4))
+        for i, x in enumerate(q):
+            self.d.qpos[:] = x
+            self.mj.mj_kinematics(self.m, self.d)
+            if self.body >= 0:
+                pos[i], quat[i] = self.d.xpos[self.body], self.d.xquat[self.body]
+            else:
+                pos[i] = self.d.site_xpos[self.site]
+                self.mj.mju_mat2Quat(quat[i], self.d.site_xmat[self.site])
+        return pos, quat
 
 
 def rot_angle(qa, qb):
-    return 2 * np.arccos(np.clip(np.abs(np.sum(qa * qb, axis=-1)), 0.0, 1.0))
+    """Angle [rad] between unit quaternions (w, x, y, z), either sign, accurate at small angles."""
+    aw, av = qa[..., :1], -qa[..., 1:]
+    bw, bv = qb[..., :1], qb[..., 1:]
+    w = aw * bw - np.sum(av * bv, axis=-1, keepdims=True)
+    v = aw * bv + bw * av + np.cross(av, bv)
+    return 2.0 * np.arctan2(np.linalg.norm(v, axis=-1), np.abs(w[..., 0]))
 
 
-def targets(robot, body, P, seed):
-    rng = np.random.default_rng(seed)
-    lo, hi = robot.q_min, robot.q_max
-    qs = rng.uniform(lo, hi, size=(P, robot.dof))
-    pos, quat = jax.vmap(lambda q: kin.frame_pose(robot, q, body))(jnp.asarray(qs))
-    return np.asarray(pos), np.asarray(quat)
-
-
-def evaluate(robot, body, q, pos, quat):
-    p, r = jax.vmap(lambda x: kin.frame_pose(robot, x, body))(jnp.asarray(q, dtype=jnp.result_type(float)))
-    ep = np.linalg.norm(np.asarray(p) - pos, axis=-1)
-    er = rot_angle(np.asarray(r), quat)
-    viol = np.max(np.maximum(np.maximum(robot.q_min - q, q - robot.q_max), 0.0))
+def score(fk: MujocoFK, q, pos, quat):
+    q = np.asarray(q, np.float64)
+    finite = np.all(np.isfinite(q), axis=1)
+    p, r = fk(np.where(finite[:, None], q, 0.0))
+    ep = np.where(finite, np.linalg.norm(p - pos, axis=1), np.inf)
+    er = np.where(finite, rot_angle(r, quat), np.inf)
     ok = (ep < POS_OK) & (er < ROT_OK)
-    return dict(success=float(np.mean(ok)), p98_pos_mm=float(np.quantile(ep, 0.98) * 1e3),
-                p98_rot_rad=float(np.quantile(er, 0.98)), max_limit_violation=float(viol))
+    viol = np.max(np.maximum(np.maximum(fk.q_min - q, q - fk.q_max), 0.0), axis=1)
+    return dict(success=float(np.mean(ok)), n_ok=int(ok.sum()),
+                p98_pos_mm=float(np.quantile(ep[ok], 0.98) * 1e3) if ok.any() else float("nan"),
+                p98_rot_rad=float(np.quantile(er[ok], 0.98)) if ok.any() else float("nan"),
+                max_limit_violation=float(np.max(viol)), n_violating=int(np.sum(viol > 0)))
 
 
 def timed(fn, repeats):
@@ -70,117 +117,197 @@ def timed(fn, repeats):
     return float(np.median(ts)), first, out
 
 
-def run_jcbp(robot, body, pos, quat, S, iters, tol, dtype, repeats, seed, until):
-    system = kin.System((robot,))
+# --- solvers ------------------------------------------------------------------------------------
+def jcbp_solver(robot, frame, backend):
+    ik = search.IK(robot, frame, backend=backend, starts=STARTS)
 
-    def levels(target):
-        p, r = target
-        return [[task.cartesian_pose((robot.name, body), lambda t: p, lambda t: r)]]
+    def solve(pos, quat, seed):
+        out = ik(pos, quat, key=jax.random.key(seed), dtype=jnp.float32)
+        jax.block_until_ready(out.q)
+        return np.asarray(out.q), out
 
-    ap = search.Approach(system, levels, iters=iters, gain=1.0, step=0.3, tol=tol, secondary=False,
-                         check_collision=False, until=until)
-    P = len(pos)
-    starts = search.starts(system, P * S, jax.random.key(seed), "uniform").reshape(P, S, -1).astype(dtype)
-    params = (jnp.asarray(pos, dtype), jnp.asarray(quat, dtype))
-    def call():
-        r = ap._run(starts, params)  # the compiled search `ap(…)` runs, without its input checks
-        jax.block_until_ready(r.error)
-        return r
-
-    med, first, r = timed(call, repeats)
-    err = np.where(np.asarray(r.in_limits), np.asarray(r.error), np.inf)
-    best = np.argmin(err, axis=1)
-    q = np.asarray(r.q)[np.arange(P), best].astype(np.float64)
-    res = evaluate(robot, body, q, pos, quat)
-    res.update(time_ms=med * 1e3, first_s=first, mean_iterations=float(np.mean(np.asarray(r.iterations))),
-               start_success=float(np.mean(np.asarray(r.converged))))
-    return res
+    return solve
 
 
-def run_pk(robot, body, pos, quat, S, dtype, repeats, device):
-    import mujoco
+def pyroki_solver(urdf_path, frame):
+    import jaxlie
+    import jaxls
+    import pyroki
+    import yourdfpy
+    from loguru import logger
+
+    logger.remove()
+    logger.add(sys.stderr, level="WARNING")
+    urdf = yourdfpy.URDF.load(str(urdf_path), load_meshes=False, build_scene_graph=True, load_collision_meshes=False,
+                              build_collision_scene_graph=False)
+    robot = pyroki.Robot.from_urdf(urdf)
+    ee = jnp.array(robot.links.names.index(frame), dtype=jnp.int32)
+    lo, hi = robot.joints.lower_limits, robot.joints.upper_limits
+    seeds = lo + jnp.asarray(search.roberts(STARTS, robot.joints.num_actuated_joints), lo.dtype) * (hi - lo)
+
+    def lm(q0, lam0, target, iters):
+        var = robot.joint_var_cls(0)
+        costs = [pyroki.costs.pose_cost_analytic_jac(robot, var, target, ee, pos_weight=10.0, ori_weight=5.0),
+                 pyroki.costs.limit_cost(robot, var, weight=50.0)]
+        sol, summary = jaxls.LeastSquaresProblem(costs, [var]).analyze().solve(
+            initial_vals=jaxls.VarValues.make([var.with_value(q0)]), verbose=False, linear_solver="dense_cholesky",
+            termination=jaxls.TerminationConfig(max_iterations=iters, early_termination=False),
+            trust_region=jaxls.TrustRegionConfig(lambda_initial=lam0), return_summary=True)
+        return sol[var], summary.cost_history[-1], summary.lambda_history[-1]
+
+    def one(wxyz, xyz):
+        target = jaxlie.SE3.from_rotation_and_translation(jaxlie.SO3(wxyz), xyz)
+        many = jax.vmap(lm, in_axes=(0, 0, None, None))
+        q1, c1, l1 = many(seeds, jnp.full((STARTS,), 10.0), target, 6)
+        keep = jnp.argsort(c1)[:4]
+        q2, c2, _ = many(q1[keep], l1[keep], target, 10)
+        return q2[jnp.argmin(c2)]
+
+    batched = jax.jit(jax.vmap(one))
+    fk = jax.jit(jax.vmap(lambda q: robot.forward_kinematics(q)[ee]))
+
+    def solve(pos, quat, seed):
+        q = batched(jnp.asarray(quat, jnp.float32), jnp.asarray(pos, jnp.float32))
+        jax.block_until_ready(q)
+        return np.asarray(q), None
+
+    return solve, fk
+
+
+def pk_solver(path, frame, limits):
     import pytorch_kinematics as pk
     import torch
-
-    pk.mjcf.JOINT_TYPE_MAP = {int(mujoco.mjtJoint.mjJNT_HINGE): "revolute", int(mujoco.mjtJoint.mjJNT_SLIDE): "prismatic"}
-    tdt = torch.float32 if dtype == jnp.float32 else torch.float64
-    chain = pk.build_serial_chain_from_mjcf(open(robot.mjcf_path).read(), body).to(dtype=tdt, device=device)
-    lim = torch.tensor(np.stack([robot.q_min, robot.q_max], axis=1), dtype=tdt, device=device)
-    ik = pk.PseudoInverseIK(chain, num_retries=S, joint_limits=lim)
     from scipy.spatial.transform import Rotation
 
-    R = Rotation.from_quat(np.roll(quat, -1, axis=1)).as_matrix()
-    tf = pk.Transform3d(pos=torch.tensor(pos, dtype=tdt, device=device),
-                        rot=torch.tensor(R, dtype=tdt, device=device), dtype=tdt, device=device)
+    dev = "cuda" if torch.cuda.is_available() else "cpu"
+    dt = torch.float32
+    text = open(path, "rb").read()
+    if str(path).endswith(".urdf"):
+        chain = pk.build_serial_chain_from_urdf(text, frame)
+    else:
+        import mujoco
 
-    def call():
+        pk.mjcf.JOINT_TYPE_MAP = {int(mujoco.mjtJoint.mjJNT_HINGE): "revolute",
+                                  int(mujoco.mjtJoint.mjJNT_SLIDE): "prismatic"}
+        chain = pk.build_serial_chain_from_mjcf(text, frame)
+    chain = chain.to(dtype=dt, device=dev)
+    lim = torch.tensor(np.stack(limits, axis=1), dtype=dt, device=dev)
+
+    def solve(pos, quat, seed):
+        torch.manual_seed(seed)
+        ik = pk.PseudoInverseIK(chain, num_retries=STARTS, joint_limits=lim)
+        R = Rotation.from_quat(np.roll(quat, -1, axis=1)).as_matrix()
+        tf = pk.Transform3d(pos=torch.tensor(pos, dtype=dt, device=dev), rot=torch.tensor(R, dtype=dt, device=dev),
+                            dtype=dt, device=dev)
         sol = ik.solve(tf)
-        if device != "cpu":
+        if dev == "cuda":
             torch.cuda.synchronize()
-        return sol
+        e = (sol.err_pos + sol.err_rot).detach().cpu().numpy()
+        best = np.argmin(e, axis=1)
+        return sol.solutions.detach().cpu().numpy()[np.arange(len(pos)), best], None
 
-    med, first, sol = timed(call, repeats)
-    e = (sol.err_pos + sol.err_rot).detach().cpu().numpy()
-    best = np.argmin(e, axis=1)
-    q = sol.solutions.detach().cpu().numpy()[np.arange(len(pos)), best].astype(np.float64)
-    res = evaluate(robot, body, q, pos, quat)
-    res.update(time_ms=med * 1e3, first_s=first)
-    return res
+    return solve
+
+
+# --- the run ------------------------------------------------------------------------------------
+def fk_accuracy(robot, frame, fk, pyroki_fk=None, n=4096):
+    """Max float32 FK errors [m, rad] against MuJoCo C over n uniform configurations."""
+    rng = np.random.default_rng(12345)
+    q = rng.uniform(fk.q_min, fk.q_max, size=(n, robot.dof))
+    p_ref, r_ref = fk(q)
+    out = {}
+    p, r = jax.vmap(lambda x: kin.frame_pose(robot, x, frame))(jnp.asarray(q, jnp.float32))
+    out["jcbp kin.frame_pose"] = (np.max(np.linalg.norm(np.asarray(p, np.float64) - p_ref, axis=1)),
+                                  np.max(rot_angle(np.asarray(r, np.float64), r_ref)))
+    from jcbp.search import _soa
+
+    ch = _soa.chain(robot, frame)
+    R, p2, _ = jax.jit(lambda x: _soa.forward(robot, ch, list(x))[:2] + (None,))(jnp.asarray(q.T, jnp.float32))
+    Rm = np.stack([np.stack([np.broadcast_to(np.asarray(R[i][j], np.float64), (n,)) for j in range(3)], -1)
+                   for i in range(3)], -2)
+    pm = np.stack([np.broadcast_to(np.asarray(x, np.float64), (n,)) for x in p2], -1)
+    qm = np.asarray(kin.mat_to_quat(jnp.asarray(np.moveaxis(Rm, 0, -1))).T, np.float64)
+    out["jcbp IK kernel FK"] = (np.max(np.linalg.norm(pm - p_ref, axis=1)), np.max(rot_angle(qm, r_ref)))
+    if pyroki_fk is not None:
+        T = np.asarray(pyroki_fk(jnp.asarray(q, jnp.float32)), np.float64)
+        out["PyRoki"] = (np.max(np.linalg.norm(T[:, 4:7] - p_ref, axis=1)), np.max(rot_angle(T[:, :4], r_ref)))
+    return out
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--robots", default="panda,iiwa7")
-    ap.add_argument("--problems", default="1,10,100")
-    ap.add_argument("--starts", type=int, default=64)
-    ap.add_argument("--iters", type=int, default=100)
-    ap.add_argument("--tol", type=float, default=1e-3)
-    ap.add_argument("--dtype", default="float32")
-    ap.add_argument("--until", default="any", choices=("any", "all"))
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--no-peer", action="store_true")
+    ap.add_argument("--sizes", default="1,10,100,1000,2000,4096")
+    ap.add_argument("--jcbp", default="auto", help="comma list of IK backends: auto, pallas, xla")
+    ap.add_argument("--peers", default="pyroki,pk")
+    ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--append", action="store_true")
     args = ap.parse_args()
-    if args.dtype == "float64":
-        jax.config.update("jax_enable_x64", True)
-    dtype = jnp.float32 if args.dtype == "float32" else jnp.float64
     dev = jax.devices()[0]
+    card = getattr(dev, "device_kind", str(dev))
+    peers = [p for p in args.peers.split(",") if p]
+    versions = {"jax": jax.__version__}
     try:
         import torch
 
-        tdev = "cuda" if torch.cuda.is_available() else "cpu"
-        torch.set_num_threads(os.cpu_count() or 1)
-    except ImportError:
-        tdev = None
-    card = getattr(dev, "device_kind", str(dev))
-    header = (f"### search_ik — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores), JAX device {card}, "
-              f"torch {tdev}, {args.dtype}, {args.starts} starts/problem, jcbp iters ≤ {args.iters}, tol {args.tol:g}, "
-              f"until={args.until}")
-    rows = ["| robot | problems | solver | time [ms] | success | start success | p98 pos [mm] | p98 rot [rad] | "
-            "max limit viol. | mean iters | ratio (pk/jcbp) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
-    print(header)
+        versions["torch"] = torch.__version__
+        import importlib.metadata as md
+
+        versions["pytorch_kinematics"] = md.version("pytorch_kinematics")
+    except Exception:  # noqa: BLE001 (the peer is optional)
+        pass
+    header = (f"### search_ik — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores), device {card}, "
+              f"float32, {STARTS} starts/problem, " + ", ".join(f"{k} {v}" for k, v in versions.items()))
+    print(header, flush=True)
+    tables, records = [header, ""], []
     for name in args.robots.split(","):
-        robot = kin.load(name)
-        body = robot.body_names[robot.frame_body[robot.frame_index("flange")]]
-        for P in (int(x) for x in args.problems.split(",")):
-            pos, quat = targets(robot, body, P, seed=P)
-            a = run_jcbp(robot, body, pos, quat, args.starts, args.iters, args.tol, dtype, args.repeats, seed=P,
-                         until=args.until)
-            b = None if args.no_peer or tdev is None else run_pk(robot, body, pos, quat, args.starts, dtype,
-                                                                 args.repeats, tdev)
-            ratio = f"{b['time_ms'] / a['time_ms']:.2f}" if b else "–"
-            rows.append(f"| {name} | {P} | jcbp | {a['time_ms']:.2f} | {a['success']:.3f} | {a['start_success']:.3f} | "
-                        f"{a['p98_pos_mm']:.3g} | {a['p98_rot_rad']:.3g} | {a['max_limit_violation']:.2g} | "
-                        f"{a['mean_iterations']:.1f} | {ratio} |")
-            if b:
-                rows.append(f"| {name} | {P} | pytorch-kinematics | {b['time_ms']:.2f} | {b['success']:.3f} | – | "
-                            f"{b['p98_pos_mm']:.3g} | {b['p98_rot_rad']:.3g} | {b['max_limit_violation']:.2g} | – | |")
-            print(rows[-2] if b else "", rows[-1], sep="\n", flush=True)
-    table = "\n".join([header, "", *rows, ""])
+        if name == "panda":
+            path, frame = PANDA_URDF, "panda_hand_tcp"
+            robot = kin.from_file(path)
+        else:
+            robot = kin.load(name)
+            path, frame = Path(robot.mjcf_path), "flange"
+        fk = MujocoFK(path, frame)
+        solvers = {f"jcbp ({b})": jcbp_solver(robot, frame, b) for b in args.jcbp.split(",")}
+        pyroki_fk = None
+        if "pyroki" in peers and str(path).endswith(".urdf"):
+            solvers["PyRoki"], pyroki_fk = pyroki_solver(path, frame)
+        if "pk" in peers:
+            solvers["pytorch-kinematics"] = pk_solver(path, frame, (fk.q_min, fk.q_max))
+        acc = fk_accuracy(robot, frame, fk, pyroki_fk)
+        tables += [f"FK accuracy, {name}, float32 on {card}, vs MuJoCo C (4096 uniform q): "
+                   + "; ".join(f"{k} {v[0]:.2g} m / {v[1]:.2g} rad" for k, v in acc.items()), ""]
+        print(tables[-2], flush=True)
+        rows = [f"| {name} | problems | solver | time [ms] | first call [s] | success | p98 pos [mm] | p98 rot [rad] | "
+                "max limit viol. [rad] | violating | time / jcbp |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for P in (int(x) for x in args.sizes.split(",")):
+            rng = np.random.default_rng(P)
+            q_t = rng.uniform(fk.q_min, fk.q_max, size=(P, robot.dof))
+            pos, quat = fk(q_t)
+            res = {}
+            for sname, solve in list(solvers.items()):
+                try:
+                    med, first, (q, _) = timed(lambda s=solve: s(pos, quat, P), args.repeats)
+                except Exception as exc:  # noqa: BLE001 (a failing solver is reported, the others still run)
+                    print(f"{sname} failed at P = {P}: {type(exc).__name__}: {str(exc)[:2000]}", flush=True)
+                    del solvers[sname]
+                    continue
+                res[sname] = dict(time_ms=med * 1e3, first_s=first, **score(fk, q, pos, quat))
+            ref = min((v["time_ms"] for k, v in res.items() if k.startswith("jcbp")), default=None)
+            for sname, r in res.items():
+                ratio = f"{r['time_ms'] / ref:.2f}" if ref else "–"
+                rows.append(f"| {name} | {P} | {sname} | {r['time_ms']:.2f} | {r['first_s']:.1f} | {r['success']:.4f} | "
+                            f"{r['p98_pos_mm']:.3g} | {r['p98_rot_rad']:.3g} | {r['max_limit_violation']:.2g} | "
+                            f"{r['n_violating']} | {ratio} |")
+                records.append(dict(robot=name, P=P, solver=sname, **r))
+                print(rows[-1], flush=True)
+        tables += rows + [""]
+    table = "\n".join(tables)
     print(table)
     out = os.environ.get("OUT")
     if out:
         Path(out, "search_ik.md").write_text(table)
+        Path(out, "search_ik.json").write_text(json.dumps(records, indent=1))
     if args.append:
         with open(ROOT / "BENCHMARKS.md", "a") as f:
             f.write("\n" + table)

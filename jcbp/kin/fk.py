@@ -30,14 +30,20 @@ def check_q(robot: Robot, q, what: str = "q"):
     return q
 
 
+# Rotation products in full float32/float64: the default matmul precision of a float32 product on
+# NVIDIA GPUs may be TF32 (10-bit mantissa), which put the URDF Panda's float32 FK 4.3e-4 m off
+# MuJoCo C on an H200 (5.4e-7 m on the CPU).
+HIGHEST = jax.lax.Precision.HIGHEST
+
+
 def _mm(A, B):
     """3×3 products with any trailing batch dims: (3, 3, *b) @ (3, 3, *b)."""
-    return jnp.einsum("ij...,jk...->ik...", A, B)
+    return jnp.einsum("ij...,jk...->ik...", A, B, precision=HIGHEST)
 
 
 def _mv(A, v):
     """(3, 3, *b) @ (3, *b) → (3, *b)."""
-    return jnp.einsum("ij...,j...->i...", A, v)
+    return jnp.einsum("ij...,j...->i...", A, v, precision=HIGHEST)
 
 
 def _rot_about(axis, angle):
@@ -150,8 +156,8 @@ def frame_poses(robot: Robot, q):
     fb = list(robot.frame_body)
     R_b = jnp.stack([Rs[b] for b in fb])
     p_b = jnp.stack([ps[b] for b in fb])
-    R_f = R_b @ jax.vmap(quat_to_mat)(jnp.asarray(robot.frame_quat))
-    p_f = p_b + jnp.einsum("fij,fj->fi", R_b, jnp.asarray(robot.frame_pos))
+    R_f = jnp.matmul(R_b, jax.vmap(quat_to_mat)(jnp.asarray(robot.frame_quat)), precision=HIGHEST)
+    p_f = p_b + jnp.einsum("fij,fj->fi", R_b, jnp.asarray(robot.frame_pos), precision=HIGHEST)
     return p_f, jax.vmap(mat_to_quat)(R_f)
 
 
@@ -216,7 +222,7 @@ def frame_jacobians(robot: Robot, q):
     Rs, ps, joints = _walk(robot, q, set(range(len(robot.body_names))))
     out = []
     for fi, b in enumerate(robot.frame_body):
-        p = ps[b] + Rs[b] @ jnp.asarray(robot.frame_pos[fi])
+        p = ps[b] + jnp.matmul(Rs[b], jnp.asarray(robot.frame_pos[fi]), precision=HIGHEST)
         out.append(_geometric_jacobian(robot, fi, p, joints))
     return jnp.stack(out)
 

@@ -1,0 +1,500 @@
+"""Inverse kinematics for one or many pose targets in one call: `solve_ik` (and `IK`, its compiled,
+reusable form).
+
+Method — a damped, step-accepting specialisation of the eSNS CLIK to one pose task under the joint
+box (thesis 4.3.4 with the joint position limits as the only inequality rows):
+
+* task: e = [p − p_d; log(R R_dᵀ)] (position [m], rotation vector [rad], world frame) with the
+  geometric Jacobian J (rows [v; ω]); weighted by W = diag(1, 1, 1, w, w, w), w = `rot_weight` [m/rad];
+* step: the Levenberg–Marquardt (damped least-squares) solution of min ‖W(J Δq + e)‖² + λ‖Δq‖²,
+  Δq = Jᵀ W (W J Jᵀ W + λ I)⁻¹(−W e), a 6×6 Cholesky solve written out scalar by scalar;
+* hard limits as in SNS (Alg. 4.1): joints the step would push out of the box are saturated at
+  their bound and the task is re-solved with the remaining joints (`sns_passes` rounds, then the
+  candidate is clipped to the box, so every iterate is inside the limits);
+* step acceptance: the candidate replaces q only if it lowers ‖W e‖²; λ then shrinks by `down`,
+  else it grows by `up` (per start). This is what keeps a start near a limit progressing where
+  the thesis's CLIK (4.58) with a fixed gain scales its task towards zero;
+* seed pruning: all `starts` run `first_iters` iterations, the `keep` best of each problem are
+  refined in chunks of `chunk` iterations (fixed trip counts; between chunks one on-device test
+  whether every problem has a converged start), up to `iters` iterations in all.
+
+A start has converged when ‖p − p_d‖ < tol_pos and the rotation angle < tol_rot. Everything in the
+loop is elementwise over the batch (`jcbp.search._soa`): no LAPACK call, no dot product (exact
+float32 on GPUs too), nothing that synchronises with the host inside a chunk.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import kin
+from . import _soa
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class IKResult:
+    """Per problem (leading axes as the targets given): q (…, dof) the best start's configuration,
+    pos_error [m], rot_error [rad], converged, iterations (that start's), and `start_converged`
+    (…,) the fraction of the refined starts that converged."""
+
+    q: jax.Array
+    pos_error: jax.Array
+    rot_error: jax.Array
+    converged: jax.Array
+    iterations: jax.Array
+    start_converged: jax.Array
+
+
+class _State(NamedTuple):
+    """Per start, each field a list of arrays of one shape (the batch: problems × starts, or a
+    kernel's block of starts)."""
+
+    q: list  # dof × [rad | m], always inside the joint box
+    cost: jax.Array  # ‖W e‖² at q
+    lam: jax.Array  # damping λ
+    done: jax.Array  # 1.0 once converged (or its problem solved): frozen; float, not bool, for the kernel
+    it: jax.Array  # iterations taken while not done (float, for the kernel)
+
+
+@dataclass(frozen=True)
+class IKOptions:
+    """Solver settings (all static). See the module docstring. backend: "xla" (the reference path:
+    fused XLA loops), "pallas" (one GPU kernel per chunk, one start per lane; `interpret` runs it
+    on the CPU), or "auto" (pallas on a GPU, xla elsewhere)."""
+
+    starts: int = 64
+    keep: int = 4
+    first_iters: int = 8
+    iters: int = 64
+    chunk: int = 8
+    tol_pos: float = 1e-4  # [m]
+    tol_rot: float = 1e-3  # [rad]
+    rot_weight: float = 0.3  # [m/rad]
+    lam0: float = 1e-2
+    down: float = 0.3
+    up: float = 4.0
+    lam_min: float = 1e-7
+    lam_max: float = 1e4
+    max_step: float = 1.0  # [rad | m] per iteration, ∞-norm
+    sns_passes: int = 2
+    position_only: bool = False
+    backend: str = "auto"
+    block: int = 128
+    num_warps: int = 4
+    interpret: bool = False
+
+    def __post_init__(self):
+        nonneg = ("first_iters", "sns_passes")
+        ints = dict(starts=self.starts, keep=self.keep, first_iters=self.first_iters, iters=self.iters,
+                    chunk=self.chunk, sns_passes=self.sns_passes, block=self.block, num_warps=self.num_warps)
+        for k, v in ints.items():
+            if isinstance(v, bool) or not (isinstance(v, (int, np.integer)) and v >= (0 if k in nonneg else 1)):
+                raise ValueError(f"IK option {k} must be a {'non-negative' if k in nonneg else 'positive'} integer, got {v!r}")
+        if self.keep > self.starts:
+            raise ValueError(f"IK option keep ({self.keep}) cannot exceed starts ({self.starts})")
+        if self.first_iters > self.iters:
+            raise ValueError(f"IK option first_iters ({self.first_iters}) cannot exceed iters ({self.iters})")
+        pos = dict(tol_pos=self.tol_pos, tol_rot=self.tol_rot, rot_weight=self.rot_weight, lam0=self.lam0,
+                   lam_min=self.lam_min, lam_max=self.lam_max, max_step=self.max_step)
+        for k, v in pos.items():
+            if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v > 0):
+                raise ValueError(f"IK option {k} must be finite and > 0, got {v!r}")
+        if not self.tol_rot < np.pi:
+            raise ValueError(f"IK option tol_rot must be below π, got {self.tol_rot!r}")
+        if not (0 < self.down < 1 < self.up and np.isfinite(self.up)):
+            raise ValueError(f"IK options need 0 < down < 1 < up, got down={self.down!r}, up={self.up!r}")
+        if not self.lam_min <= self.lam0 <= self.lam_max:
+            raise ValueError(f"IK options need lam_min ≤ lam0 ≤ lam_max, got {self.lam_min}, {self.lam0}, {self.lam_max}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"IK option backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.block & (self.block - 1):
+            raise ValueError(f"IK option block must be a power of two, got {self.block}")
+
+
+BACKENDS = ("auto", "xla", "pallas")
+
+
+class _Spec(NamedTuple):
+    """Everything static an iteration needs: the chain, the options and the box as Python floats
+    (in the working dtype, rounded inwards)."""
+
+    robot: kin.Robot
+    frame: str
+    chain: tuple
+    options: IKOptions
+    lo: tuple
+    hi: tuple
+    in_kernel: bool = False
+
+
+def _forward(spec: _Spec, q):
+    """(R 3×3 list, p 3 list, J 6 × dof list) of the frame at q (dof list of arrays).
+
+    In the Pallas kernel: the scalar-by-scalar SoA walk (`_soa.forward`, constants folded). On the
+    XLA path: `jcbp.kin`'s own tree walk with the batch in the trailing axes, whose 3×3 products
+    are dot ops that XLA materialises — with the SoA walk, XLA's CPU fusion copies the whole
+    kinematic chain into each of its ~100 consumers (20× the work, seen on jaxlib 0.10.2). Both
+    are checked against MuJoCo C and each other in tests/search/test_ik.py.
+    """
+    if spec.in_kernel:
+        return _soa.forward(spec.robot, spec.chain, q)
+    from ..kin.fk import _frame_world, _geometric_jacobian
+
+    fi = spec.robot.frame_index(spec.frame)
+    R, p, joints = _frame_world(spec.robot, jnp.stack(q), fi)
+    J = _geometric_jacobian(spec.robot, fi, p, joints)
+    return ([[R[i, j] for j in range(3)] for i in range(3)], [p[i] for i in range(3)],
+            [[J[i, j] for j in range(spec.robot.dof)] for i in range(6)])
+
+
+def _residual(spec: _Spec, q, target):
+    """(error rows e (3 or 6 list), J rows (list of dof lists)) at q (dof list)."""
+    R, p, J = _forward(spec, q)
+    p_d, R_d = target
+    e = [p[i] - p_d[i] for i in range(3)]
+    if spec.options.position_only:
+        return e, J[:3]
+    return e + _soa.rotation_error(R, R_d), J
+
+
+def _cost(spec: _Spec, e):
+    c = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+    if len(e) > 3:
+        c = c + spec.options.rot_weight ** 2 * (e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
+    return c
+
+
+def _converged(spec: _Spec, e):
+    o = spec.options
+    ok = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) < o.tol_pos ** 2
+    if len(e) > 3:
+        ok = ok & ((e[3] * e[3] + e[4] * e[4] + e[5] * e[5]) < (2.0 * np.sin(0.5 * o.tol_rot)) ** 2)
+    return ok
+
+
+def _step(spec: _Spec, q, e, J, lam):
+    """The damped SNS candidate q + α Δq (dof list), inside the box: joints the step would push out
+    of the box are saturated at their bound and the task re-solved with the others (Alg. 4.1's
+    saturation with the joint box as the only inequalities, no task scaling)."""
+    o = spec.options
+    n, m = len(q), len(e)
+    lo, hi = spec.lo, spec.hi
+    w = [1.0, 1.0, 1.0] + [o.rot_weight] * (m - 3)
+    JW = [[_soa.mul(w[i], J[i][j]) for j in range(n)] for i in range(m)]
+    free = [None] * n  # None: free for every start (no saturation yet)
+    fix = [0.0] * n
+    dq = fix
+    for p in range(max(o.sns_passes, 1)):
+        Jf = [[JW[i][j] if free[j] is None or (_soa.is_const(JW[i][j]) and JW[i][j] == 0.0)
+               else jnp.where(free[j], JW[i][j], 0.0) for j in range(n)] for i in range(m)]
+        r = [-(w[i] * _soa.add(e[i], _soa.dot(J[i], fix))) for i in range(m)]
+        A = [[_soa.add(_soa.dot(Jf[i], Jf[k]), lam if i == k else 0.0) for k in range(m)] for i in range(m)]
+        y = _soa.cholesky_solve(A, r, EPS_PIVOT)
+        dq = [_soa.dot([Jf[i][j] for i in range(m)], y) for j in range(n)]
+        dq = [d if free[j] is None else jnp.where(free[j], d, fix[j]) for j, d in enumerate(dq)]
+        if p == o.sns_passes - 1:
+            break
+        new_fix, new_free = [], []
+        for j in range(n):
+            qn = q[j] + dq[j]
+            over, under = qn > hi[j], qn < lo[j]
+            f = (over | ~over) if free[j] is None else free[j]
+            new_fix.append(jnp.where(f & over, hi[j] - q[j], jnp.where(f & under, lo[j] - q[j], fix[j])))
+            new_free.append(f & ~(over | under))
+        fix, free = new_fix, new_free
+    big = jnp.abs(dq[0])
+    for d in dq[1:]:
+        big = jnp.maximum(big, jnp.abs(d))
+    alpha = jnp.minimum(1.0, o.max_step / jnp.maximum(big, EPS_PIVOT))
+    return [jnp.minimum(jnp.maximum(q[j] + alpha * dq[j], lo[j]), hi[j]) for j in range(n)]
+
+
+EPS_PIVOT = 1e-30  # floor of the Cholesky pivots and of ‖Δq‖∞ (λ ≥ lam_min keeps the system SPD)
+
+
+def _iterate(spec: _Spec, st: _State, target) -> _State:
+    """One damped SNS iteration with step acceptance for every start (elementwise)."""
+    o = spec.options
+    e, J = _residual(spec, st.q, target)
+    cand = _step(spec, st.q, e, J, st.lam)
+    e_c, _ = _residual(spec, cand, target)
+    cost_c = _cost(spec, e_c)
+    live = st.done < 0.5
+    better = (cost_c < st.cost) & live
+    q = [jnp.where(better, c, x) for c, x in zip(cand, st.q)]
+    lam = jnp.where(live, jnp.where(better, jnp.maximum(st.lam * o.down, o.lam_min),
+                                    jnp.minimum(st.lam * o.up, o.lam_max)), st.lam)
+    done = jnp.where(better & _converged(spec, e_c), 1.0, st.done)
+    return _State(q=q, cost=jnp.where(better, cost_c, st.cost), lam=lam, done=done,
+                  it=st.it + jnp.where(live, 1.0, 0.0))
+
+
+def _run_iterations(spec: _Spec, st: _State, target, count: int) -> _State:
+    """`count` iterations; stops early once every start is done (the whole batch, or one block)."""
+    def cond(c):
+        s, k = c
+        return (k < count) & (jnp.min(s.done) < 0.5)
+
+    def body(c):
+        s, k = c
+        return _iterate(spec, s, target), k + 1
+
+    return jax.lax.while_loop(cond, body, (st, jnp.zeros((), jnp.int32)))[0]
+
+
+# --- the Pallas kernel: one start per lane, the state packed in rows ------------------------------
+def _rows(spec: _Spec) -> int:
+    n = spec.robot.dof + 4
+    return 1 << (n - 1).bit_length()
+
+
+def _pack(st: _State, rows: int):
+    """State → (rows, *batch): q, cost, lam, done, it, then zero padding (power-of-two rows)."""
+    xs = list(st.q) + [st.cost, st.lam, st.done, st.it]
+    xs += [jnp.zeros_like(st.cost)] * (rows - len(xs))
+    return jnp.stack(xs)
+
+
+def _unpack(x, dof: int) -> _State:
+    return _State(q=[x[j] for j in range(dof)], cost=x[dof], lam=x[dof + 1], done=x[dof + 2], it=x[dof + 3])
+
+
+def _target_rows(target):
+    p, R = target
+    xs = list(p) + [R[i][j] for i in range(3) for j in range(3)]
+    return jnp.stack(xs + [jnp.zeros_like(xs[0])] * (16 - len(xs)))
+
+
+def _target_unpack(t):
+    return [t[i] for i in range(3)], [[t[3 + 3 * i + j] for j in range(3)] for i in range(3)]
+
+
+def _pallas_iterations(spec: _Spec, st: _State, target, count: int) -> _State:
+    """`_run_iterations` as one Pallas kernel over flat starts (each block stops when all its lanes
+    are done)."""
+    from jax.experimental import pallas as pl
+
+    o = spec.options
+    dof = spec.robot.dof
+    rows = _rows(spec)
+    shape = st.cost.shape
+    S = _pack(st, rows).reshape(rows, -1)
+    T = _target_rows(target).reshape(16, -1)
+    N = S.shape[1]
+    B = min(o.block, 1 << max(N - 1, 0).bit_length())
+    pad = (-N) % B
+    if pad:
+        S = jnp.concatenate([S, jnp.repeat(S[:, -1:], pad, axis=1)], axis=1)
+        T = jnp.concatenate([T, jnp.repeat(T[:, -1:], pad, axis=1)], axis=1)
+
+    spec = spec._replace(in_kernel=True)
+
+    def kernel(s_ref, t_ref, o_ref):
+        s = _unpack([s_ref[r, :] for r in range(rows)], dof)
+        t = _target_unpack([t_ref[r, :] for r in range(12)])
+        s = _run_iterations(spec, s, t, count)
+        for r, x in enumerate(list(s.q) + [s.cost, s.lam, s.done, s.it]):
+            o_ref[r, :] = x
+
+    kw = {}
+    if not o.interpret:
+        from jax.experimental.pallas import triton as plgpu
+
+        kw["compiler_params"] = plgpu.CompilerParams(num_warps=o.num_warps, num_stages=1)
+    out = pl.pallas_call(
+        kernel, out_shape=jax.ShapeDtypeStruct(S.shape, S.dtype), grid=(S.shape[1] // B,),
+        in_specs=[pl.BlockSpec((rows, B), lambda i: (0, i)), pl.BlockSpec((16, B), lambda i: (0, i))],
+        out_specs=pl.BlockSpec((rows, B), lambda i: (0, i)), interpret=o.interpret, **kw)(S, T)
+    return _unpack(out[:, :N].reshape((rows,) + shape), dof)
+
+
+class IK:
+    """Batched IK of one robot frame, compiled once per (robot, frame, options, dtype, batch shape).
+
+    `IK(robot, "flange")(pos, quat)` solves the targets pos (P, 3) [m], quat (P, 4) (η, εx, εy, εz)
+    — or one target (3,), (4,) — from `options.starts` uniform random starts per target drawn
+    from `key` (or given: q0 (P, S, dof) or (S, dof)). With `position_only`, quat is ignored.
+    """
+
+    def __init__(self, robot: kin.Robot, frame: str, options: IKOptions | None = None, **kw):
+        if not isinstance(robot, kin.Robot):
+            raise TypeError(f"IK expects a kin.Robot, got {type(robot).__name__}")
+        self.robot, self.frame = robot, frame
+        self.options = dataclasses.replace(options or IKOptions(), **kw)
+        self.chain = _soa.chain(robot, frame)  # KeyError naming close frames when unknown
+        lo, hi = np.asarray(robot.q_min, float), np.asarray(robot.q_max, float)
+        if np.any(~np.isfinite(lo)) or np.any(~np.isfinite(hi)):
+            # unbounded joints: the box used for starts and clipping is home ± π
+            home = kin.home(robot)
+            lo = np.where(np.isfinite(lo), lo, home - np.pi)
+            hi = np.where(np.isfinite(hi), hi, home + np.pi)
+        self.box = (lo, hi)
+        self._run = jax.jit(self._solve)
+
+    def _spec(self, dtype) -> _Spec:
+        lo, hi = _inward(self.box[0], self.box[1], dtype)
+        return _Spec(self.robot, self.frame, self.chain, self.options, tuple(float(x) for x in lo), tuple(float(x) for x in hi))
+
+    def backend(self) -> str:
+        b = self.options.backend
+        if b == "auto":
+            return "pallas" if jax.default_backend() == "gpu" else "xla"
+        return b
+
+    def _solve(self, pos, quat, q0):
+        """pos (P, 3), quat (P, 4), q0 (P, S, dof) → IKResult over P."""
+        o = self.options
+        dt = q0.dtype
+        spec = self._spec(dt)
+        iterations = _pallas_iterations if self.backend() == "pallas" else _run_iterations
+        R_d = _quat_rows_to_mat(quat.T)  # (3, 3, P)
+        P = pos.shape[0]
+
+        def target(S):
+            p = [jnp.broadcast_to(pos[:, i, None], (P, S)) for i in range(3)]
+            R = [[jnp.broadcast_to(R_d[i, j][:, None], (P, S)) for j in range(3)] for i in range(3)]
+            return p, R
+
+        lo, hi = jnp.asarray(spec.lo, dt), jnp.asarray(spec.hi, dt)
+        q = list(jnp.moveaxis(jnp.clip(q0, lo, hi), -1, 0))
+        tgt = target(q0.shape[1])
+        e, _ = _residual(spec, q, tgt)
+        st = _State(q=q, cost=_cost(spec, e), lam=jnp.full((P, q0.shape[1]), o.lam0, dt),
+                    done=jnp.where(_converged(spec, e), 1.0, 0.0).astype(dt), it=jnp.zeros((P, q0.shape[1]), dt))
+        if o.first_iters:
+            st = iterations(spec, st, tgt, o.first_iters)
+        # seed pruning: the `keep` lowest costs of each problem go on
+        _, idx = jax.lax.top_k(-st.cost, o.keep)  # (P, keep)
+        st = jax.tree.map(lambda x: jnp.take_along_axis(x, idx, axis=-1), st)
+        tgt = target(o.keep)
+        n_chunks = -(-(o.iters - o.first_iters) // o.chunk)
+
+        def solved(s):  # (P,) a problem is solved once one of its starts has converged
+            return jnp.any(s.done > 0.5, axis=-1)
+
+        def cond(c):
+            s, k = c
+            return (k < n_chunks) & ~jnp.all(solved(s))
+
+        def body(c):
+            s, k = c
+            s = s._replace(done=jnp.where(solved(s)[:, None], 1.0, s.done).astype(dt))  # a solved problem's starts stop
+            return iterations(spec, s, tgt, o.chunk), k + 1
+
+        if n_chunks:
+            st, _ = jax.lax.while_loop(cond, body, (st, jnp.zeros((), jnp.int32)))
+        # report: the best kept start of each problem (converged ones first, then lowest cost)
+        e, _ = _residual(spec, st.q, tgt)
+        conv = _converged(spec, e)
+        pe = jnp.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        if o.position_only:
+            rot = jnp.zeros_like(pe)
+        else:
+            half = 0.5 * jnp.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
+            rot = 2.0 * jnp.arcsin(jnp.minimum(half, 1.0))
+        score = jnp.where(conv, 0.0, 1.0) + jnp.minimum(_cost(spec, e), 0.5)
+        b = jnp.argmin(score, axis=-1)
+        pick = lambda x: jnp.take_along_axis(x, b[:, None], axis=-1)[:, 0]  # noqa: E731
+        q_best = jnp.stack([pick(x) for x in st.q], axis=-1)
+        return IKResult(q=q_best, pos_error=pick(pe), rot_error=pick(rot), converged=pick(conv),
+                        iterations=pick(st.it).astype(jnp.int32), start_converged=jnp.mean(conv.astype(dt), axis=-1))
+
+    def starts_for(self, P: int, key, dtype) -> jax.Array:
+        """Uniform random starts (P, S, dof) inside the joint box."""
+        lo, hi = self.box
+        u = jax.random.uniform(key, (P, self.options.starts, self.robot.dof), dtype=dtype)
+        return jnp.asarray(lo, dtype) + u * jnp.asarray(hi - lo, dtype)
+
+    def __call__(self, pos, quat=None, *, key=None, q0=None, dtype=None) -> IKResult:
+        dtype = jnp.dtype(dtype or jnp.result_type(float))
+        if not jnp.issubdtype(dtype, jnp.floating):
+            raise TypeError(f"dtype must be a floating type, got {dtype}")
+        pos = np.asarray(pos, dtype=np.float64)
+        single = pos.ndim == 1
+        pos = np.atleast_2d(pos)
+        if pos.ndim != 2 or pos.shape[1] != 3:
+            raise ValueError(f"pos must have shape (3,) or (P, 3), got {np.shape(pos)}")
+        P = pos.shape[0]
+        if self.options.position_only:
+            quat = np.tile([1.0, 0.0, 0.0, 0.0], (P, 1))
+        else:
+            if quat is None:
+                raise ValueError("quat is required (or build the IK with position_only=True)")
+            quat = np.atleast_2d(np.asarray(quat, dtype=np.float64))
+            if quat.shape != (P, 4):
+                raise ValueError(f"quat must have shape (4,) or (P, 4) matching pos (P = {P}), got {quat.shape}")
+            nrm = np.linalg.norm(quat, axis=1)
+            if np.any(~np.isfinite(nrm)) or np.any(np.abs(nrm - 1.0) > 1e-3):
+                raise ValueError("every quat must be a finite unit quaternion (η, εx, εy, εz), |‖quat‖ − 1| ≤ 1e-3")
+            quat = quat / nrm[:, None]
+        if not np.all(np.isfinite(pos)):
+            raise ValueError("pos must be finite")
+        if q0 is None:
+            key = jax.random.key(0) if key is None else (jax.random.key(key) if isinstance(key, int) else key)
+            q0 = self.starts_for(P, key, dtype)
+        else:
+            q0 = jnp.asarray(q0, dtype)
+            if q0.ndim == 2:
+                q0 = jnp.broadcast_to(q0, (P,) + q0.shape)
+            if q0.shape[0] != P or q0.shape[2:] != (self.robot.dof,) or q0.ndim != 3:
+                raise ValueError(f"q0 must have shape (S, {self.robot.dof}) or ({P}, S, {self.robot.dof}), got {q0.shape}")
+            if q0.shape[1] < self.options.keep:
+                raise ValueError(f"q0 has {q0.shape[1]} starts per problem, fewer than keep = {self.options.keep}")
+            if not bool(jnp.all(jnp.isfinite(q0))):
+                raise ValueError("q0 must be finite")
+        out = self._run(jnp.asarray(pos, dtype), jnp.asarray(quat, dtype), q0)
+        return jax.tree.map(lambda x: x[0], out) if single else out
+
+
+def _quat_rows_to_mat(q):
+    """Rotation matrices (3, 3, *b) of unit quaternions (4, *b) (η, εx, εy, εz)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return jnp.stack([jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)]),
+                      jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)]),
+                      jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])])
+
+
+def _inward(lo, hi, dtype):
+    """The joint box in the working dtype, rounded inwards (a float32 q_max rounded up would let a
+    clipped q exceed the float64 limit by an ulp)."""
+    dt = np.dtype(dtype)
+    lo_c, hi_c = lo.astype(dt), hi.astype(dt)
+    lo_c = np.where(lo_c.astype(np.float64) < lo, np.nextafter(lo_c, np.asarray(np.inf, dt)), lo_c)
+    hi_c = np.where(hi_c.astype(np.float64) > hi, np.nextafter(hi_c, np.asarray(-np.inf, dt)), hi_c)
+    return lo_c, hi_c
+
+
+_CACHE: dict = {}
+
+
+def _fingerprint(robot: kin.Robot) -> str:
+    h = hashlib.sha1()
+    for leaf in jax.tree.leaves(robot):
+        h.update(np.ascontiguousarray(np.asarray(leaf, np.float64)).tobytes())
+    h.update(repr((robot.name, robot.body_parent, robot.body_joints, robot.joint_type, robot.frame_names,
+                   robot.frame_body)).encode())
+    return h.hexdigest()
+
+
+def solve_ik(robot: kin.Robot, frame: str, pos, quat=None, *, key=None, q0=None, dtype=None, **options) -> IKResult:
+    """Solve IK for one target (pos (3,), quat (4,)) or many (P, 3), (P, 4) in one call.
+
+    Returns an `IKResult` (the best start per target, its errors, whether it converged). The
+    compiled solver is cached per (robot, frame, options): later calls with the same shapes
+    compile nothing. Options: the fields of `IKOptions` (starts, keep, iters, tol_pos, tol_rot,
+    rot_weight, position_only, …). Joint limits are hard: every returned q is inside the box.
+    """
+    opts = IKOptions(**options)
+    k = (_fingerprint(robot), frame, opts)
+    ik = _CACHE.get(k)
+    if ik is None:
+        ik = _CACHE[k] = IK(robot, frame, opts)
+    return ik(pos, quat, key=key, q0=q0, dtype=dtype)
