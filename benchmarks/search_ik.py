@@ -118,8 +118,11 @@ def timed(fn, repeats):
 
 
 # --- solvers ------------------------------------------------------------------------------------
-def jcbp_solver(robot, frame, backend):
-    ik = search.IK(robot, frame, backend=backend, starts=STARTS)
+def jcbp_solver(robot, frame, variant):
+    """variant: "auto", "xla", "pallas" or "pallas-b<block>-w<warps>" (the kernel's block size and warps)."""
+    backend, *tune = variant.split("-")
+    kw = {dict(b="block", w="num_warps")[t[0]]: int(t[1:]) for t in tune}
+    ik = search.IK(robot, frame, backend=backend, starts=STARTS, **kw)
 
     def solve(pos, quat, seed):
         out = ik(pos, quat, key=jax.random.key(seed), dtype=jnp.float32)

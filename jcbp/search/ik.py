@@ -220,11 +220,83 @@ def _step(spec: _Spec, q, e, J, lam):
 EPS_PIVOT = 1e-30  # floor of the Cholesky pivots and of ‖Δq‖∞ (λ ≥ lam_min keeps the system SPD)
 
 
+def _dot(spec, subscripts, *xs):
+    return jnp.einsum(subscripts, *xs, precision=jax.lax.Precision.HIGHEST)
+
+
+def _step_arrays(spec: _Spec, q, e, J, lam):
+    """`_step` in array form for the XLA path (q (dof, *b), e (m, *b), J (m, dof, *b)): the same
+    operations in the same order, with the sums as dot products, which XLA materialises (the
+    scalar form's Cholesky chain is otherwise copied into each of its consumers by XLA's CPU
+    fusion). Returns the candidate as a dof list."""
+    o = spec.options
+    m = e.shape[0]
+    col = lambda x: jnp.asarray(x, q.dtype).reshape((-1,) + (1,) * (q.ndim - 1))  # noqa: E731
+    lo, hi = col(spec.lo), col(spec.hi)
+    w = col([1.0, 1.0, 1.0] + [o.rot_weight] * (m - 3))
+    JW = w[:, None] * J
+    free = jnp.ones(q.shape, bool)
+    fix = jnp.zeros_like(q)
+    eye = jnp.eye(m, dtype=q.dtype).reshape((m, m) + (1,) * (q.ndim - 1))
+    for p in range(max(o.sns_passes, 1)):
+        Jf = jnp.where(free[None], JW, 0.0)
+        r = -w * (e + _dot(spec, "ij...,j...->i...", J, fix))
+        A = _dot(spec, "ik...,jk...->ij...", Jf, Jf) + lam * eye
+        y = _cholesky_solve_arrays(spec, A, r)
+        dq = jnp.where(free, _dot(spec, "ij...,i...->j...", Jf, y), fix)
+        if p == o.sns_passes - 1:
+            break
+        qn = q + dq
+        over, under = qn > hi, qn < lo
+        fix = jnp.where(free & over, hi - q, jnp.where(free & under, lo - q, fix))
+        free = free & ~(over | under)
+    alpha = jnp.minimum(1.0, o.max_step / jnp.maximum(jnp.max(jnp.abs(dq), axis=0), EPS_PIVOT))
+    return list(jnp.minimum(jnp.maximum(q + alpha * dq, lo), hi))
+
+
+def _cholesky_solve_arrays(spec, A, b):
+    """`_soa.cholesky_solve` on arrays A (m, m, *b), b (m, *b), column by column with dots."""
+    m = b.shape[0]
+    rows = []  # rows[i]: L[i, :i+1] as (i+1, *b)
+    inv = []
+    for i in range(m):
+        Li = []
+        for j in range(i + 1):
+            if j:  # Σ_{k<j} L[i, k] L[j, k]; Li holds L[i, :j] so far
+                Lj = jnp.stack(Li) if i == j else rows[j][:j]
+                s = A[i, j] - _dot(spec, "k...,k...->...", Lj, jnp.stack(Li))
+            else:
+                s = A[i, j]
+            if i == j:
+                d = jnp.sqrt(jnp.maximum(s, EPS_PIVOT))
+                Li.append(d)
+                inv.append(1.0 / d)
+            else:
+                Li.append(s * inv[j])
+        rows.append(jnp.stack(Li))
+    y = []
+    for i in range(m):
+        s = b[i] - (_dot(spec, "k...,k...->...", rows[i][:i], jnp.stack(y)) if i else 0.0)
+        y.append(s * inv[i])
+    x = [None] * m
+    for i in reversed(range(m)):
+        s = y[i]
+        if i < m - 1:
+            Lcol = jnp.stack([rows[k][i] for k in range(i + 1, m)])
+            s = s - _dot(spec, "k...,k...->...", Lcol, jnp.stack(x[i + 1:]))
+        x[i] = s * inv[i]
+    return jnp.stack(x)
+
+
 def _iterate(spec: _Spec, st: _State, target) -> _State:
     """One damped SNS iteration with step acceptance for every start (elementwise)."""
     o = spec.options
     e, J = _residual(spec, st.q, target)
-    cand = _step(spec, st.q, e, J, st.lam)
+    if spec.in_kernel:
+        cand = _step(spec, st.q, e, J, st.lam)
+    else:
+        cand = _step_arrays(spec, jnp.stack(st.q), jnp.stack(e), jnp.stack([jnp.stack(
+            [jnp.broadcast_to(x, st.cost.shape).astype(st.cost.dtype) for x in row]) for row in J]), st.lam)
     e_c, _ = _residual(spec, cand, target)
     cost_c = _cost(spec, e_c)
     live = st.done < 0.5
