@@ -24,7 +24,7 @@ jax.config.update("jax_enable_x64", True)
 def theorem1_constants(samples: int, chunk: int):
     from jcbp.analysis import studies, theorem1
 
-    log = studies._clik("case1", "euler").run(studies.Q0_CASE1, 100.0, 0.01, steps=40)
+    log = studies._clik("case1", "euler", law="task").run(studies.Q0_CASE1, 100.0, 0.01, steps=40)
     reg = theorem1.Region.around(np.asarray(log.q[-1]), 0.1)
     b = theorem1.Bounds(studies.system(), studies.case1_task())
     t0 = time.perf_counter()

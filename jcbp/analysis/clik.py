@@ -1,19 +1,26 @@
-"""Closed-loop inverse kinematics (CLIK) in discrete time, explicit Euler vs RK4 (thesis 4.51, 4.58-4.60).
+"""Closed-loop inverse kinematics (CLIK) in discrete time, explicit Euler vs RK4 (thesis 4.51, 4.56-4.60).
 
-For any equality task built with `jcbp.task` (a sequence of `task.Constraint`s stacked into one
-e(q, t) (m,)), the continuous law (4.51) is
+Two laws (`LAWS`), both q̇ = M^#(q, t) (f w(t) − γ e(q, t)) with the classic Moore-Penrose pseudo-inverse
+(as in the thesis's simulations: the full-row-rank formula Mᵀ (M Mᵀ)⁻¹) and f = 1 (feedforward) or 0:
 
-    q̇ = J_c^#(q, t) (−f e_t(q, t) − γ e(q, t)),                     J_c = ∂e/∂q, e_t = ∂e/∂t,
+- "geometric", the thesis's law for a pose task (4.56)-(4.58), the default for a `PoseTarget`:
+  M = J the PoC's geometric Jacobian [v; ω] (6, n), w = v_d = [ṗ_d; ω_d] the goal's twist (ω_d
+  from the quaternion's derivative, ω_d = 2 Tᵀ(p_o,d) ṗ_o,d of (3.6)), e = [p_p − p_p,d; −e_o] with
+  e_o the quaternion error of (4.55). The sign of e_o: (4.55) as printed points from the actual to
+  the desired orientation, and with it (4.58) would turn the frame away from the goal; with −e_o
+  the angular rows read ω = ω_d + γ e_o, the classic quaternion CLIK (see `kin.pose_error`). Near
+  the goal ė_o ≈ −½ (ω − ω_d) (e_o is a half-angle), so the orientation error decays at rate γ/2
+  and the position error at γ.
+- "task", the general law (4.51) for any equality task built with `jcbp.task` (a sequence of
+  `task.Constraint`s stacked into one e(q, t) (m,)): M = J_c = ∂e/∂q, w = −e_t = −∂e/∂t. Every row of
+  e decays at rate γ — also the orientation rows of a pose task, whose J_c rows are half of J's
+  angular rows near the goal: this variant drives the orientation twice as fast as (4.58). Theorem 1
+  (4.62) is stated for this law.
 
-with f = 1 (feedforward, the thesis's v_d) or f = 0 (no feedforward, v_d = 0) and J^# the classic
-Moore-Penrose pseudo-inverse (as in the thesis's simulations: the full-row-rank formula J^T (J J^T)^{-1}). Euler (4.58)-(4.59): q_{k+1} = q_k + T q̇(q_k, t_k). RK4 (4.60): the
-four slopes at (q_k, t_k), (q_k + T/2 r₁, t_k + T/2), (q_k + T/2 r₂, t_k + T/2), (q_k + T r₃, t_k + T);
-the references of the middle two at t_k + T/2 (the thesis generates its trajectory at half the
-sampling time for them; here p_d(t) is a function, so it is evaluated there).
-
-For the pose task (4.54)-(4.55) J_c is the Jacobian of jcbp's e (position error and −e_o, see
-`kin.pose_error`), not the geometric J of (4.56): the law is the same for every task, and e
-converges at rate γ in all six rows.
+Euler (4.58)-(4.59): q_{k+1} = q_k + T q̇(q_k, t_k). RK4 (4.60): the four slopes at (q_k, t_k),
+(q_k + T/2 r₁, t_k + T/2), (q_k + T/2 r₂, t_k + T/2), (q_k + T r₃, t_k + T); the references of the
+middle two at t_k + T/2 (the thesis generates its trajectory at half the sampling time for them;
+here p_d(t) is a function, so it is evaluated there).
 
 γ and T are traced arguments (vmap over γ, T, q0 grids without recompiling); the number of steps
 is static. Runs of different T share one step count: rows with k T past the horizon of interest
@@ -23,14 +30,18 @@ are masked by the caller (`within`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .. import kin, task
+from ..kin.quat import T_double_prime
 
 INTEGRATORS = ("euler", "rk4")
+GEOMETRIC, TASK = "geometric", "task"
+LAWS = (GEOMETRIC, TASK)
 # explicit Runge-Kutta rules as (nodes c, weights w) with a_{i,i-1} = c_i: (4.59) and (4.60)
 TABLEAU = {"euler": ((0.0,), (1.0,)), "rk4": ((0.0, 0.5, 0.5, 1.0), (1 / 6, 1 / 3, 1 / 3, 1 / 6))}
 DIVERGED = 1e3  # ‖e‖ above this (or non-finite) counts as diverged [units of e]
@@ -49,17 +60,46 @@ class ClikLog:
     e_norm: jax.Array
 
 
+@dataclass(frozen=True)
+class PoseTarget:
+    """The goal of a pose task (4.54)-(4.55) for one PoC (robot, frame): position p_p,d(t) (3,) [m]
+    and unit quaternion p_o,d(t) (4,), both functions of t [s] (jnp-traceable)."""
+
+    poc: tuple
+    pos_d: Callable
+    quat_d: Callable
+
+    def constraint(self) -> task.Constraint:
+        """e = [p_p − p_p,d; −e_o] (6,), `task.cartesian_pose`."""
+        return task.cartesian_pose(self.poc, self.pos_d, self.quat_d)
+
+    def twist(self, t):
+        """v_d(t) = [ṗ_p,d; ω_d] (6,) of (4.56): T''(p_o,d) d/dt [p_p,d; p_o,d] (3.7)."""
+        pose = lambda tt: jnp.concatenate([jnp.asarray(self.pos_d(tt)), jnp.asarray(self.quat_d(tt))])  # noqa: E731
+        p, dp = jax.jvp(pose, (t,), (jnp.ones_like(t),))
+        return T_double_prime(p[3:]) @ dp
+
+
 class Clik:
     """Discrete-time CLIK of a task on a system. Build once; `run` / `batch` are jitted.
 
-    constraints: equality `task.Constraint`s (stacked in order); integrator: 'euler' | 'rk4'.
-    `feedforward` (run/batch): 1 includes −e_t (the thesis's v_d), 0 drops it (v_d = 0).
+    target: a `PoseTarget` (law "geometric", the thesis's (4.58), by default; "task" selectable) or
+    equality `task.Constraint`s stacked in order (law "task", (4.51)); integrator: 'euler' | 'rk4'.
+    `feedforward` (run/batch): 1 includes the reference's motion (v_d, or −e_t), 0 drops it (v_d = 0).
+    `constraints` is the stacked task e(q, t) in both cases (a pose target's `constraint()`).
     """
 
-    def __init__(self, system: kin.System, constraints, *, integrator: str = "euler"):
+    def __init__(self, system: kin.System, target, *, integrator: str = "euler", law: str | None = None):
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
-        self.constraints = tuple(constraints)
+        pose = isinstance(target, PoseTarget)
+        law = (GEOMETRIC if pose else TASK) if law is None else law
+        if law not in LAWS:
+            raise ValueError(f"law must be one of {LAWS}, got {law!r}")
+        if law == GEOMETRIC and not pose:
+            raise ValueError("law 'geometric' (4.58) needs a PoseTarget (its goal twist v_d); constraints take law 'task'")
+        self.target, self.law = (target if pose else None), law
+        self.constraints = (target.constraint(),) if pose else tuple(target)
         if not self.constraints:
             raise ValueError("Clik needs at least one constraint")
         for c in self.constraints:
@@ -71,18 +111,21 @@ class Clik:
         self._run = jax.jit(self._scan, static_argnames=("steps",))
         self._batch = jax.jit(jax.vmap(self._scan, in_axes=(0, 0, 0, 0, None, None)), static_argnames=("steps",))
 
-    # (4.51) ---------------------------------------------------------------------------------
+    # (4.51) and (4.56)-(4.58) ---------------------------------------------------------------
     def linearise(self, q, t):
-        """(e (m,), J_c (m, n), e_t (m,)) at (q, t)."""
+        """(e (m,), M (m, n), w (m,)) of the law at (q, t): (e, J, v_d) for "geometric", (e, J_c, −e_t)
+        for "task"."""
         lin = task.linearise(self.system, self.constraints, q, t)
-        return lin.e, lin.J_c, lin.e_t
+        if self.law == GEOMETRIC:
+            return lin.e, lin.J, self.target.twist(jnp.asarray(t, lin.e.dtype))
+        return lin.e, lin.J_c, -lin.e_t
 
     def velocity(self, q, t, gamma, f=1.0):
-        """q̇ = J_c^# (−f e_t − γ e) (4.51) with the classic Moore-Penrose J_c^# = J_cᵀ(J_c J_cᵀ)⁻¹
-        (full row rank; at an exact singularity the solve is non-finite and the run is marked
-        diverged); f = 1 with feedforward, 0 without."""
-        e, J, et = self.linearise(q, t)
-        return J.T @ spd_solve(J @ J.T, -gamma * e - f * et)
+        """q̇ = M^# (f w − γ e) with the classic Moore-Penrose M^# = Mᵀ(M Mᵀ)⁻¹ (full row rank; at an
+        exact singularity the solve is non-finite and the run is marked diverged); f = 1 with
+        feedforward, 0 without."""
+        e, M, w = self.linearise(q, t)
+        return M.T @ spd_solve(M @ M.T, f * w - gamma * e)
 
     # (4.58)-(4.60) --------------------------------------------------------------------------
     def step(self, q, t, gamma, T, f=1.0):
@@ -147,6 +190,37 @@ class Clik:
         q0 = jnp.broadcast_to(q0, B + (self.system.dof,))
         g, Ts, ff = (jnp.broadcast_to(jnp.asarray(x), B) for x in (g, Ts, ff))
         return self._batch(q0, g, Ts, ff, t0, int(steps))
+
+
+class PriorityClik(Clik):
+    """Prioritised CLIK with the J_c law (4.51) per level (the extension of Theorem 1 in
+    `theorem1.priority_constants`): levels = (constraints of level 1, of level 2, …), level 1 highest.
+
+    q̇_0 = 0, N_0 = I; for level l: J̃_l = J_l N_{l−1}, q̇_l = q̇_{l−1} + J̃_l^# (f w_l − γ e_l − J_l q̇_{l−1}),
+    N_l = N_{l−1} − J̃_l^# J̃_l (the augmented projector, Siciliano and Slotine 1991), with w_l = −e_{t,l}
+    and J̃^# = N J_lᵀ (J_l N J_lᵀ)⁻¹. Where the stacked J_c has full row rank every level is met:
+    J_l q̇ = f w_l − γ e_l. `constraints` / the log's e are the levels stacked in order; `dims` their sizes.
+    """
+
+    def __init__(self, system: kin.System, levels, *, integrator: str = "euler"):
+        levels = tuple(tuple(lv) for lv in levels)
+        if len(levels) < 1 or any(len(lv) == 0 for lv in levels):
+            raise ValueError("PriorityClik needs one or more levels, each with at least one constraint")
+        super().__init__(system, tuple(c for lv in levels for c in lv), integrator=integrator, law=TASK)
+        self.dims = tuple(sum(c.dim for c in lv) for lv in levels)
+
+    def velocity(self, q, t, gamma, f=1.0):
+        e, Jc, w = self.linearise(q, t)
+        n = Jc.shape[1]
+        qd, N, k = jnp.zeros(n, e.dtype), jnp.eye(n, dtype=e.dtype), 0
+        for m in self.dims:
+            J, rhs = Jc[k:k + m], f * w[k:k + m] - gamma * e[k:k + m]
+            Jt = J @ N
+            pinv = (N @ J.T) @ jax.vmap(spd_solve, in_axes=(None, 1), out_axes=1)(Jt @ J.T, jnp.eye(m, dtype=e.dtype))
+            qd = qd + pinv @ (rhs - J @ qd)
+            N = N - pinv @ Jt
+            k += m
+        return qd
 
 
 def spd_solve(A, b):

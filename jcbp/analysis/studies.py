@@ -1,6 +1,8 @@
 """The three case studies of thesis 4.4.1 (Euler vs RK4 CLIK on the LBR iiwa 7), vmapped over γ, T, q0.
 
-What the thesis gives and what we chose (it is silent or inconsistent with our model on these):
+All use the thesis's law (4.58) with the geometric Jacobian (`Clik` law "geometric"); `_clik(...,
+law="task")` is the J_c variant (4.51). What the thesis gives and what we chose (it is silent or
+inconsistent with our model on these):
 
 - Frame: the iiwa7 flange (our model puts it 0.126 m past A6, the data sheet value; the thesis's
   p0 z = 0.2290 m implies 0.111 m, so our p0 z is 0.2140 m; x = 0.5657 m and the orientation
@@ -9,9 +11,11 @@ What the thesis gives and what we chose (it is silent or inconsistent with our m
   which gives the thesis's p0 x and orientation. p̄_d = p0 + (0.05, 0, 0) m with the thesis's
   quaternion (0.0049, 0, 0.9999, 0) (normalised), so e0 = (−0.05, 0, 0) m and ‖e_o0‖ ≈ 0.0049 as printed.
   T (not given; γ is a multiple of 1/T so the iteration counts do not depend on it) = 0.01 s;
-  "converged" = ‖e‖₂ < TOL (1e-6, not given), at most 500 iterations as in Fig. 4.24.
-- Tab. 4.7: q0 = case-1 q0 + a seeded Gaussian perturbation (σ from 0.05 to 1.2 rad, inside the
-  joint limits), γ = 1/T; the thesis samples q0 "randomly" without saying how.
+  Stopping rule (not given): "converged" at the first k with ‖e_k‖₂ < TOL = 1e-6 over the six rows
+  (metres and the quaternion error's vector part together), at most 500 iterations as in Fig. 4.24.
+- Tab. 4.7: q0 = case-1 q0 + σ_i N(0, I) (seeded; σ_i log-spaced from 0.05 to 1.2 rad, each draw
+  redrawn until inside the joint limits), γ = 1/T; the thesis samples q0 "randomly" without saying
+  how. `tab4_7_spread` repeats it at fixed σ over a sweep of spreads.
 - Case 2: circle in the x-z plane through p0 (its top point, moving towards +x, as the thesis's
   p_d(t)), radius 0.1 m and duration 5 s with the trapezoidal profile of `task.circle_path`
   (neither is given), orientation held at (0, 0, 1, 0). γ = 1/T.
@@ -31,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import kin, task
-from .clik import INTEGRATORS, Clik, diverged, iterations_to_converge, stable_gamma_T
+from .clik import INTEGRATORS, Clik, PoseTarget, diverged, iterations_to_converge, stable_gamma_T
 
 ROBOT, FRAME = "iiwa7", "flange"
 POC = (ROBOT, FRAME)
@@ -62,7 +66,7 @@ def pose0(q0):
 
 
 def _pose_task(pos_d, quat_d):
-    return (task.cartesian_pose(POC, pos_d, quat_d),)
+    return PoseTarget(POC, pos_d, quat_d)
 
 
 # Case 1 -----------------------------------------------------------------------------------
@@ -73,18 +77,17 @@ def case1_task():
 
 
 @functools.lru_cache(maxsize=None)
-def _clik(case: str, integrator: str, duration: float = DURATION) -> Clik:
-    if case == "case1":
-        return Clik(system(), case1_task(), integrator=integrator)
-    build = {"case2": case2_task, "case3": case3_task}[case]
-    return Clik(system(), build(duration), integrator=integrator)
+def _clik(case: str, integrator: str, duration: float = DURATION, law: str | None = None) -> Clik:
+    """The case's CLIK; law None = the thesis's geometric law (4.58), "task" = the J_c variant (4.51)."""
+    target = case1_task() if case == "case1" else {"case2": case2_task, "case3": case3_task}[case](duration)
+    return Clik(system(), target, integrator=integrator, law=law)
 
 
 def fig4_24(gamma_T=GAMMA_T_FIG424, T=T_CASE1, steps=MAX_ITER, tol=TOL, q0=Q0_CASE1) -> dict:
-    """Case 1: ‖e_k‖ and iterations to ‖e‖ < tol for each γ = γT/T, Euler and RK4 (−1: none within
-    `steps`). Also the largest γT of the grid that converged, per integrator."""
+    """Case 1: ‖e_k‖ (and e_k, `_e`) and iterations to ‖e‖ < tol for each γ = γT/T, Euler and RK4 (−1:
+    none within `steps`). Also the largest γT of the grid that converged, per integrator."""
     gT = np.asarray(gamma_T, float)
-    out = dict(gamma_T=gT.tolist(), T=T, tol=tol, steps=steps, iterations={}, e_norm={}, diverged={}, max_stable_gamma_T={},
+    out = dict(gamma_T=gT.tolist(), T=T, tol=tol, steps=steps, iterations={}, e_norm={}, _e={}, diverged={}, max_stable_gamma_T={},
                linear_stable_gamma_T={i: stable_gamma_T(i) for i in INTEGRATORS})
     for integ in INTEGRATORS:
         log = _clik("case1", integ).batch(q0, gT / T, T, steps=steps)
@@ -92,6 +95,7 @@ def fig4_24(gamma_T=GAMMA_T_FIG424, T=T_CASE1, steps=MAX_ITER, tol=TOL, q0=Q0_CA
         it = iterations_to_converge(en, tol)
         out["iterations"][integ] = it.tolist()
         out["e_norm"][integ] = en
+        out["_e"][integ] = np.asarray(log.e)
         out["diverged"][integ] = diverged(en).tolist()
         ok = gT[it >= 0]
         out["max_stable_gamma_T"][integ] = float(ok.max()) if ok.size else None
@@ -130,6 +134,31 @@ def tab4_7(n=9, seed=0, T=T_CASE1, steps=MAX_ITER, tol=TOL) -> dict:
             out["e_o0"] = np.linalg.norm(e0[order, 3:], axis=1).tolist()
             out["q0"] = qs[order].tolist()
         out["iterations"][integ] = iterations_to_converge(np.asarray(log.e_norm), tol)[rows].tolist()
+    return out
+
+
+SPREADS = (0.05, 0.1, 0.2, 0.4, 0.7, 1.0, 1.4, 2.0)  # [rad] σ of the q0 perturbation
+
+
+def tab4_7_spread(spreads=SPREADS, n=32, seed=0, T=T_CASE1, steps=MAX_ITER, tol=TOL) -> dict:
+    """Tab. 4.7 over the q0 spread: for each σ, n starts q0 = case-1 q0 + σ N(0, I) (inside the joint
+    limits), γ = 1/T; per σ the ‖e_p0‖, ‖e_o0‖ ranges, the iterations of both integrators and how
+    often RK4 needs fewer (rk4_faster), as many (tie) or never converges (−1 within `steps`)."""
+    out = dict(T=T, gamma=1 / T, tol=tol, steps=steps, n=n, spread={})
+    for k, sig in enumerate(spreads):
+        qs = random_configurations(n, seed + k, scales=(sig, sig))
+        its, e0 = {}, None
+        for integ in INTEGRATORS:
+            log = _clik("case1", integ).batch(qs, 1 / T, T, steps=steps)
+            e0 = np.asarray(log.e[:, 0]) if e0 is None else e0
+            its[integ] = iterations_to_converge(np.asarray(log.e_norm), tol)
+        eu, rk = its["euler"], its["rk4"]
+        both = (eu >= 0) & (rk >= 0)
+        ep, eo = np.linalg.norm(e0[:, :3], axis=1), np.linalg.norm(e0[:, 3:], axis=1)
+        out["spread"][float(sig)] = dict(e_p0=ep.tolist(), e_o0=eo.tolist(), euler=eu.tolist(), rk4=rk.tolist(),
+                                         rk4_faster=int((both & (rk < eu)).sum()), tie=int((both & (rk == eu)).sum()),
+                                         euler_never=int((eu < 0).sum()), rk4_never=int((rk < 0).sum()),
+                                         rk4_converges_euler_not=int(((rk >= 0) & (eu < 0)).sum()))
     return out
 
 
@@ -198,8 +227,8 @@ E_FAIL = 0.02  # [m | -] Case 3: a run whose tracking error exceeds this has los
 
 
 def fig4_29(gamma_T=GAMMA_T_FIG429, T=T_CASE3, duration=DURATION) -> dict:
-    """Case 3: joint velocity smoothness and tracking through the singularity for each γ = γT/T,
-    with and without feedforward. Smoothness: max_k ‖q̇_{k+1} − q̇_k‖ [rad/s] and the total
+    """Case 3 (Fig. 4.29-4.32): joint velocity smoothness and tracking through the singularity for
+    each γ = γT/T, with and without feedforward. Smoothness: max_k ‖q̇_{k+1} − q̇_k‖ [rad/s] and the total
     variation Σ_k ‖q̇_{k+1} − q̇_k‖; peak ‖q̇‖. unstable: max ‖e‖ > E_FAIL (or diverged)."""
     gT = np.asarray(gamma_T, float)
     steps = int(round(duration / T))
@@ -221,5 +250,76 @@ def fig4_29(gamma_T=GAMMA_T_FIG429, T=T_CASE3, duration=DURATION) -> dict:
                                    max_e_p=np.linalg.norm(e[..., :3], axis=-1).max(axis=1)[sl].tolist(),
                                    max_e_o=np.linalg.norm(e[..., 3:], axis=-1).max(axis=1)[sl].tolist(),
                                    final_e=en[sl, -1].tolist(), unstable=div[sl].tolist(),
-                                   min_abs_q4=float(np.abs(np.asarray(log.q)[sl, :, 3]).min()), _qd=qd[sl], _t=np.asarray(log.t)[0])
+                                   min_abs_q4=float(np.abs(np.asarray(log.q)[sl, :, 3]).min()), _qd=qd[sl], _t=np.asarray(log.t)[0],
+                                   _e_p=np.linalg.norm(e[sl, :, :3], axis=-1), _e_o=np.linalg.norm(e[sl, :, 3:], axis=-1))
+    return out
+
+
+# Theorem 1 (4.4.2): sampled vs certified constants, a moving goal, two priority levels ------------------
+R_T1 = 0.02  # [rad] region q* ± R_T1 (small enough for the certificate to converge within its budget)
+T_T1 = 0.005  # [s]
+A_TV, P_TV = 0.002, 2.0  # [m], [s]: the moving goal p_d(t) = p* + A sin(2πt/P) ŷ (orientation held)
+GAMMA_T_T1 = (0.05, 0.1, 0.2, 0.35, 0.5, 0.7, 0.9, 1.2, 1.6, 2.2)
+
+
+@functools.lru_cache(maxsize=1)
+def q_star():
+    """The case-1 goal configuration (J_c CLIK from case-1 q0 to ‖e‖ ≈ 0)."""
+    return np.asarray(_clik("case1", "euler", law="task").run(Q0_CASE1, 100.0, 0.01, steps=40).q[-1])
+
+
+def moving_target(amplitude=A_TV, period=P_TV):
+    """Case-1 goal moving along world y: p* + A sin(2πt/P) ŷ, orientation held; returns (target,
+    sup‖ṗ_d‖ = A 2π/P, sup max_i |p̈_d,i| = A (2π/P)²)."""
+    p_star, quat = pose0(q_star())
+    w = 2 * np.pi / period
+    tg = _pose_task(lambda t: jnp.asarray(p_star) + amplitude * jnp.sin(w * t) * jnp.array([0.0, 1.0, 0.0]),
+                    lambda t: jnp.asarray(QUAT_D_CASE1))
+    return tg, amplitude * w, amplitude * w**2
+
+
+def level_constraints(target):
+    """The pose task split in two priority levels: position (3 rows) above orientation (3 rows)."""
+    c = target.constraint()
+    pos = task.Constraint(lambda poses, q, t: c.fn(poses, q, t)[:3], 3, c.pocs, name="position")
+    ori = task.Constraint(lambda poses, q, t: c.fn(poses, q, t)[3:], 3, c.pocs, name="orientation")
+    return [pos], [ori]
+
+
+def theorem1_study(short=False, direction_seed=1) -> dict:
+    """Theorem 1 on the iiwa pose task over Q = q* ± R_T1, T = T_T1, J_c law (4.62), rollouts from
+    q* + s d (d a seeded unit direction, s up to R_T1 so q0 ∈ Q) over γT:
+
+    - constant: case 1's goal; the admissible sets from the sampled and from the certified constants;
+    - time_varying: the moving goal (ω = A 2π/P > 0) over Q × [0, steps T], certified constants;
+    - levels: `PriorityClik` position over orientation, the two-level condition with the certified
+      stacked constants (jcbp/analysis/README.md)."""
+    from . import certify, theorem1
+    from .clik import PriorityClik
+
+    qs, T = q_star(), T_T1
+    steps = 150 if short else 400
+    gT = GAMMA_T_T1[::2] if short else GAMMA_T_T1
+    scales = np.geomspace(1e-5, 0.9 * R_T1, 6 if short else 14)
+    d = np.random.default_rng(direction_seed).normal(size=7)
+    samples, cells = (4096, 512) if short else (65536, 3000)
+    out = {}
+    tg = case1_task()
+    reg = theorem1.Region.around(qs, R_T1)
+    cert = certify.Certifier(system(), tg, chunk=64)
+    cc = cert.constants(reg, tol=0.02, max_cells=cells)
+    b = theorem1.Bounds(system(), tg)
+    for name, const in (("sampled", None), ("certified", cc.constants)):
+        r = theorem1.study(_clik("case1", "euler", law="task"), b, reg, qs, d, scales, gT, T, steps, samples=samples,
+                           refine_steps=10, constants=const)
+        out.setdefault("constant", {})[name] = r
+    out["certificate"] = cc
+    tv, speed, accel = moving_target()
+    reg_tv = theorem1.Region.around(qs, R_T1, 0.0, steps * T)
+    cc_tv = cert.constants(reg_tv, ref_speed=speed, ref_accel=accel, tol=0.02, max_cells=cells)
+    out["time_varying"] = theorem1.study(Clik(system(), tv, law="task"), theorem1.Bounds(system(), tv), reg_tv, qs, d,
+                                         scales, gT, T, steps, constants=cc_tv.constants, abs_tol=1e-4)
+    out["time_varying"]["reference"] = dict(amplitude=A_TV, period=P_TV, speed=speed, accel=accel)
+    pc = PriorityClik(system(), level_constraints(tg))
+    out["levels"] = theorem1.study_levels(pc, cc.constants, reg, qs, d, scales, gT, T, steps)
     return out

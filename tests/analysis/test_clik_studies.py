@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from jcbp import kin, task
-from jcbp.analysis import Clik, amplification, iterations_to_converge, stable_gamma_T, studies
+from jcbp.analysis import Clik, PoseTarget, amplification, iterations_to_converge, stable_gamma_T, studies
 
 GT1 = (0.25, 0.5, 1.0, 1.5, 2.0, 2.5)  # Fig. 4.24 grid (short)
 STEPS1 = 150
@@ -38,7 +38,7 @@ def test_joint_target_clik_matches_the_linear_recursion_of_each_integrator():
 
 def test_rk4_step_equals_the_hand_written_4_60_with_references_at_half_step():
     sys_ = studies.system()
-    cl = studies._clik("case2", "rk4", 2.0)
+    cl = studies._clik("case2", "rk4", 2.0, law="task")
     q, t, g, T = jnp.asarray(studies.Q0_CASE2 + 0.01), 0.37, 30.0, 0.02
     v = jax.jit(lambda qq, tt: cl.velocity(qq, tt, g, 1.0))
     r1 = v(q, t)
@@ -53,6 +53,42 @@ def test_rk4_step_equals_the_hand_written_4_60_with_references_at_half_step():
     J = np.stack([(e(q + h * np.eye(7)[i]) - e(q - h * np.eye(7)[i])) / (2 * h) for i in range(7)], axis=1)
     et = (ev(q, t + h) - ev(q, t - h)) / (2 * h)
     np.testing.assert_allclose(v(q, t), np.linalg.pinv(J) @ (-et - g * e(q)), atol=1e-6)  # numpy SVD pinv: an independent J^#
+
+
+def test_geometric_law_is_the_pseudo_inverse_of_J_with_the_goal_twist():
+    """(4.58): q̇ = J^#(v_d − γ e) with the geometric J (kin.jacobian) and v_d = [ṗ_d; ω_d] — here for a
+    goal turning about a fixed axis at a known rate (ω_d = w a) and moving along x, against
+    finite differences and numpy's pinv."""
+    sys_ = studies.system()
+    a, w, v = np.array([0.0, 0.6, 0.8]), 0.7, np.array([0.03, 0.0, 0.0])
+    p0, quat0 = studies.pose0(studies.Q0_CASE1)
+
+    def quat_d(t):
+        half = 0.5 * w * t
+        return kin.quat_mul(jnp.concatenate([jnp.cos(half)[None], jnp.sin(half) * jnp.asarray(a)]), jnp.asarray(quat0))
+
+    tg = PoseTarget(studies.POC, lambda t: jnp.asarray(p0) + t * jnp.asarray(v), quat_d)
+    np.testing.assert_allclose(tg.twist(jnp.asarray(0.4)), np.concatenate([v, w * a]), atol=1e-12)
+    cl = Clik(sys_, tg)
+    assert cl.law == "geometric"
+    q, t, g = jnp.asarray(studies.Q0_CASE1 + 0.05), 0.4, 20.0
+    J = np.asarray(kin.jacobian(sys_.robots[0], q, studies.FRAME))
+    e = np.asarray(task.evaluate(sys_, cl.constraints, q, t))
+    np.testing.assert_allclose(jax.jit(cl.velocity)(q, t, g), np.linalg.pinv(J) @ (np.concatenate([v, w * a]) - g * e), atol=1e-9)
+    with pytest.raises(ValueError):
+        Clik(sys_, cl.constraints, law="geometric")  # constraints carry no goal twist
+    with pytest.raises(ValueError):
+        Clik(sys_, tg, law="jacobian")
+
+
+def test_task_variant_drives_the_orientation_twice_as_fast():
+    """The J_c variant (4.51) on case 1: every row at rate γ, so Euler at γT = 1 is deadbeat up to the
+    quadratic remainder; the thesis's law leaves the orientation at half the rate (a(γT/2) = 0.5)."""
+    geo = studies._clik("case1", "euler").batch(studies.Q0_CASE1, np.array([100.0]), 0.01, steps=20)
+    tsk = studies._clik("case1", "euler", law="task").batch(studies.Q0_CASE1, np.array([100.0]), 0.01, steps=20)
+    eo_geo, eo_tsk = (np.linalg.norm(np.asarray(x.e)[0, :, 3:], axis=-1) for x in (geo, tsk))
+    np.testing.assert_allclose(eo_geo[4:8] / eo_geo[3:7], 0.5, atol=0.01)
+    assert iterations_to_converge(np.asarray(tsk.e_norm), studies.TOL)[0] <= 4 < iterations_to_converge(np.asarray(geo.e_norm), studies.TOL)[0]
 
 
 def test_stable_gamma_T_of_the_linear_recursion():
@@ -83,26 +119,33 @@ def test_fig4_24_rk4_converges_for_a_larger_gamma_T_range(fig424):
     assert fig424["max_stable_gamma_T"]["rk4"] > fig424["max_stable_gamma_T"]["euler"]
 
 
-def test_fig4_24_iterations_follow_the_linear_rate_at_small_gain(fig424):
-    """Near convergence the pose error obeys e⁺ ≈ a(γT) e: the count is log(tol/e0)/log|a| ± a few."""
+def test_fig4_24_iterations_follow_the_orientation_rate_at_small_gain(fig424):
+    """With the geometric law the orientation error (a half-angle) decays at γ/2 and outlasts the
+    position error: e_o⁺ ≈ a(γT/2) e_o, so the count is log(tol/‖e_o0‖)/log|a(γT/2)| ± a few."""
+    eo0 = np.linalg.norm(np.asarray(fig424["_e"]["euler"])[0, 0, 3:])
+    assert eo0 == pytest.approx(0.0049, rel=0.01)
     for integ in ("euler", "rk4"):
-        for k, gT in enumerate(GT1[:2]):
-            want = np.log(studies.TOL / fig424["e0"]) / np.log(abs(amplification(integ, gT)))
+        for k, gT in enumerate(GT1[:3]):
+            want = np.log(studies.TOL / eo0) / np.log(abs(amplification(integ, gT / 2)))
             assert abs(fig424["iterations"][integ][k] - want) <= 3, (integ, gT)
 
 
 def test_tab4_7_iterations_from_random_q0():
-    """Thesis: Euler needs fewer iterations, except that at very large initial errors RK4 sometimes
-    converges in fewer or about as many. Ours (γT = 1, quadratic Euler convergence near the goal):
-    Euler needs fewer iterations at small e0 and RK4 catches up (as many) at the largest — the
-    "fewer for RK4" case did not occur in our samples."""
+    """Thesis: Euler 19–31, RK4 25–33 iterations; Euler needs fewer except at very large initial
+    errors. Ours (the geometric law, 6 of the 9 starts): both in the teens to thirties, Euler fewer."""
     r = studies.tab4_7(n=6, steps=STEPS1)
     eu, rk = np.asarray(r["iterations"]["euler"]), np.asarray(r["iterations"]["rk4"])
-    assert np.all(eu >= 0) and np.all(rk >= 0)
-    assert np.all(eu <= rk)
-    assert np.all(eu[:3] < rk[:3])
-    assert rk[-1] - eu[-1] < rk[0] - eu[0]  # the gap shrinks at large initial error
+    assert np.all((eu >= 12) & (eu <= 35)) and np.all((rk >= 17) & (rk <= 40))
+    assert np.all(eu < rk)
     assert np.all(np.diff(r["e_p0"]) >= 0) and r["e_p0"][-1] > 0.2
+
+
+def test_tab4_7_rk4_is_sometimes_faster_at_large_q0_spread():
+    """The thesis's "RK4 converges in some cases in less iterations at very large initial error":
+    never at a spread of 0.2 rad, in some starts at 1.4 rad (‖e_p0‖ up to ≈ 1.4 m)."""
+    r = studies.tab4_7_spread(spreads=(0.2, 1.4), n=6, steps=STEPS1)["spread"]  # n, steps as above: one compile
+    assert r[0.2]["rk4_faster"] == 0 and r[0.2]["euler_never"] == r[0.2]["rk4_never"] == 0
+    assert r[1.4]["rk4_faster"] >= 1 and max(r[1.4]["e_p0"]) > 0.7
 
 
 def test_fig4_26_feedforward_rk4_error_orders_below_euler_and_gap_shrinks_without():
