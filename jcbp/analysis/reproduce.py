@@ -1,4 +1,7 @@
-"""`jcbp reproduce fig4.24 | tab4.7 | fig4.26 | fig4.29 | theorem1`: figures (PNG) and JSON of Sec. 4.4."""
+"""`jcbp reproduce fig4.24 | tab4.7 | fig4.26 | fig4.29 … fig4.32 | theorem1`: figures (PNG) and JSON of Sec. 4.4.
+
+The CLIK studies use the thesis's law (4.58) with the geometric Jacobian (`Clik` law "geometric");
+Theorem 1 is stated for (4.62) and runs the J_c law ("task")."""
 
 from __future__ import annotations
 
@@ -7,7 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-KEYS = ("fig4.24", "tab4.7", "fig4.26", "fig4.29", "theorem1")
+KEYS = ("fig4.24", "tab4.7", "fig4.26", "fig4.29", "fig4.30", "fig4.31", "fig4.32", "theorem1")
+CASE3 = {"fig4.29": ("feedforward", "qd"), "fig4.30": ("feedforward", "e"), "fig4.31": ("no_feedforward", "qd"),
+         "fig4.32": ("no_feedforward", "e")}  # Case 3: (feedforward?, joint velocity | tracking error)
 
 
 def _jsonable(d):
@@ -32,7 +37,7 @@ def _plt():
 
 
 def run(key: str, out: Path, short: bool = False) -> dict:
-    from . import studies, theorem1
+    from . import studies
 
     if key not in KEYS:
         raise KeyError(f"unknown analysis key {key!r}; known: {list(KEYS)}")
@@ -51,12 +56,22 @@ def run(key: str, out: Path, short: bool = False) -> dict:
         axs[0].legend(fontsize=6, ncol=3)
     elif key == "tab4.7":
         r = studies.tab4_7(steps=150 if short else studies.MAX_ITER)
-        fig, ax = plt.subplots(figsize=(6, 4))
+        r["spread"] = studies.tab4_7_spread(spreads=(0.2, 1.4) if short else studies.SPREADS, n=8 if short else 32,
+                                            steps=150 if short else studies.MAX_ITER)["spread"]
+        fig, axs = plt.subplots(1, 2, figsize=(10, 4))
         for integ in ("euler", "rk4"):
-            ax.plot(r["e_p0"], r["iterations"][integ], "o-", label=integ)
-        ax.set_xlabel("‖e_p0‖ [m]")
-        ax.set_ylabel("iterations to ‖e‖ < tol")
-        ax.legend()
+            axs[0].plot(r["e_p0"], r["iterations"][integ], "o-", label=integ)
+        axs[0].set_xlabel("‖e_p0‖ [m]")
+        axs[0].set_ylabel("iterations to ‖e‖ < 1e-6")
+        axs[0].set_title("Tab. 4.7 starts")
+        axs[0].legend()
+        sig = sorted(r["spread"])
+        for name in ("rk4_faster", "tie", "euler_never", "rk4_never"):
+            axs[1].plot(sig, [r["spread"][s][name] for s in sig], "o-", label=name)
+        axs[1].set_xscale("log")
+        axs[1].set_xlabel("q0 spread σ [rad]")
+        axs[1].set_ylabel(f"starts of {len(r['spread'][sig[0]]['euler'])}")
+        axs[1].legend(fontsize=7)
     elif key == "fig4.26":
         r = studies.fig4_26(Ts=(0.005, 0.01, 0.02, 0.05) if short else studies.T_FIG426, duration=2.0 if short else studies.DURATION)
         fig, ax = plt.subplots(figsize=(6, 4))
@@ -66,32 +81,39 @@ def run(key: str, out: Path, short: bool = False) -> dict:
         ax.set_xlabel("T [s]")
         ax.set_ylabel("max ‖e_p‖ [m]")
         ax.legend(fontsize=7)
-    elif key == "fig4.29":
+    elif key in CASE3:
         r = studies.fig4_29()
-        fig, axs = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
-        for i, ff in enumerate(("feedforward", "no_feedforward")):
-            for j, integ in enumerate(("euler", "rk4")):
-                qd = r[ff][integ]["_qd"]
-                for k, g in enumerate(r["gamma_T"]):
-                    if not r[ff][integ]["unstable"][k]:
-                        axs[i, j].plot(r[ff][integ]["_t"], np.linalg.norm(qd[k], axis=-1), label=f"γT = {g:g}")
-                axs[i, j].set_title(f"{integ}, {ff}")
-                axs[i, j].set_ylabel("‖q̇‖ [rad/s]")
+        ff, what = CASE3[key]
+        fig, axs = plt.subplots(1 if what == "qd" else 2, 2, figsize=(10, 4 if what == "qd" else 6), sharex=True, squeeze=False)
+        for j, integ in enumerate(("euler", "rk4")):
+            d = r[ff][integ]
+            for k, g in enumerate(r["gamma_T"]):
+                lab = f"γT = {g:g}" + (" (unstable)" if d["unstable"][k] else "")
+                if what == "qd":
+                    if not d["unstable"][k]:
+                        axs[0, j].plot(d["_t"], np.linalg.norm(d["_qd"][k], axis=-1), label=lab)
+                    axs[0, j].set_ylabel("‖q̇‖ [rad/s]")
+                else:
+                    if not d["unstable"][k]:
+                        axs[0, j].semilogy(d["_t"], np.maximum(d["_e_p"][k], 1e-12), label=lab)
+                        axs[1, j].semilogy(d["_t"], np.maximum(d["_e_o"][k], 1e-12), label=lab)
+                    axs[0, j].set_ylabel("‖e_p‖ [m]")
+                    axs[1, j].set_ylabel("‖e_o‖ [-] (sin of half the angle)")
+            axs[0, j].set_title(f"{integ}, {ff.replace('_', ' ')}")
+            axs[-1, j].set_xlabel("t [s]")
         axs[0, 0].legend(fontsize=6)
     else:
-        r = theorem1_pose_study(short=short)
-        fig, ax = plt.subplots(figsize=(6, 4))
-        G, E = np.meshgrid(r["gamma_T"], r["e0"], indexing="ij")
-        ax.scatter(G[r["converged"]], E[r["converged"]], marker="o", facecolors="none", edgecolors="tab:blue", label="rollout converges")
-        ax.scatter(G[~r["converged"]], E[~r["converged"]], marker="x", color="tab:red", label="rollout fails")
-        ax.scatter(G[r["admissible"]], E[r["admissible"]], marker=".", color="k", label="Theorem 1 admits")
-        ax.set_yscale("log")
-        ax.set_xlabel("γT")
-        ax.set_ylabel("‖e₀‖")
-        ax.legend(fontsize=7)
-        r = dict(constants=r["constants"].as_dict(), counts=r["counts"], gamma_T=r["gamma_T"], T=r["T"], e0=r["e0"],
-                 admissible_469=r["admissible_469"], admissible_470=r["admissible_470"], converged=r["converged"],
-                 gamma_max_469=r["gamma_max_469"])
+        res = studies.theorem1_study(short=short)
+        fig, axs = plt.subplots(1, 3, figsize=(15, 4.5))
+        panels = (("constant", res["constant"]["sampled"], "e0", "‖e₀‖", "constant goal: sampled vs certified constants"),
+                  ("time_varying", res["time_varying"], "e0", "‖e₀‖", "moving goal (ω > 0), certified"),
+                  ("levels", res["levels"], "s0", "s₀ = ‖e_p,0‖ + ‖e_o,0‖", "two levels (position > orientation), certified"))
+        for ax, (name, r, ekey, elabel, title) in zip(axs, panels):
+            boundary_plot(ax, r, ekey, res if name == "constant" else None)
+            ax.set_title(title, fontsize=9)
+            ax.set_ylabel(elabel + " (stacked: m and quaternion error)")
+        axs[0].legend(fontsize=6, loc="lower left")
+        r = theorem1_json(res)
     r = {k: v for k, v in r.items() if k != "e_norm"}
     fig.suptitle(f"jcbp reproduce {key}")
     fig.tight_layout()
@@ -103,15 +125,37 @@ def run(key: str, out: Path, short: bool = False) -> dict:
     return rep
 
 
-def theorem1_pose_study(short=False):
-    """Theorem 1 on the iiwa pose task (case 1's goal): region q* ± 0.1 rad, T = 0.01 s."""
-    from . import studies, theorem1
+def boundary_plot(ax, r, ekey, constant=None):
+    """Rollouts over the (γT, ‖e₀‖) grid (converged o, failed x) with the admissible set's boundary
+    curves (4.69) ∪ (4.70); for the constant case both the sampled and the certified sets."""
+    from . import theorem1
 
-    log = studies._clik("case1", "euler").run(studies.Q0_CASE1, 100.0, 0.01, steps=40)
-    qs = np.asarray(log.q[-1])
-    reg = theorem1.Region.around(qs, 0.1)
-    d = np.random.default_rng(1).normal(size=7)
-    b = theorem1.Bounds(studies.system(), studies.case1_task())
-    return theorem1.study(studies._clik("case1", "euler"), b, reg, qs, d, np.geomspace(1e-5, 0.08, 8 if short else 16),
-                          (0.05, 0.2, 0.5, 0.9, 1.5, 2.2) if short else np.linspace(0.05, 2.5, 12), 0.01, 120 if short else 300,
-                          samples=4096 if short else 65536)
+    e0 = np.asarray(r[ekey])
+    G, E = np.meshgrid(r["gamma_T"], e0, indexing="ij")
+    conv = np.asarray(r["converged"])
+    ax.scatter(G[conv], E[conv], marker="o", facecolors="none", edgecolors="tab:blue", label="rollout converges")
+    ax.scatter(G[~conv], E[~conv], marker="x", color="tab:red", label="rollout fails")
+    gg = np.linspace(1e-3, max(r["gamma_T"]), 400)
+    eg = np.geomspace(e0.min() / 10, e0.max() * 10, 600)
+    sets = [("certified" if constant is None else "sampled", r["constants"])]
+    if constant is not None:
+        sets.append(("certified", constant["constant"]["certified"]["constants"]))
+    for (label, c), col in zip(sets, ("k", "tab:green")):
+        lo, hi = theorem1.boundary(gg / r["T"], r["T"], c, eg)
+        ax.fill_between(gg, lo, hi, color=col, alpha=0.15, label=f"admitted ({label} constants)")
+        ax.plot(gg, hi, color=col, lw=1)
+    ax.set_yscale("log")
+    ax.set_xlabel("γT")
+
+
+def theorem1_json(res):
+    """The JSON part of `studies.theorem1_study`: constants, counts, grids and masks."""
+    def part(r, ekey="e0"):
+        return dict(constants=r["constants"].as_dict(), counts=r["counts"], gamma_T=r["gamma_T"], T=r["T"], e0=r[ekey],
+                    admissible=r["admissible"], converged=r["converged"], stays_in_Q=r["stays_in_Q"])
+
+    out = {name: part(res["constant"][name]) for name in ("sampled", "certified")}
+    out["certificate"] = res["certificate"].as_dict()
+    out["time_varying"] = dict(part(res["time_varying"]), reference=res["time_varying"]["reference"])
+    out["levels"] = dict(part(res["levels"], "s0"), stacked=res["levels"]["stacked"].as_dict())
+    return out

@@ -47,6 +47,7 @@ import numpy as np
 import optax
 
 from .. import kin, task
+from .clik import PoseTarget
 
 SINGULAR_RTOL = 1e-10  # σ* ≤ SINGULAR_RTOL δ²: singular region
 OK, SINGULAR = "ok", "singular"
@@ -125,6 +126,8 @@ class Bounds:
     """Pointwise quantities of assumptions 1-4 for a task on a system, jitted and vmapped once."""
 
     def __init__(self, system: kin.System, constraints):
+        """constraints: equality `task.Constraint`s, or a `clik.PoseTarget` (its pose constraint)."""
+        constraints = (constraints.constraint(),) if isinstance(constraints, PoseTarget) else constraints
         self.system, self.constraints = system, tuple(constraints)
         for c in self.constraints:
             if c.kind != task.EQUALITY:
@@ -344,16 +347,17 @@ def empirical(clik, q0s, gammas, T, steps, t0=0.0, rel_tol=1e-2, abs_tol=1e-6):
     e0 = en[0, :, 0]
     bad = ~np.isfinite(en).all(axis=-1) | (en.max(axis=-1) >= 1e3)
     conv = ~bad & (en[..., -1] < rel_tol * e0[None] + abs_tol)
-    return dict(e0=e0, e_norm=en, converged=conv, q=np.asarray(log.q).reshape(G, E, steps, -1), t=np.asarray(log.t)[0])
+    return dict(e0=e0, e_norm=en, converged=conv, q=np.asarray(log.q).reshape(G, E, steps, -1), t=np.asarray(log.t)[0],
+                e=np.asarray(log.e).reshape(G, E, steps, -1))
 
 
 def study(clik, bounds: Bounds, region: Region, q_ref, direction, scales, gamma_T, T, steps, *, samples=4096,
-          refine_steps=20, key=None, abs_tol=1e-6) -> dict:
-    """The bound and the empirical boundary together: constants over the region, the admissible
-    sets on the (γ, ‖e₀‖) grid of the rollouts, Euler CLIK rollouts (4.62) from q_ref + s d, and
-    the soundness counts: where the theorem admits (γ, e₀) and the run stays in Q, the run must
-    converge and stay under the envelope (4.72)."""
-    c = bounds.constants(region, samples=samples, key=key, refine_steps=refine_steps)
+          refine_steps=20, key=None, abs_tol=1e-6, constants: Constants | None = None) -> dict:
+    """The bound and the empirical boundary together: constants over the region (sampled by `bounds`,
+    or the given ones, e.g. `certify.Certifier`'s), the admissible sets on the (γ, ‖e₀‖) grid of the
+    rollouts, Euler CLIK rollouts (4.62) from q_ref + s d, and the soundness counts: where the theorem
+    admits (γ, e₀) and the run stays in Q, the run must converge and stay under the envelope (4.72)."""
+    c = bounds.constants(region, samples=samples, key=key, refine_steps=refine_steps) if constants is None else constants
     gammas = np.asarray(gamma_T, float) / T
     q0s = grid_start_configurations(q_ref, direction, scales)
     emp = empirical(clik, q0s, gammas, T, steps, t0=region.t_lo, abs_tol=abs_tol)
@@ -372,3 +376,64 @@ def study(clik, bounds: Bounds, region: Region, q_ref, direction, scales, gamma_
                             admitted_but_diverged=int((applies & ~emp["converged"]).sum()),
                             admitted_above_envelope=int((applies & ~under).sum())),
                 gamma_max_469=gamma_max_469(T, c.nu, c.delta_prime, c.omega) if c.status == OK else 0.0)
+
+
+# Theorem 1 for prioritised levels (jcbp/analysis/README.md, "Theorem 1 for several priority levels") ----------
+def priority_constants(c: Constants, dims) -> Constants:
+    """Effective constants of the L-level prioritised CLIK (`clik.PriorityClik`) from the constants c
+    of the stacked task (all levels' rows; σ* of the stacked J_c): with η = 1/√σ* ≥ ‖J̃_l^#‖ (the Schur
+    complement J_l N_{l−1} J_lᵀ has λ_min ≥ σ*), a_j = η Π_{l>j} (1 + δ η), A = max_j a_j = a_1,
+    Ω = ω Σ_j a_j and ν̄ = Σ_l √m_l μ / 2, the recursion of s_k = Σ_l ‖e_l,k‖ is (4.73) with
+    δ' → A, ω → Ω / A, ν → ν̄: Theorem 1's sets (4.69)/(4.70) on (γ, s_0) with these are sufficient.
+    Returned as a Constants (delta_prime = A, omega = Ω/A, nu = ν̄) for `admissible` / `envelope`."""
+    dims = tuple(int(x) for x in dims)
+    if sum(dims) != c.m or any(x < 1 for x in dims):
+        raise ValueError(f"level sizes {dims} must be positive and add up to the stacked task's m = {c.m}")
+    if c.status != OK:
+        return Constants(sigma_star=c.sigma_star, delta=c.delta, delta_prime=np.inf, omega=c.omega, mu=c.mu, nu=np.inf,
+                         m=c.m, status=c.status, samples=c.samples)
+    eta = 1 / np.sqrt(c.sigma_star)
+    L = len(dims)
+    a = np.array([eta * (1 + c.delta * eta) ** (L - 1 - j) for j in range(L)])
+    A = float(a.max())
+    nu = float(sum(np.sqrt(x) for x in dims) * c.mu / 2)
+    return Constants(sigma_star=c.sigma_star, delta=c.delta, delta_prime=A, omega=float(c.omega * a.sum() / A), mu=c.mu,
+                     nu=nu, m=c.m, status=OK, samples=c.samples, sampled=dict(levels=list(dims), a=a.tolist()))
+
+
+def study_levels(pclik, constants: Constants, region: Region, q_ref, direction, scales, gamma_T, T, steps, *,
+                 abs_tol=1e-6) -> dict:
+    """The L-level condition against `PriorityClik` rollouts (Euler) from q_ref + s d over γ = γT/T:
+    s_0 = Σ_l ‖e_l,0‖ per start, the sets of `admissible` with `priority_constants`, the envelope
+    (4.72) against s_k, and the counts (as `study`: where it admits and the run stays in Q, the run
+    must converge and s_k stay under the envelope)."""
+    ce = priority_constants(constants, pclik.dims)
+    gammas = np.asarray(gamma_T, float) / T
+    q0s = grid_start_configurations(q_ref, direction, scales)
+    emp = empirical(pclik, q0s, gammas, T, steps, t0=region.t_lo, abs_tol=abs_tol)
+    cuts = np.cumsum((0,) + tuple(pclik.dims))
+    s = sum(np.linalg.norm(emp["e"][..., a:b], axis=-1) for a, b in zip(cuts[:-1], cuts[1:]))  # (G, E, steps)
+    G, E = emp["converged"].shape
+    s0 = s[0, :, 0]
+    adm = admissible(gammas[:, None], s0[None, :], T, ce)
+    env = envelope(np.broadcast_to(s0[None], (G, E)), adm["alpha"], adm["e_s"], steps)
+    in_q = region.contains(emp["q"]).all(axis=-1)
+    under = np.all(s <= env * (1 + 1e-9) + 1e-12, axis=-1)
+    applies = adm["any"] & in_q
+    return dict(constants=ce, stacked=constants, gamma=gammas, gamma_T=np.asarray(gamma_T, float), T=T, s0=s0,
+                converged=emp["converged"], admissible=adm["any"], stays_in_Q=in_q, under_envelope=under, s=s,
+                counts=dict(grid=int(G * E), admissible=int(adm["any"].sum()), admissible_in_Q=int(applies.sum()),
+                            converged=int(emp["converged"].sum()),
+                            admitted_but_diverged=int((applies & ~emp["converged"]).sum()),
+                            admitted_above_envelope=int((applies & ~under).sum())))
+
+
+def boundary(gamma, T, c: Constants, e_grid):
+    """The admissible set's extent in ‖e₀‖ per γ (boundary curves of (4.69) ∪ (4.70) for plots): on
+    the grid e_grid (E,) (log-spaced, fine), the smallest and largest admitted ‖e₀‖ per γ (G,) —
+    (lo (G,), hi (G,)), NaN where no ‖e₀‖ of the grid is admitted."""
+    adm = admissible(np.asarray(gamma, float)[:, None], np.asarray(e_grid, float)[None, :], T, c)["any"]
+    e = np.broadcast_to(np.asarray(e_grid, float)[None], adm.shape)
+    lo = np.where(adm.any(axis=1), np.where(adm, e, np.inf).min(axis=1), np.nan)
+    hi = np.where(adm.any(axis=1), np.where(adm, e, -np.inf).max(axis=1), np.nan)
+    return lo, hi
