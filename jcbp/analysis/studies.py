@@ -256,7 +256,7 @@ def fig4_29(gamma_T=GAMMA_T_FIG429, T=T_CASE3, duration=DURATION) -> dict:
 
 
 # Theorem 1 (4.4.2): sampled vs certified constants, a moving goal, two priority levels ------------------
-R_T1 = 0.02  # [rad] region q* ± R_T1 (small enough for the certificate to converge within its budget)
+R_T1 = 0.02  # [rad] region q* ± R_T1 (at ± 0.1 rad the certificate of σ* stays far from the samples within minutes)
 T_T1 = 0.005  # [s]
 A_TV, P_TV = 0.002, 2.0  # [m], [s]: the moving goal p_d(t) = p* + A sin(2πt/P) ŷ (orientation held)
 GAMMA_T_T1 = (0.05, 0.1, 0.2, 0.35, 0.5, 0.7, 0.9, 1.2, 1.6, 2.2)
@@ -286,6 +286,14 @@ def level_constraints(target):
     return [pos], [ori]
 
 
+@functools.lru_cache(maxsize=1)
+def certifier():
+    """The certifier of case 1's pose task (compiled once; the moving goal has the same f(q))."""
+    from . import certify
+
+    return certify.Certifier(system(), case1_task(), chunk=64)
+
+
 def theorem1_study(short=False, direction_seed=1) -> dict:
     """Theorem 1 on the iiwa pose task over Q = q* ± R_T1, T = T_T1, J_c law (4.62), rollouts from
     q* + s d (d a seeded unit direction, s up to R_T1 so q0 ∈ Q) over γT:
@@ -294,7 +302,7 @@ def theorem1_study(short=False, direction_seed=1) -> dict:
     - time_varying: the moving goal (ω = A 2π/P > 0) over Q × [0, steps T], certified constants;
     - levels: `PriorityClik` position over orientation, the two-level condition with the certified
       stacked constants (jcbp/analysis/README.md)."""
-    from . import certify, theorem1
+    from . import theorem1
     from .clik import PriorityClik
 
     qs, T = q_star(), T_T1
@@ -306,7 +314,7 @@ def theorem1_study(short=False, direction_seed=1) -> dict:
     out = {}
     tg = case1_task()
     reg = theorem1.Region.around(qs, R_T1)
-    cert = certify.Certifier(system(), tg, chunk=64)
+    cert = certifier()
     cc = cert.constants(reg, tol=0.02, max_cells=cells)
     b = theorem1.Bounds(system(), tg)
     for name, const in (("sampled", None), ("certified", cc.constants)):

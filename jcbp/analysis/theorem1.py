@@ -370,7 +370,7 @@ def study(clik, bounds: Bounds, region: Region, q_ref, direction, scales, gamma_
     applies = adm["any"] & in_q
     return dict(constants=c, gamma=gammas, gamma_T=np.asarray(gamma_T, float), T=T, e0=emp["e0"], converged=emp["converged"],
                 admissible_469=adm["A"], admissible_470=adm["B"], admissible=adm["any"], stays_in_Q=in_q,
-                under_envelope=under, e_norm=emp["e_norm"],
+                under_envelope=under, e_norm=emp["e_norm"], e=emp["e"], envelope=env,
                 counts=dict(grid=int(G * E), admissible=int(adm["any"].sum()), admissible_in_Q=int(applies.sum()),
                             converged=int(emp["converged"].sum()),
                             admitted_but_diverged=int((applies & ~emp["converged"]).sum()),
@@ -422,6 +422,7 @@ def study_levels(pclik, constants: Constants, region: Region, q_ref, direction, 
     applies = adm["any"] & in_q
     return dict(constants=ce, stacked=constants, gamma=gammas, gamma_T=np.asarray(gamma_T, float), T=T, s0=s0,
                 converged=emp["converged"], admissible=adm["any"], stays_in_Q=in_q, under_envelope=under, s=s,
+                e=emp["e"], envelope=env,
                 counts=dict(grid=int(G * E), admissible=int(adm["any"].sum()), admissible_in_Q=int(applies.sum()),
                             converged=int(emp["converged"].sum()),
                             admitted_but_diverged=int((applies & ~emp["converged"]).sum()),

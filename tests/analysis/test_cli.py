@@ -1,7 +1,7 @@
 """`jcbp reproduce <key> --short` for every Sec. 4.4 key of `jcbp.analysis.reproduce.KEYS`: one CLI
 run per key writes the figure and the JSON, and the JSON holds the claim of its study (the full
 studies are checked in test_clik_studies.py and test_theorem1.py). A key added to KEYS without a
-check here fails `test_every_reproduce_key_has_a_check`. Each --short run takes 10–30 s on 2 cores."""
+check here fails `test_every_reproduce_key_has_a_check`. Each --short run takes 10–90 s on 2 cores (theorem1 the longest: it compiles the certifier)."""
 
 import json
 
@@ -24,6 +24,8 @@ def check_tab4_7(rep):
     assert np.all(np.diff(rep["e_p0"]) >= 0)  # rows sorted by the initial position error
     assert np.all(it["euler"] > 0) and np.all(it["rk4"] > 0)  # every start converges at γ = 1/T with both
     assert rep["gamma"] == pytest.approx(1 / rep["T"])
+    big = max(rep["spread"], key=float)
+    assert rep["spread"][big]["rk4_faster"] >= 1  # at a large q0 spread RK4 needs fewer iterations for some starts
 
 
 def check_fig4_26(rep):
@@ -45,16 +47,27 @@ def check_fig4_29(rep):
     assert rep["feedforward"]["rk4"]["min_abs_q4"] < 0.01  # the path goes through the stretched elbow
 
 
+def check_fig4_30_to_32(rep):
+    check_fig4_29(rep)  # the same Case-3 study, drawn as tracking errors / without feed-forward
+    assert rep["feedforward"]["euler"]["max_e_p"][rep["gamma_T"].index(1.0)] < 0.01
+
+
 def check_theorem1(rep):
-    n = rep["counts"]
-    assert n["grid"] == len(rep["gamma_T"]) * len(rep["e0"])
-    assert n["admissible"] > 0 and n["admitted_but_diverged"] == 0  # sound: every admitted point converges
-    assert rep["constants"]["status"] == "ok" and rep["constants"]["sigma_star"] > 0
-    adm = np.asarray(rep["admissible_469"]) | np.asarray(rep["admissible_470"])  # the sets (4.69) ∪ (4.70)
-    assert adm.shape == np.shape(rep["converged"]) == (len(rep["gamma_T"]), len(rep["e0"])) and adm.sum() == n["admissible"]
+    for name in ("sampled", "certified", "time_varying", "levels"):
+        part, n = rep[name], rep[name]["counts"]
+        assert n["grid"] == len(part["gamma_T"]) * len(part["e0"])
+        assert n["admissible"] > 0 and n["admitted_but_diverged"] == 0 and n["admitted_above_envelope"] == 0  # sound
+        assert np.shape(part["admissible"]) == np.shape(part["converged"]) == (len(part["gamma_T"]), len(part["e0"]))
+        assert part["constants"]["status"] == "ok" and part["constants"]["sigma_star"] > 0
+    s, c = rep["sampled"]["constants"], rep["certified"]["constants"]
+    assert c["sigma_star"] <= s["sigma_star"] and c["delta"] >= s["delta"] and c["mu"] >= s["mu"]  # certified is worse
+    assert rep["certified"]["counts"]["admissible"] <= rep["sampled"]["counts"]["admissible"]
+    omega = rep["time_varying"]["constants"]["omega"]
+    assert omega > 0 and omega == pytest.approx(rep["time_varying"]["reference"]["speed"])  # the moving goal's ω
 
 
 CHECKS = {"fig4.24": check_fig4_24, "tab4.7": check_tab4_7, "fig4.26": check_fig4_26, "fig4.29": check_fig4_29,
+          "fig4.30": check_fig4_30_to_32, "fig4.31": check_fig4_30_to_32, "fig4.32": check_fig4_30_to_32,
           "theorem1": check_theorem1}
 
 

@@ -27,13 +27,25 @@ def check_euler_vs_rk4(r):
     ff, no_ff = r["rk4_over_euler_max_e_p"]["feedforward"], r["rk4_over_euler_max_e_p"]["no_feedforward"]
     assert len(ff) == len(r["T"]) and max(ff) < 0.1  # Fig. 4.26: RK4's error far below Euler's with feed-forward …
     assert all(0.5 < x < 1.5 for x in no_ff)  # … and about the same without
+    eu, rk = r["tab4_7"]["iterations"]["euler"], r["tab4_7"]["iterations"]["rk4"]
+    assert all(12 <= e < k <= 40 for e, k in zip(eu, rk))  # Tab. 4.7 (thesis 19–31 / 25–33): Euler fewer
+    sig = sorted(r["spread"], key=float)
+    assert r["spread"][sig[0]]["rk4_faster"] == 0 and r["spread"][sig[-1]]["rk4_faster"] >= 1  # RK4 faster only at large spread
+    for ff in ("feedforward", "no_feedforward"):  # Fig. 4.29-4.32: RK4 stable and smoother through the singularity
+        c = r["case3"][ff]
+        assert not any(c["rk4"]["unstable"]) and all(a <= b * (1 + 1e-9) for a, b in zip(c["rk4"]["max_dqd"], c["euler"]["max_dqd"]))
+    assert r["case3"]["no_feedforward"]["euler"]["unstable"][r["case3_gamma_T"].index(2.0)]
 
 
 def check_convergence_bounds(r):
-    n = r["counts"]
-    assert n["admissible"] > 0 and n["admitted_but_diverged"] == 0  # Theorem 1 admits points, and only converging ones
-    assert n["converged"] >= n["admissible"]
-    assert r["constants"]["sigma_star"] > 0 and r["constants"]["mu"] > 0
+    for part, n in r["counts"].items():
+        assert n["admissible"] > 0 and n["admitted_but_diverged"] == 0, part  # admits points, and only converging ones
+        assert n["converged"] >= n["admissible"], part
+        assert r["max_envelope_excess"][part] <= 1e-12, part  # every admitted run stays under (4.72)
+    s, c = r["constants"]["sampled"], r["constants"]["certified"]
+    assert 0 < c["sigma_star"] <= s["sigma_star"] and c["delta"] >= s["delta"] and c["mu"] >= s["mu"] and c["nu"] >= s["nu"]
+    assert r["counts"]["certified"]["admissible"] <= r["counts"]["sampled"]["admissible"]
+    assert r["constants"]["time_varying"]["omega"] > 0 and r["constants"]["sampled"]["omega"] == 0
 
 
 def check_esns_tour(r):
@@ -81,6 +93,7 @@ CHECKS = {"euler_vs_rk4.ipynb": check_euler_vs_rk4, "convergence_bounds.ipynb": 
           "esns_tour.ipynb": check_esns_tour, "gain_tuning.ipynb": check_gain_tuning,
           "approach_search.ipynb": check_approach_search}
 NOTEBOOKS = tuple(CHECKS)
+FIGURES = {"euler_vs_rk4.ipynb": 5, "convergence_bounds.ipynb": 4}  # inline PNG figures each must show
 
 
 def closing_numbers(nb) -> dict:
@@ -101,6 +114,7 @@ def test_notebook_executes_and_its_closing_numbers_hold(name, monkeypatch):
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(ROOT)}}).execute()
     outs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not any(o.get("output_type") == "error" for o in outs)
+    assert sum("image/png" in o.get("data", {}) for o in outs) >= FIGURES.get(name, 0)  # figures displayed inline
     res = closing_numbers(nb)
     assert res["notebook"] == Path(name).stem and res["full"] is False
     CHECKS[name](res)

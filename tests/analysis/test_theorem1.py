@@ -23,7 +23,7 @@ def pose_bounds():
 
 @functools.lru_cache(maxsize=None)
 def q_star():
-    log = studies._clik("case1", "euler").run(studies.Q0_CASE1, 100.0, 0.01, steps=40)
+    log = studies._clik("case1", "euler", law="task").run(studies.Q0_CASE1, 100.0, 0.01, steps=40)
     return np.asarray(log.q[-1])
 
 
@@ -145,7 +145,7 @@ def _direction(seed=1):
 def pose_study():
     qs = q_star()
     reg = T1.Region.around(qs, 0.1)
-    return T1.study(studies._clik("case1", "euler"), pose_bounds(), reg, qs, _direction(), np.geomspace(1e-5, 0.08, 8),
+    return T1.study(studies._clik("case1", "euler", law="task"), pose_bounds(), reg, qs, _direction(), np.geomspace(1e-5, 0.08, 8),
                     (0.05, 0.2, 0.5, 0.9, 1.5, 2.2), 0.01, 120, samples=SAMPLES)
 
 
