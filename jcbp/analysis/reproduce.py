@@ -56,7 +56,7 @@ def run(key: str, out: Path, short: bool = False) -> dict:
         axs[0].legend(fontsize=6, ncol=3)
     elif key == "tab4.7":
         r = studies.tab4_7(steps=150 if short else studies.MAX_ITER)
-        r["spread"] = studies.tab4_7_spread(spreads=(0.2, 1.4) if short else studies.SPREADS, n=8 if short else 32,
+        r["spread"] = studies.tab4_7_spread(spreads=(0.2, 1.4) if short else studies.SPREADS, n=9 if short else 32,
                                             steps=150 if short else studies.MAX_ITER)["spread"]
         fig, axs = plt.subplots(1, 2, figsize=(10, 4))
         for integ in ("euler", "rk4"):

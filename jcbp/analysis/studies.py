@@ -310,7 +310,7 @@ def theorem1_study(short=False, direction_seed=1) -> dict:
     gT = GAMMA_T_T1[::2] if short else GAMMA_T_T1
     scales = np.geomspace(1e-5, 0.9 * R_T1, 6 if short else 14)
     d = np.random.default_rng(direction_seed).normal(size=7)
-    samples, cells = (4096, 512) if short else (65536, 3000)
+    samples, cells = (4096, 256) if short else (65536, 3000)
     out = {}
     tg = case1_task()
     reg = theorem1.Region.around(qs, R_T1)

@@ -29,7 +29,7 @@ def region():
 
 @pytest.fixture(scope="module")
 def certified():
-    return studies.certifier().constants(region(), tol=0.02, max_cells=512)
+    return studies.certifier().constants(region(), tol=0.02, max_cells=256)  # as theorem1_study(short=True)
 
 
 @pytest.fixture(scope="module")

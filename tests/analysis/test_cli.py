@@ -1,7 +1,8 @@
 """`jcbp reproduce <key> --short` for every Sec. 4.4 key of `jcbp.analysis.reproduce.KEYS`: one CLI
 run per key writes the figure and the JSON, and the JSON holds the claim of its study (the full
 studies are checked in test_clik_studies.py and test_theorem1.py). A key added to KEYS without a
-check here fails `test_every_reproduce_key_has_a_check`. Each --short run takes 10–90 s on 2 cores (theorem1 the longest: it compiles the certifier)."""
+check here fails `test_every_reproduce_key_has_a_check`. Each --short run takes 1–40 s on 2 cores; theorem1
+(~2 min, the certifier's compile) is marked slow."""
 
 import json
 
@@ -75,7 +76,10 @@ def test_every_reproduce_key_has_a_check():
     assert set(CHECKS) == set(reproduce.KEYS)
 
 
-@pytest.mark.parametrize("key", reproduce.KEYS)
+SLOW = ("theorem1",)  # ~2 min (the certifier's compile); its claims also run in CI through convergence_bounds.ipynb
+
+
+@pytest.mark.parametrize("key", [pytest.param(k, marks=pytest.mark.slow) if k in SLOW else k for k in reproduce.KEYS])
 def test_reproduce_short_writes_json_and_figure(key, tmp_path):
     assert cli.main(["reproduce", key, "--out", str(tmp_path), "--short"]) == 0
     rep = json.loads((tmp_path / f"{key}.json").read_text())
