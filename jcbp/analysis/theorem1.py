@@ -16,8 +16,10 @@ Each constant is the extreme over uniform samples of R (vmapped autodiff Jacobia
 Hessians, chunked), refined by gradient ascent (optax Adam, `refine_steps`, finite-difference
 gradients of the autodiff quantities) from the `top_k` worst samples, in box coordinates
 θ = lo + (hi − lo)(1 + tanh z)/2 so the iterates stay in R. Sampling
-and refinement give lower bounds of the true maxima (upper bounds of σ*): the admissible sets
-below are as sound as those estimates.
+and refinement give attained values, i.e. lower bounds of the true maxima (upper bounds of σ*): the
+admissible sets from them are as sound as those estimates. `certify.Certifier` gives guaranteed
+bounds (σ* from below, δ, μ from above) for pose targets; `study(..., constants=...)` takes them.
+`priority_constants` / `study_levels`: the extension to prioritised levels (jcbp/analysis/README.md).
 
 Lemma 2: α² + bα + c = 0 with b = γT − 2 − 2γT²νδ'²ω, c = 1 − γT + 2γT²νδ'²ω + γ²T²νδ'²β,
 β = T²ν(δ'²ω² + 1) (4.67).
