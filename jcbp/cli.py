@@ -204,7 +204,8 @@ def run_files(scene_path: Path, task_path: Path, out: Path, short: bool = False,
         if "e_iq_violation_max_second_half" in ph:
             extra += f", inequality violation {ph['e_iq_violation_max_second_half']:.2e}"
         md = ph["min_distance_m"]
-        print(f"  {ph['task']} {ph['phase']}: {ph['duration_s']:.2f} s{extra}, min distance "
+        label = ph["phase"] if ph["task"] == ph["phase"] else f"{ph['task']} {ph['phase']}"
+        print(f"  {label}: {ph['duration_s']:.2f} s{extra}, min distance "
               f"{'n/a' if md is None else f'{md * 1e3:.1f} mm'}, joint limits exceeded by "
               + ", ".join(f"{k} {v:.2g}" for k, v in ph["limit_violation"].items()))
     print(f"  outputs in {out}/: {', '.join(rep['outputs'])}; wall time {time.perf_counter() - t0:.1f} s")

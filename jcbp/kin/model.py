@@ -157,10 +157,37 @@ def compile_model(path: str):
 
 
 def _spec(path: str):
+    """The model's MjSpec as jcbp compiles it: fixed links kept as bodies, unnamed geoms named
+    `<body>/<k>` (k: the geom's index in its body; a Scene prefixes `<robot>/`), and every moving
+    body excluded from contact with a fixed parent body."""
     import mujoco
 
     spec = mujoco.MjSpec.from_file(path)
     spec.compiler.fusestatic = False
+    taken = {g.name for g in spec.geoms if g.name}
+    for b in spec.bodies:
+        for k, g in enumerate(b.geoms):
+            if not g.name:
+                name = f"{b.name or 'world'}/{k}"
+                if name in taken:
+                    raise ValueError(f"{path}: geom name {name!r} is taken; name the geoms of body {b.name!r}")
+                g.name = name
+                taken.add(name)
+    # MuJoCo filters parent-child contacts only between bodies that move: a root link welded to the
+    # world (a URDF's base_link, which has the first joint's housing) always touches its child. Such
+    # a pair is excluded here like any parent-child pair (geoms directly in the world body stay in).
+    excluded = {frozenset((e.bodyname1, e.bodyname2)) for e in spec.excludes}
+    static = {spec.worldbody.name}
+    for b in spec.bodies:  # parents come before children
+        parent = b.parent.name if b.parent is not None else None
+        if parent is None:
+            continue
+        if not b.joints and parent in static:
+            static.add(b.name)
+        elif b.joints and parent in static and parent != spec.worldbody.name \
+                and frozenset((parent, b.name)) not in excluded:
+            e = spec.add_exclude()
+            e.bodyname1, e.bodyname2 = parent, b.name
     return spec
 
 

@@ -150,7 +150,8 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0, ret
         if not len(cands):
             raise PipelineError(f"task {tk.name}: no valid approach target among {cfg['starts']} starts "
                                 f"({info['converged']} converged, {info['valid']} valid: within the joint limits "
-                                f"and ≥ {d_safe:g} m from every collision)")
+                                f"and ≥ {d_safe:g} m from every collision); rejected: "
+                                + search.ksmg.rejection_summary(info))
         note(f"{tk.name}: {len(cands)} distinct targets; planning (OMPL RRT-Connect)")
         ranks = np.arange(len(cands))  # the targets' ranks in the search's order (cands gets filtered)
         first, failed = 0, []

@@ -12,7 +12,7 @@ import numpy as np
 
 from .. import kin, task
 from .approach import Approach
-from .planning import plan, time_parameterise
+from .planning import _Checker, plan, time_parameterise
 from .sampling import starts
 from .select import first_plannable, select
 
@@ -28,7 +28,10 @@ def approach_targets(scene: kin.Scene, levels, q_current, n: int = 64, d_safe: f
     by `Approach` on `levels` at t = 0 with every collision pair of the scene ≥ d_safe apart (MuJoCo
     C): nearest to q_current first, those closer than `min_margin` (normalised by the range) to a
     joint limit after the others. Returns (targets, info: starts, converged, valid, distinct,
-    seconds, and the first target's distance, min_distance and limit_margin)."""
+    seconds, rejected (the count of starts per reason: not converged, joint limits, collision),
+    colliding (per geom pair: how many collision-rejected starts had it as their closest pair and
+    its smallest distance [m], most frequent first), and the first target's distance, min_distance
+    and limit_margin). `rejection_summary(info)` says it in one line."""
     system = scene.system
     ap = Approach(system, levels, iters=100, q_current=q_current, d_safe=d_safe, scene=scene, collision_check="mujoco")
     t0 = time.perf_counter()
@@ -40,13 +43,43 @@ def approach_targets(scene: kin.Scene, levels, q_current, n: int = 64, d_safe: f
     margin = np.asarray(res.limit_margin).reshape(-1)[chosen]
     chosen = np.concatenate([chosen[margin >= min_margin], chosen[margin < min_margin]]).astype(int)
     info = dict(starts=n, converged=int(np.sum(res.converged)), valid=int(np.sum(res.valid)), distinct=len(chosen),
-                seconds=round(time.perf_counter() - t0, 2))
+                seconds=round(time.perf_counter() - t0, 2), **_rejections(scene, res, d_safe))
     if len(chosen):
         i = int(chosen[0])
         info.update(distance=float(np.asarray(res.distance).reshape(-1)[i]),
                     min_distance=float(np.asarray(res.min_distance).reshape(-1)[i]),
                     limit_margin=float(np.asarray(res.limit_margin).reshape(-1)[i]))
     return np.asarray(res.q)[chosen], info
+
+
+def _rejections(scene, res, d_safe):
+    """Why the starts that are not valid were rejected (the first failing test in the order
+    converged, within limits, collision-free), and the closest pair of each collision reject."""
+    conv, lim, free = (np.asarray(x).reshape(-1) for x in (res.converged, res.in_limits, res.collision_free))
+    hit = conv & lim & ~free
+    rejected = {"not converged": int(np.sum(~conv)), "joint limits": int(np.sum(conv & ~lim)),
+                "collision": int(np.sum(hit))}
+    colliding = {}
+    if hit.any():
+        checker = _Checker(scene, d_safe)
+        for x in np.asarray(res.q).reshape(-1, scene.system.dof)[hit]:
+            dist, pair = checker.closest(x)
+            if pair is not None:
+                count, best = colliding.get(pair, (0, np.inf))
+                colliding[pair] = (count + 1, min(best, float(dist)))
+    ranked = sorted(colliding.items(), key=lambda kv: (-kv[1][0], kv[1][1]))
+    return dict(rejected=rejected, colliding=[dict(pair=list(p), starts=c, min_distance=round(d, 5))
+                                              for p, (c, d) in ranked])
+
+
+def rejection_summary(info) -> str:
+    """One line: the count per reason and the three most frequent closest colliding pairs."""
+    text = ", ".join(f"{v} {k}" for k, v in info["rejected"].items())
+    if info["colliding"]:
+        pairs = "; ".join(f"{c['pair'][0]} – {c['pair'][1]} ({c['starts']} starts, down to {c['min_distance'] * 1e3:.1f} mm)"
+                          for c in info["colliding"][:3])
+        text += f"; closest colliding pairs: {pairs} (put an intended contact in the scene's allow)"
+    return text
 
 
 def plan_to_first(scene: kin.Scene, q_from, candidates, dt: float, d_safe: float = 0.005, seed: int = 0):

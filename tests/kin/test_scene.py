@@ -1,6 +1,8 @@
 """kin.Scene: robots + obstacles in one MuJoCo model; distances against MuJoCo C, autodiff
 Jacobians against finite differences, q ↔ qpos order, and bad input."""
 
+from pathlib import Path
+
 import jax
 import mujoco
 import numpy as np
@@ -107,3 +109,23 @@ def test_the_static_contact_layout_equals_the_one_mjx_collision_produces():
     static = sc._static_contact_geoms(sc._compile(small._key, kin.dynamics.DISTANCE_MARGIN))
     assert static is not None and len(static) > 0
     np.testing.assert_array_equal(static, sc._traced_contact_geoms(small._key))
+
+
+THREE_LINK = Path(__file__).resolve().parents[1] / "data" / "three_link" / "three_link.urdf"
+
+
+def test_urdf_geoms_get_stable_names_and_the_root_link_is_excluded_against_its_child():
+    """Unnamed URDF collision elements are named <robot>/<body>/<k>; the root link (welded to the
+    world, which MuJoCo's parent filter skips) does not collide with link1, but still with link2."""
+    robot = kin.from_file(THREE_LINK)
+    scene = kin.Scene(kin.System((robot,)), (kin.Obstacle("ball", "sphere", (0.05,), pos=(0.5, 0.0, 0.3)),),
+                      allow=(("three_link/link3/0", "obstacle/ball"),))
+    names = {n for pair in scene.pairs[1] for n in pair}
+    assert {"three_link/base_link/0", "three_link/link1/0", "three_link/link2/0", "obstacle/ball"} <= names
+    pairs = {tuple(sorted(p)) for p in scene.pairs[1]}
+    assert ("three_link/base_link/0", "three_link/link1/0") not in pairs
+    assert ("three_link/base_link/0", "three_link/link2/0") in pairs
+    assert ("obstacle/ball", "three_link/link3/0") not in pairs  # allowed by its stable name
+    assert kin.collision_pairs(robot)[1] == [("three_link/base_link/0", "three_link/link2/0"),
+                                             ("three_link/base_link/0", "three_link/link3/0"),
+                                             ("three_link/link1/0", "three_link/link3/0")]
