@@ -95,42 +95,100 @@ def normalised_joints(system, log):
 
 
 def joints_figure(system, log, title="", acceleration=True):
-    """Fig. 4.3 style: normalised joint position, velocity (and acceleration) with the ±1 band."""
+    """Fig. 4.3 style: normalised joint position, velocity (and acceleration) with the ±1 band (the
+    limits); one curve per joint, labelled `<robot>:<joint>` (the legend is made from the curves)."""
     import matplotlib.pyplot as plt
 
     parts = normalised_joints(system, log)
-    names = ["position", "velocity", "acceleration"][: 3 if acceleration else 2]
-    fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.2 * len(names) + 0.6), sharex=True)
+    names = [("position", "(q − q_mid) / half range"), ("velocity", "q̇ / q̇_max"),
+             ("acceleration", "q̈ / q̈_max")][: 3 if acceleration else 2]
+    fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.2 * len(names) + 0.6), sharex=True, squeeze=False)
     labels = [f"{r.name}:{j}" for r in system.robots for j in r.joint_names]
-    for ax, name, y in zip(np.atleast_1d(axes), names, parts):
+    for ax, (name, what), y in zip(axes[:, 0], names, parts):
         ax.axhspan(-1, 1, color="0.92", zorder=0)
         for b in (-1, 1):
             ax.axhline(b, color="r", linewidth=0.8, linestyle="--")
-        ax.plot(log.t, y, linewidth=0.9)
-        ax.set_ylabel(f"norm. {name}")
+        lines = [ax.plot(log.t, y[:, j], linewidth=0.9, label=label)[0] for j, label in enumerate(labels)]
+        ax.set_title(f"joint {name} (±1 = the limits)", fontsize=8, loc="left")
+        ax.set_ylabel(f"{what} [1]", fontsize=8)
         ax.set_ylim(-1.6, 1.6)
-    np.atleast_1d(axes)[0].legend(labels, fontsize=6, ncol=min(len(labels), 6), loc="upper right")
-    np.atleast_1d(axes)[-1].set_xlabel("t [s]")
+    axes[0, 0].legend(handles=lines, fontsize=6, ncol=min(len(labels), 6), loc="upper right")
+    axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(title)
     fig.tight_layout()
     return fig
 
 
-def task_figure(rollout, log, title=""):
-    """Task function components e(t), one panel per constraint of the task."""
+TOP_PAIRS = 5  # a constraint with more rows (collision pairs) shows the closest ones, the rest as a band
+LIMIT_ROWS = ("joint_position_limits", "joint_velocity_limits", "joint_acceleration_limits", "position_limits_",
+              "velocity_limits_")  # shown by joints_figure
+
+
+def _rate_unit(unit: str, power: int) -> str:
+    tail = "/s" if power == 1 else "/s²"
+    if not unit:
+        return f"1{tail}"
+    if "(" in unit:
+        return f"({unit}){tail}"
+    return " | ".join(f"{u}{tail}" for u in unit.split(" | "))
+
+
+def constraint_curves(constraint, e, T):
+    """What a task panel plots for one constraint: (symbol, unit, values (S, dim)). Bounds on the
+    value: e itself; bounds on ė or ë (`bound_on`): forward differences of e with the cycle time T
+    (the last cycle NaN), which equal q̇ (q̈) exactly for joint rows at velocity level."""
+    e = np.asarray(e, dtype=np.float64)
+    if constraint.bound_on == "value":
+        return "e", constraint.unit, e
+    power = 1 if constraint.bound_on == "velocity" else 2
+    y = e
+    for _ in range(power):
+        y = np.diff(y, axis=0, append=np.full((1, y.shape[1]), np.nan)) / T
+    return ("ė" if power == 1 else "ë"), _rate_unit(constraint.unit, power), y
+
+
+def row_labels(constraint) -> list:
+    """The legend label of each row: its row name, or `<name>[i]` (the name alone for one row)."""
+    if constraint.row_names:
+        return list(constraint.row_names)
+    return [constraint.name] if constraint.dim == 1 else [f"{constraint.name}[{i}]" for i in range(constraint.dim)]
+
+
+def task_figure(rollout, log, title="", top=TOP_PAIRS):
+    """One panel per constraint of the task (joint limits are in `joints_figure`): e(t), or ė / ë
+    for bounds on the rate, in the constraint's unit, with its bounds dashed. Rows are labelled by
+    `row_labels`; a constraint with more than `top` + 1 rows (collision pairs) shows the `top`
+    rows that come closest to their lower bound and the others as a grey band (their min–max)."""
     import matplotlib.pyplot as plt
 
-    rows = [r for r in rollout.rows if not r[1].startswith(("joint_", "position_limits"))] or list(rollout.rows)
-    fig, axes = plt.subplots(len(rows), 1, figsize=(8, 1.8 * len(rows) + 0.6), sharex=True, squeeze=False)
+    rows = [r for r in rollout.rows if not r[1].startswith(LIMIT_ROWS)] or list(rollout.rows)
+    fig, axes = plt.subplots(len(rows), 1, figsize=(8, 1.9 * len(rows) + 0.6), sharex=True, squeeze=False)
     by_name = {c.name: c for c in rollout.constraints}
+    t = np.asarray(log.t)
     for ax, (lvl, name, sl) in zip(axes[:, 0], rows):
-        ax.plot(log.t, log.e[:, sl], linewidth=1.0)
         c = by_name[name]
-        if c.kind != "equality" and c.bound_on == "value":
+        sym, unit, y = constraint_curves(c, np.asarray(log.e)[:, sl], rollout.T)
+        labels = row_labels(c)
+        shown = np.arange(c.dim)
+        band = None
+        if c.dim > top + 1:
+            slack = np.nanmin(y - (c.lower if c.kind != "equality" else 0.0), axis=0)
+            shown = np.sort(np.argsort(slack)[:top])
+            rest = np.setdiff1d(np.arange(c.dim), shown)
+            what = "pairs" if c.row_names and " – " in c.row_names[0] else "rows"
+            band = ax.fill_between(t, np.nanmin(y[:, rest], axis=1), np.nanmax(y[:, rest], axis=1), color="0.8",
+                                   linewidth=0, label=f"{len(rest)} other {what}")
+        lines = [ax.plot(t, y[:, i], linewidth=1.0, label=labels[i])[0] for i in shown]
+        if c.kind != "equality":
             for b in np.unique(np.concatenate([c.lower, c.upper])):
                 if np.isfinite(b):
                     ax.axhline(b, color="r", linewidth=0.8, linestyle="--")
-        ax.set_ylabel(f"L{lvl + 1} {name}", fontsize=8)
+        ax.set_title(f"level {lvl + 1}: {name} ({c.kind}, {c.dim} row{'s' if c.dim > 1 else ''})", fontsize=8,
+                     loc="left")
+        ax.set_ylabel(f"{sym} [{unit}]" if unit else sym, fontsize=8)
+        if c.dim > 1 or c.row_names:
+            ax.legend(handles=lines + ([band] if band is not None else []), fontsize=6, loc="upper right",
+                      ncol=min(len(lines) + (band is not None), 4))
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(title)
     fig.tight_layout()
@@ -202,7 +260,8 @@ def render(scene, q, path=None, points=None, t=None, frames=60, fps=12, size=(48
     """MuJoCo offscreen rendering of a `kin.Scene` (robots, tools, obstacles) along joint
     trajectories q (S, dof) (or one configuration (dof,)): GIF at `path` when given, else the RGB
     frames (F, H, W, 3). points: {label: (S, 3)} task geometry drawn as spheres with their trail
-    (NaN rows are skipped), spheres of radius `marker` [m]. Raises RuntimeError when no OpenGL backend is available (MUJOCO_GL:
+    (NaN rows are skipped), spheres of radius `marker` [m]. A floor is drawn at z = 0 (unless the
+    scene has a plane obstacle), under a sky gradient and two lights (`kin.Scene`). Raises RuntimeError when no OpenGL backend is available (MUJOCO_GL:
     egl, osmesa or a display); `animate` is the matplotlib fallback."""
     import mujoco
 
@@ -217,9 +276,11 @@ def render(scene, q, path=None, points=None, t=None, frames=60, fps=12, size=(48
     except Exception as err:  # no GL context: MUJOCO_GL unset/unsupported, no EGL/OSMesa library
         raise RuntimeError(f"MuJoCo offscreen rendering is not available here ({type(err).__name__}: {err}); "
                            "set MUJOCO_GL=egl or osmesa, or use plot.animate") from err
+    floor = not any(o.type == "plane" for o in scene.obstacles)  # a visual floor unless the scene has one
+    half = 1.5 * float(m.stat.extent)
     cam = mujoco.MjvCamera()
     cam.azimuth, cam.elevation = azimuth, elevation
-    cam.distance = distance if distance is not None else 2.2 * m.stat.extent
+    cam.distance = distance if distance is not None else 1.6 * m.stat.extent
     cam.lookat[:] = lookat if lookat is not None else m.stat.center
     d = mujoco.MjData(m)
     colours = [(1, 0, 1, 1), (0.1, 0.8, 0.1, 1), (1, 0.8, 0, 1), (0, 0, 0, 1)]
@@ -230,6 +291,11 @@ def render(scene, q, path=None, points=None, t=None, frames=60, fps=12, size=(48
             mujoco.mj_kinematics(m, d)
             r.update_scene(d, camera=cam)
             sc = r.scene
+            if floor and sc.ngeom < sc.maxgeom:  # z = 0, where the robots stand; drawn only, no contacts
+                mujoco.mjv_initGeom(sc.geoms[sc.ngeom], mujoco.mjtGeom.mjGEOM_PLANE, np.array([half, half, 0.1]),
+                                    np.array([m.stat.center[0], m.stat.center[1], -1e-3]), np.eye(3).ravel(),
+                                    np.array([0.85, 0.85, 0.82, 1.0], np.float32))
+                sc.ngeom += 1
             for (label, P), rgba in zip(points.items(), colours):
                 trail = P[: i + 1][np.all(np.isfinite(P[: i + 1]), axis=1)]
                 for a, b in zip(trail[:-1:2], trail[1::2]):

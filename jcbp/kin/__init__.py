@@ -37,7 +37,15 @@ from .quat import (
     quat_to_mat,
     skew,
 )
-from .scene import OBSTACLE_TYPES, Obstacle, Scene, min_distance, primitive_box_distance, scene_distances
+from .scene import (
+    OBSTACLE_TYPES,
+    Obstacle,
+    Scene,
+    min_distance,
+    named_distances,
+    primitive_box_distance,
+    scene_distances,
+)
 from .system import System, system_frame_pose, system_jacobian
 
 __all__ = [name for name in dir() if not name.startswith("_")]

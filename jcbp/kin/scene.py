@@ -141,7 +141,12 @@ def _compile(key, margin: float | None = None):
             size[2] = 0.05  # grid spacing of the drawn patch
         spec.worldbody.add_geom(name=f"obstacle/{o.name}", type=gtype[o.type], size=size, pos=list(o.pos),
                                 quat=list(o.quat), rgba=list(o.rgba))
-    spec.worldbody.add_light(pos=[0.0, 0.0, 4.0], dir=[0.0, 0.0, -1.0], diffuse=[0.6, 0.6, 0.6])
+    # what renderings need (no effect on contacts): a sky gradient instead of a black void, a key
+    # light from above with shadows and a fill light from the side
+    spec.add_texture(name="jcbp_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.93, 0.95, 0.98], rgb2=[0.62, 0.68, 0.78], width=64, height=64)
+    spec.worldbody.add_light(pos=[0.0, 0.0, 4.0], dir=[0.0, 0.0, -1.0], diffuse=[0.6, 0.6, 0.6], castshadow=True)
+    spec.worldbody.add_light(pos=[3.0, -3.0, 2.0], dir=[-0.6, 0.6, -0.4], diffuse=[0.25, 0.25, 0.25], castshadow=False)
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
     m = spec.compile()
@@ -300,6 +305,13 @@ def scene_distances(scene: Scene, q):
                                                 jnp.asarray(m.geom_size[bx]))
         dist = dist.at[jnp.asarray(lay.box_index)].set(vals.astype(dist.dtype))
     return dist
+
+
+def named_distances(scene: Scene, q) -> dict:
+    """{(geom a, geom b): signed distance [m]} of every pair `scene_distances` reports, closest
+    first (eager; for reading, not under jit)."""
+    d = np.asarray(scene_distances(scene, q))
+    return {tuple(scene.pairs[1][i]): float(d[i]) for i in np.argsort(d, kind="stable")}
 
 
 @functools.partial(jax.jit, static_argnames=("scene",))

@@ -21,6 +21,7 @@ from .geometry import Cylinder, Frame, Line, Plane, Point, Segment, Sphere, pocs
 
 EQUALITY = "equality"
 INEQUALITY = "inequality"
+XYZ = ("x", "y", "z")
 
 
 @dataclass(frozen=True)
@@ -31,7 +32,8 @@ class Constraint:
     directly through q (E_q ≠ 0), checked against the System. bound_on: "value" (the bounds are on
     e, shaped into velocity/acceleration bounds by references.py) or "velocity" / "acceleration"
     (the bounds apply directly to ė = J_c q̇ + e_t or to ë, e.g. joint speed limits, the elbow
-    velocity bound of 4.3.5-A).
+    velocity bound of 4.3.5-A). unit: the unit of e (figures label their axes with it; ė is in
+    unit/s); row_names: a label per row (the collision pairs, the joints, x/y/z), or () for none.
     """
 
     fn: Callable
@@ -43,8 +45,12 @@ class Constraint:
     name: str = "constraint"
     robots: tuple = field(default=())
     bound_on: str = "value"
+    unit: str = ""
+    row_names: tuple = ()
 
     def __post_init__(self):
+        if self.row_names and len(self.row_names) != self.dim:
+            raise ValueError(f"{self.name}: {len(self.row_names)} row_names for {self.dim} rows")
         if self.bound_on not in ("value", "velocity", "acceleration"):
             raise ValueError(f"{self.name}: bound_on must be 'value', 'velocity' or 'acceleration', got {self.bound_on!r}")
         if self.bound_on != "value" and self.kind != INEQUALITY:
@@ -70,7 +76,8 @@ def coincident(a: Point, b: Point) -> Constraint:
     """Point–point coincidence, e = A − B (3,)."""
     _require(a, (Point,), "coincident", b)
     _require(b, (Point,), "coincident", a)
-    return Constraint(lambda poses, q, t: resolve(a, poses, t) - resolve(b, poses, t), 3, pocs_of(a, b), name="coincident")
+    return Constraint(lambda poses, q, t: resolve(a, poses, t) - resolve(b, poses, t), 3, pocs_of(a, b), name="coincident",
+                      unit="m", row_names=XYZ)
 
 
 def _orthonormal_complement(d):
@@ -90,7 +97,7 @@ def point_on_line(p: Point, line: Line) -> Constraint:
         o, d = resolve(line, poses, t)
         return _orthonormal_complement(d) @ (resolve(p, poses, t) - o)
 
-    return Constraint(fn, 2, pocs_of(p, line), name="point_on_line")
+    return Constraint(fn, 2, pocs_of(p, line), name="point_on_line", unit="m", row_names=("u₁", "u₂"))
 
 
 def signed_distance(p: Point, plane: Plane, lower=0.0, upper=np.inf) -> Constraint:
@@ -104,8 +111,9 @@ def signed_distance(p: Point, plane: Plane, lower=0.0, upper=np.inf) -> Constrai
         return jnp.atleast_1d(n @ (resolve(p, poses, t) - o))
 
     if np.isfinite(lower) and lower == upper:
-        return Constraint(lambda poses, q, t: fn(poses, q, t) - lower, 1, pocs_of(p, plane), name="point_on_plane")
-    return Constraint(fn, 1, pocs_of(p, plane), INEQUALITY, lower, upper, name="signed_distance")
+        return Constraint(lambda poses, q, t: fn(poses, q, t) - lower, 1, pocs_of(p, plane), name="point_on_plane",
+                          unit="m")
+    return Constraint(fn, 1, pocs_of(p, plane), INEQUALITY, lower, upper, name="signed_distance", unit="m")
 
 
 def inside_sphere(p: Point, sphere: Sphere, radius: Callable | None = None) -> Constraint:
@@ -118,7 +126,7 @@ def inside_sphere(p: Point, sphere: Sphere, radius: Callable | None = None) -> C
         r = r if radius is None else radius(t)
         return jnp.atleast_1d(jnp.linalg.norm(resolve(p, poses, t) - c) - r)
 
-    return Constraint(fn, 1, pocs_of(p, sphere), INEQUALITY, -np.inf, 0.0, name="inside_sphere")
+    return Constraint(fn, 1, pocs_of(p, sphere), INEQUALITY, -np.inf, 0.0, name="inside_sphere", unit="m")
 
 
 def point_distance(a: Point, b: Point, lower=0.0, upper=np.inf) -> Constraint:
@@ -131,8 +139,9 @@ def point_distance(a: Point, b: Point, lower=0.0, upper=np.inf) -> Constraint:
         return jnp.atleast_1d(jnp.linalg.norm(resolve(a, poses, t) - resolve(b, poses, t)))
 
     if np.isfinite(lower) and lower == upper:
-        return Constraint(lambda poses, q, t: fn(poses, q, t) - lower, 1, pocs_of(a, b), name="point_distance")
-    return Constraint(fn, 1, pocs_of(a, b), INEQUALITY, lower, upper, name="point_distance")
+        return Constraint(lambda poses, q, t: fn(poses, q, t) - lower, 1, pocs_of(a, b), name="point_distance",
+                          unit="m")
+    return Constraint(fn, 1, pocs_of(a, b), INEQUALITY, lower, upper, name="point_distance", unit="m")
 
 
 ANGLE_CLIP = 1.0 - 1e-12  # asin' is unbounded at ±1 (line along the normal): the argument is clipped
@@ -148,7 +157,8 @@ def angle_line_plane(line: Line, plane: Plane, alpha_min: float) -> Constraint:
         _, n = resolve(plane, poses, t)
         return jnp.atleast_1d(jnp.arcsin(jnp.clip(d @ n, -ANGLE_CLIP, ANGLE_CLIP)) - alpha_min)
 
-    return Constraint(fn, 1, pocs_of(line, plane), INEQUALITY, 0.0, np.inf, name="angle_line_plane")
+    return Constraint(fn, 1, pocs_of(line, plane), INEQUALITY, 0.0, np.inf, name="angle_line_plane",
+                      unit="rad")
 
 
 def equal_distances(points, centre: Point) -> Constraint:
@@ -163,7 +173,11 @@ def equal_distances(points, centre: Point) -> Constraint:
         d = jnp.stack([jnp.linalg.norm(resolve(p, poses, t) - c) for p in points])
         return d[:-1] - d[1:]
 
-    return Constraint(fn, len(points) - 1, pocs_of(*points, centre), name="equal_distances")
+    return Constraint(fn, len(points) - 1, pocs_of(*points, centre), name="equal_distances", unit="m")
+
+
+POSE_UNIT = "m (x, y, z), 1 (ε)"  # pose_error: position [m], then the quaternion error vector
+POSE_ROWS = ("x", "y", "z", "εx", "εy", "εz")
 
 
 def coincident_frames(frame: Frame, target: Frame) -> Constraint:
@@ -177,7 +191,7 @@ def coincident_frames(frame: Frame, target: Frame) -> Constraint:
         pos_d, quat_d = resolve(target, poses, t)
         return pose_error(pos, quat, pos_d, quat_d)
 
-    return Constraint(fn, 6, pocs_of(frame, target), name="coincident_frames")
+    return Constraint(fn, 6, pocs_of(frame, target), name="coincident_frames", unit=POSE_UNIT, row_names=POSE_ROWS)
 
 
 def cartesian_pose(poc: tuple, pos_d: Callable, quat_d: Callable) -> Constraint:
@@ -185,14 +199,20 @@ def cartesian_pose(poc: tuple, pos_d: Callable, quat_d: Callable) -> Constraint:
     c = coincident_frames(Frame(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), poc=poc),
                           Frame(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]),
                                 motion=lambda t: (jnp.asarray(pos_d(t)), jnp.asarray(quat_d(t)))))
-    return Constraint(c.fn, 6, (poc,), name="cartesian_pose")
+    return Constraint(c.fn, 6, (poc,), name="cartesian_pose", unit=POSE_UNIT, row_names=POSE_ROWS)
 
 
 def joint_target(system: kin.System, robot: str, q_d: Callable) -> Constraint:
     """e = q_r − q_d(t) (dof_r,) for one robot of the system (3.3.2: J_c = I on its columns)."""
     sl = system.slice(robot)
     n = sl.stop - sl.start
-    return Constraint(lambda poses, q, t: q[sl] - jnp.asarray(q_d(t)), n, (), name="joint_target", robots=(robot,))
+    return Constraint(lambda poses, q, t: q[sl] - jnp.asarray(q_d(t)), n, (), name="joint_target", robots=(robot,),
+                      unit=_joint_unit(system.robot(robot)), row_names=system.robot(robot).joint_names)
+
+
+def _joint_unit(robot) -> str:
+    kinds = {"rad" if t == kin.REVOLUTE else "m" for t in robot.joint_type}
+    return " | ".join(sorted(kinds))
 
 
 def joint_position_limits(system: kin.System, robot: str) -> Constraint:
@@ -200,21 +220,23 @@ def joint_position_limits(system: kin.System, robot: str) -> Constraint:
     sl = system.slice(robot)
     r = system.robot(robot)
     return Constraint(lambda poses, q, t: q[sl], r.dof, (), INEQUALITY, r.q_min, r.q_max,
-                      name="joint_position_limits", robots=(robot,))
+                      name="joint_position_limits", robots=(robot,), unit=_joint_unit(r), row_names=r.joint_names)
 
 
 def joint_velocity_limits(system: kin.System, robot: str) -> Constraint:
     """−q̇_max ≤ q̇_r ≤ q̇_max as rows on e = q_r with bound_on="velocity"."""
     sl, r = system.slice(robot), system.robot(robot)
     return Constraint(lambda poses, q, t: q[sl], r.dof, (), INEQUALITY, -r.qd_max, r.qd_max,
-                      name="joint_velocity_limits", robots=(robot,), bound_on="velocity")
+                      name="joint_velocity_limits", robots=(robot,), bound_on="velocity", unit=_joint_unit(r),
+                      row_names=r.joint_names)
 
 
 def joint_acceleration_limits(system: kin.System, robot: str) -> Constraint:
     """−q̈_max ≤ q̈_r ≤ q̈_max as rows on e = q_r with bound_on="acceleration"."""
     sl, r = system.slice(robot), system.robot(robot)
     return Constraint(lambda poses, q, t: q[sl], r.dof, (), INEQUALITY, -r.qdd_max, r.qdd_max,
-                      name="joint_acceleration_limits", robots=(robot,), bound_on="acceleration")
+                      name="joint_acceleration_limits", robots=(robot,), bound_on="acceleration", unit=_joint_unit(r),
+                      row_names=r.joint_names)
 
 
 def self_collision(system: kin.System, robot: str, d_min: float = 0.01) -> Constraint:
@@ -225,9 +247,9 @@ def self_collision(system: kin.System, robot: str, d_min: float = 0.01) -> Const
     if not np.isfinite(d_min):
         raise ValueError(f"self_collision: d_min must be finite, got {d_min}")
     sl, r = system.slice(robot), system.robot(robot)
-    P = len(kin.collision_pairs(r)[0])
-    return Constraint(lambda poses, q, t: kin.collision_distances(r, q[sl]), P, (), INEQUALITY, d_min, np.inf,
-                      name="self_collision", robots=(robot,))
+    names = kin.collision_pairs(r)[1]
+    return Constraint(lambda poses, q, t: kin.collision_distances(r, q[sl]), len(names), (), INEQUALITY, d_min, np.inf,
+                      name="self_collision", robots=(robot,), unit="m", row_names=tuple(f"{a} – {b}" for a, b in names))
 
 
 def collision(scene: kin.Scene, d_min: float = 0.01) -> Constraint:
@@ -236,9 +258,10 @@ def collision(scene: kin.Scene, d_min: float = 0.01) -> Constraint:
     the task's System (same robots, same order)."""
     if not np.isfinite(d_min):
         raise ValueError(f"collision: d_min must be finite, got {d_min}")
-    P = len(scene.pairs[0])
-    return Constraint(lambda poses, q, t: kin.scene_distances(scene, q), P, (), INEQUALITY, d_min, np.inf,
-                      name="collision", robots=scene.system.names)
+    names = scene.pairs[1]
+    return Constraint(lambda poses, q, t: kin.scene_distances(scene, q), len(names), (), INEQUALITY, d_min, np.inf,
+                      name="collision", robots=scene.system.names, unit="m",
+                      row_names=tuple(f"{a} – {b}" for a, b in names))
 
 
 def link_velocity(poc: tuple, axis, upper=np.inf, lower=-np.inf) -> Constraint:
@@ -246,7 +269,7 @@ def link_velocity(poc: tuple, axis, upper=np.inf, lower=-np.inf) -> Constraint:
     y-velocity ≤ 0.35 m/s of 4.3.5-A): e = aᵀ p_p with bound_on="velocity"."""
     a = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
     return Constraint(lambda poses, q, t: jnp.atleast_1d(poses[poc][0] @ a), 1, (poc,), INEQUALITY, lower, upper,
-                      name="link_velocity", bound_on="velocity")
+                      name="link_velocity", bound_on="velocity", unit="m")
 
 
 def parallel(line: Line, segment: Segment) -> Constraint:
@@ -260,7 +283,7 @@ def parallel(line: Line, segment: Segment) -> Constraint:
         ds = (b - a) / jnp.linalg.norm(b - a) if isinstance(segment, Segment) else b
         return _orthonormal_complement(d) @ ds
 
-    return Constraint(fn, 2, pocs_of(line, segment), name="parallel")
+    return Constraint(fn, 2, pocs_of(line, segment), name="parallel", unit="1", row_names=("u₁", "u₂"))
 
 
 def tangent(cylinder: Cylinder, plane: Plane, segment: Segment):
@@ -296,8 +319,9 @@ def tangent(cylinder: Cylinder, plane: Plane, segment: Segment):
     if length > cylinder.height:
         raise ValueError(f"tangent: the segment ({length:.4g} m) is longer than the cylinder ({cylinder.height:.4g} m)")
     return (
-        Constraint(eq, 4, pocs, name="tangent_eq"),
-        Constraint(ineq, 1, pocs, INEQUALITY, length / 2, cylinder.height - length / 2, name="tangent_iq"),
+        Constraint(eq, 4, pocs, name="tangent_eq", unit="1 (axis ∥ P1P2), m (distances)",
+                   row_names=("axis ∥ P1P2 u₁", "axis ∥ P1P2 u₂", "n₁ distance − r", "n₂ distance")),
+        Constraint(ineq, 1, pocs, INEQUALITY, length / 2, cylinder.height - length / 2, name="tangent_iq", unit="m"),
     )
 
 
@@ -305,7 +329,7 @@ def link_position(poc: tuple, axis, lower=-np.inf, upper=np.inf) -> Constraint:
     """lower ≤ aᵀ p_p ≤ upper [m] for a frame's position along a world axis a (Tab. 4.5 elbow y)."""
     a = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
     return Constraint(lambda poses, q, t: jnp.atleast_1d(poses[poc][0] @ a), 1, (poc,), INEQUALITY, lower, upper,
-                      name="link_position")
+                      name="link_position", unit="m")
 
 
 @jax.tree_util.register_dataclass
