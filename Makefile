@@ -7,7 +7,7 @@ STAMP_CORE := $(VENV)/.stamp-core
 STAMP_TEST := $(VENV)/.stamp-test
 TEST_DIRS  := $(sort $(dir $(wildcard tests/*/test_*.py)))
 
-.PHONY: demo test test-all bench install install-test clean
+.PHONY: demo test test-all bench lint install install-test clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -43,6 +43,11 @@ test: $(STAMP_TEST)
 
 test-all: $(STAMP_TEST)
 	@$(call RUN_DIRS,)
+
+# ruff check and ruff format --check over the tree ([tool.ruff] in pyproject.toml)
+lint: $(STAMP_TEST)
+	$(BIN)/python -m ruff check jcbp tests benchmarks examples
+	$(BIN)/python -m ruff format --check jcbp tests benchmarks examples
 
 bench: $(STAMP_TEST)
 	$(BIN)/python benchmarks/kin_fk_jacobian.py

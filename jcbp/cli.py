@@ -1,5 +1,5 @@
 """Command line: `jcbp demo` (the main job), `jcbp run scene.toml task.task`, `jcbp list`,
-`jcbp reproduce <case>`, `jcbp zoo`."""
+`jcbp reproduce <case>`, `jcbp zoo`, `jcbp --version`."""
 
 from __future__ import annotations
 
@@ -213,15 +213,36 @@ def run_files(scene_path: Path, task_path: Path, out: Path, short: bool = False,
 
 
 def list_cases() -> str:
+    """Every key `jcbp reproduce` takes: the thesis cases and the Sec. 4.4 analysis studies."""
     from . import cases
+    from .analysis.reproduce import TITLES
 
-    rows = ["| case | title |", "|---|---|"]
+    rows = ["| key | title |", "|---|---|"]
     rows += [f"| {k} | {cases.get(k).TITLE} |" for k in cases.KEYS]
+    rows += [f"| {k} | {title} |" for k, title in TITLES.items()]
     return "\n".join(rows)
+
+
+def version() -> str:
+    """jcbp's version and the versions of what it runs on."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist
+
+    from . import __version__
+
+    def known(name):
+        try:
+            return dist(name)
+        except PackageNotFoundError:
+            return "not installed"
+
+    return f"jcbp {__version__} (jax {known('jax')}, jaxlib {known('jaxlib')}, mujoco {known('mujoco')}, python " \
+           f"{sys.version.split()[0]})"
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="jcbp", description="JAX constraint-based robot programming")
+    parser.add_argument("--version", action="version", version=version())
     sub = parser.add_subparsers(dest="cmd", required=True)
     p_demo = sub.add_parser("demo", help="the main job: multi-robot welding end to end (approach, process, retreat)")
     p_demo.add_argument("--out", type=Path, default=Path("demo_out"))
@@ -233,7 +254,7 @@ def main(argv=None) -> int:
     p_run.add_argument("--short", action="store_true", help="at most 2 s of each process (CI)")
     p_run.add_argument("--no-animation", action="store_true", help="skip the GIF")
     p_run.add_argument("--check", action="store_true", help="only load and compile the files, print the task")
-    sub.add_parser("list", help="the thesis cases `reproduce` knows")
+    sub.add_parser("list", help="every key `reproduce` knows (thesis cases and Sec. 4.4 studies)")
     p_rep = sub.add_parser("reproduce", help="run a thesis case: figures (PNG) and <case>.json")
     p_rep.add_argument("case", help="a case key (jcbp list) or fig4.24 | tab4.7 | fig4.26 | fig4.29 | theorem1")
     p_rep.add_argument("--out", type=Path, default=Path("reproduce_out"))

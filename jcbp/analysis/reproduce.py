@@ -7,7 +7,14 @@ from pathlib import Path
 
 import numpy as np
 
-KEYS = ("fig4.24", "tab4.7", "fig4.26", "fig4.29", "theorem1")
+TITLES = {
+    "fig4.24": "Fig. 4.24: CLIK iterations to converge vs γT, Euler vs RK4 (iiwa7, constant pose)",
+    "tab4.7": "Tab. 4.7: Euler vs RK4 iterations from 9 random initial configurations",
+    "fig4.26": "Fig. 4.26: tracking error vs T with and without feed-forward, Euler vs RK4",
+    "fig4.29": "Fig. 4.29: joint-velocity jumps through a singularity, Euler vs RK4",
+    "theorem1": "Theorem 1: convergence constants and admissible (γ, ‖e₀‖) sets vs rollouts (4.4.2)",
+}
+KEYS = tuple(TITLES)
 
 
 def _jsonable(d):

@@ -12,6 +12,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, ArrayLike, Float
 
 from .fk import check_q
 from .model import Robot, compile_model
@@ -22,9 +23,25 @@ from .quat import quat_mul, quat_to_mat
 DISTANCE_MARGIN = 100.0  # [m]
 
 
-def _mjx():
-    from mujoco import mjx  # prints that its optional Warp backend is absent; it is not used
+_WARP_MESSAGES = ("Failed to import warp:", "Failed to import mujoco_warp:")
 
+
+def _mjx():
+    """mujoco.mjx. Its first import prints two lines when its optional Warp backend is absent (jcbp
+    does not use Warp): they are filtered out here; anything else it prints passes through. Every
+    import of mujoco.mjx in jcbp goes through this function."""
+    import contextlib
+    import io
+    import sys
+
+    if "mujoco.mjx" in sys.modules:
+        return sys.modules["mujoco.mjx"]
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        from mujoco import mjx
+    rest = [ln for ln in buf.getvalue().splitlines() if not ln.startswith(_WARP_MESSAGES)]
+    if rest:
+        print("\n".join(rest))
     return mjx
 
 
@@ -87,31 +104,33 @@ def _smooth_dynamics(robot: Robot, q, qd, mass: bool, bias: bool):
 
 
 @jax.jit
-def mass_matrix(robot: Robot, q):
+def mass_matrix(robot: Robot, q: Float[ArrayLike, " dof"]) -> Float[Array, "dof dof"]:
     """Joint-space inertia matrix M(q) (dof, dof) [kg·m² | kg], from MJX (mj_crb + mj_fullM)."""
     return _smooth_dynamics(robot, q, None, mass=True, bias=False)[0]
 
 
 @jax.jit
-def bias_forces(robot: Robot, q, qd):
+def bias_forces(robot: Robot, q: Float[ArrayLike, " dof"], qd: Float[ArrayLike, " dof"]) -> Float[Array, " dof"]:
     """h(q, q̇) = c(q, q̇) + g(q) (dof,) [N·m | N]: Coriolis, centrifugal and gravity, from MJX (mj_rne)."""
     return _smooth_dynamics(robot, q, qd, mass=False, bias=True)[1]
 
 
 @jax.jit
-def mass_matrix_and_bias(robot: Robot, q, qd):
+def mass_matrix_and_bias(robot: Robot, q: Float[ArrayLike, " dof"], qd: Float[ArrayLike, " dof"]
+                         ) -> tuple[Float[Array, "dof dof"], Float[Array, " dof"]]:
     """(M(q) (dof, dof), h(q, q̇) (dof,)) from one MJX pass (what a torque-level step needs)."""
     return _smooth_dynamics(robot, q, qd, mass=True, bias=True)
 
 
 @jax.jit
-def gravity_forces(robot: Robot, q):
+def gravity_forces(robot: Robot, q: Float[ArrayLike, " dof"]) -> Float[Array, " dof"]:
     """g(q) (dof,): the bias forces at rest."""
     return bias_forces(robot, q, jnp.zeros_like(jnp.asarray(q, dtype=jnp.result_type(float))))
 
 
 @jax.jit
-def forward_dynamics(robot: Robot, q, qd, tau):
+def forward_dynamics(robot: Robot, q: Float[ArrayLike, " dof"], qd: Float[ArrayLike, " dof"],
+                     tau: Float[ArrayLike, " dof"]) -> Float[Array, " dof"]:
     """q̈ = M(q)⁻¹ (τ − h(q, q̇)) (dof,), rigid-body dynamics without contacts, limits or friction."""
     tau = check_q(robot, tau, "tau")
     M, h = mass_matrix_and_bias(robot, q, qd)
@@ -120,7 +139,8 @@ def forward_dynamics(robot: Robot, q, qd, tau):
 
 
 @jax.jit
-def inverse_dynamics(robot: Robot, q, qd, qdd):
+def inverse_dynamics(robot: Robot, q: Float[ArrayLike, " dof"], qd: Float[ArrayLike, " dof"],
+                     qdd: Float[ArrayLike, " dof"]) -> Float[Array, " dof"]:
     """τ = M(q) q̈ + h(q, q̇) (dof,)."""
     qdd = check_q(robot, qdd, "qdd")
     M, h = mass_matrix_and_bias(robot, q, qd)
@@ -154,7 +174,7 @@ def collision_pairs(robot: Robot):
     return _robot_scene(robot).pairs
 
 
-def collision_distances(robot: Robot, q):
+def collision_distances(robot: Robot, q: Float[ArrayLike, " dof"]) -> Float[Array, " P"]:
     """Signed distance (P,) [m] of every collision pair of the robot's own model that MuJoCo's
     filters keep (negative = penetration), pair order as `collision_pairs(robot)`: the robot alone
     as a `kin.Scene` (see `kin.scene_distances` for which pairs are exact)."""

@@ -14,6 +14,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, ArrayLike, Float
 
 from .model import PRISMATIC, REVOLUTE, Robot
 from .quat import T_prime, mat_to_quat, quat_to_mat
@@ -127,7 +128,7 @@ def _geometric_jacobian(robot: Robot, fi: int, p_world, joints):
 
 
 @partial(jax.jit, static_argnames=("frame",))
-def frame_pose(robot: Robot, q, frame: str):
+def frame_pose(robot: Robot, q: Float[ArrayLike, " dof"], frame: str) -> tuple[Float[Array, " 3"], Float[Array, " 4"]]:
     """Pose of a named frame: position (3,) [m] and unit quaternion (η, εx, εy, εz) (4,), η ≥ 0."""
     q = check_q(robot, q)
     R, p, _ = _frame_world(robot, q, robot.frame_index(frame))
@@ -135,7 +136,7 @@ def frame_pose(robot: Robot, q, frame: str):
 
 
 @partial(jax.jit, static_argnames=("frame",))
-def frame_transform(robot: Robot, q, frame: str):
+def frame_transform(robot: Robot, q: Float[ArrayLike, " dof"], frame: str) -> tuple[Float[Array, "3 3"], Float[Array, " 3"]]:
     """Rotation R_world_frame (3, 3) and position p_world_frame (3,) of a named frame."""
     q = check_q(robot, q)
     R, p, _ = _frame_world(robot, q, robot.frame_index(frame))
@@ -143,7 +144,7 @@ def frame_transform(robot: Robot, q, frame: str):
 
 
 @jax.jit
-def frame_poses(robot: Robot, q):
+def frame_poses(robot: Robot, q: Float[ArrayLike, " dof"]) -> tuple[Float[Array, "nf 3"], Float[Array, "nf 4"]]:
     """Poses of all named frames (robot.frame_names order): positions (nf, 3), quaternions (nf, 4)."""
     q = check_q(robot, q)
     Rs, ps, _ = _walk(robot, q, set(range(len(robot.body_names))))
@@ -161,7 +162,8 @@ TRAILING_LAYOUT_BATCH = (512, 50_000)
 
 
 @partial(jax.jit, static_argnames=("frame", "layout"))
-def batch_pose_and_jacobian(robot: Robot, qs, frame: str, point=None, layout: str = "auto"):
+def batch_pose_and_jacobian(robot: Robot, qs: Float[ArrayLike, "B dof"], frame: str, point: Float[ArrayLike, " 3"] | None = None,
+                            layout: str = "auto") -> tuple[Float[Array, "B 3"], Float[Array, "B 4"], Float[Array, "B 6 dof"]]:
     """Batched `pose_and_jacobian`: qs (B, dof) → positions (B, 3), quaternions (B, 4), J (B, 6, dof).
 
     Same numbers as `jax.vmap(pose_and_jacobian)` in either layout: "vmap" (batch in the leading
@@ -191,7 +193,7 @@ def batch_pose_and_jacobian(robot: Robot, qs, frame: str, point=None, layout: st
     return p.T, mat_to_quat(R).T, jnp.moveaxis(J, -1, 0)
 
 @jax.jit
-def body_transforms(robot: Robot, q):
+def body_transforms(robot: Robot, q: Float[ArrayLike, " dof"]) -> tuple[Float[Array, "nb 3 3"], Float[Array, "nb 3"]]:
     """World rotations (nb, 3, 3) and positions (nb, 3) of all bodies (robot.body_names order)."""
     q = check_q(robot, q)
     nb = len(robot.body_names)
@@ -200,7 +202,8 @@ def body_transforms(robot: Robot, q):
 
 
 @partial(jax.jit, static_argnames=("frame",))
-def jacobian(robot: Robot, q, frame: str, point=None):
+def jacobian(robot: Robot, q: Float[ArrayLike, " dof"], frame: str,
+             point: Float[ArrayLike, " 3"] | None = None) -> Float[Array, "6 dof"]:
     """Geometric Jacobian J (6, dof) in the world frame, rows [v; ω], of a named frame's origin,
     or of `point` (3,) [m] given in that frame's coordinates (a point fixed on the frame)."""
     q = check_q(robot, q)
@@ -210,7 +213,7 @@ def jacobian(robot: Robot, q, frame: str, point=None):
 
 
 @jax.jit
-def frame_jacobians(robot: Robot, q):
+def frame_jacobians(robot: Robot, q: Float[ArrayLike, " dof"]) -> Float[Array, "nf 6 dof"]:
     """Geometric Jacobians (nf, 6, dof) of all named frames' origins (robot.frame_names order), one tree walk."""
     q = check_q(robot, q)
     Rs, ps, joints = _walk(robot, q, set(range(len(robot.body_names))))
@@ -222,7 +225,8 @@ def frame_jacobians(robot: Robot, q):
 
 
 @partial(jax.jit, static_argnames=("frame",))
-def pose_and_jacobian(robot: Robot, q, frame: str, point=None):
+def pose_and_jacobian(robot: Robot, q: Float[ArrayLike, " dof"], frame: str, point: Float[ArrayLike, " 3"] | None = None
+                      ) -> tuple[Float[Array, " 3"], Float[Array, " 4"], Float[Array, "6 dof"]]:
     """(position (3,), quaternion (4,), J (6, dof)) from one tree walk."""
     q = check_q(robot, q)
     fi = robot.frame_index(frame)
@@ -231,14 +235,16 @@ def pose_and_jacobian(robot: Robot, q, frame: str, point=None):
 
 
 @partial(jax.jit, static_argnames=("frame",))
-def analytic_jacobian(robot: Robot, q, frame: str, point=None):
+def analytic_jacobian(robot: Robot, q: Float[ArrayLike, " dof"], frame: str,
+                      point: Float[ArrayLike, " 3"] | None = None) -> Float[Array, "7 dof"]:
     """Analytic Jacobian J_a = ∂f/∂q (7, dof) of p = [p_p; p_o] (3.5); J_a = T' J by (3.7)."""
     p, quat, J = pose_and_jacobian(robot, q, frame, point)
     return T_prime(quat) @ J
 
 
 @partial(jax.jit, static_argnames=("frame",))
-def jdot_qdot(robot: Robot, q, qd, frame: str, point=None):
+def jdot_qdot(robot: Robot, q: Float[ArrayLike, " dof"], qd: Float[ArrayLike, " dof"], frame: str,
+              point: Float[ArrayLike, " 3"] | None = None) -> Float[Array, " 6"]:
     """J̇ q̇ (6,) of a frame (or point on it): the acceleration of the point with q̈ = 0, [a; α].
 
     Computed as the directional derivative of J along q̇ (one JVP), times q̇.

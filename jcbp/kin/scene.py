@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from .dynamics import DISTANCE_MARGIN, _contact, _mjx
 from .model import _spec, _unit_quat, _vec
@@ -189,6 +190,7 @@ def _static_contact_geoms(m):
     when this MJX has no such internals (then `_traced_contact_geoms`). A test checks both agree."""
     import mujoco
 
+    _mjx()  # the package first, quietly
     try:
         from mujoco.mjx._src import collision_driver as cd
     except ImportError:
@@ -281,7 +283,7 @@ def check_scene_q(scene: Scene, q):
 
 
 @functools.partial(jax.jit, static_argnames=("scene",))
-def scene_distances(scene: Scene, q):
+def scene_distances(scene: Scene, q: Float[ArrayLike, " n"]) -> Float[Array, " P"]:
     """Signed distance (P,) [m] of every geom pair of the scene that MuJoCo's filters keep
     (negative = penetration), in the order of `scene.pairs`."""
     mjx = _mjx()
@@ -307,7 +309,7 @@ def scene_distances(scene: Scene, q):
     return dist
 
 
-def named_distances(scene: Scene, q) -> dict:
+def named_distances(scene: Scene, q: Float[ArrayLike, " n"]) -> dict:
     """{(geom a, geom b): signed distance [m]} of every pair `scene_distances` reports, closest
     first (eager; for reading, not under jit)."""
     d = np.asarray(scene_distances(scene, q))
@@ -315,7 +317,7 @@ def named_distances(scene: Scene, q) -> dict:
 
 
 @functools.partial(jax.jit, static_argnames=("scene",))
-def min_distance(scene: Scene, q):
+def min_distance(scene: Scene, q: Float[ArrayLike, " n"]) -> tuple[Float[Array, ""], Int[Array, ""]]:
     """(minimum signed distance over all pairs [m], index of that pair)."""
     d = scene_distances(scene, q)
     return jnp.min(d), jnp.argmin(d)

@@ -8,6 +8,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, ArrayLike, Float
 
 from . import fk
 from .model import Robot
@@ -74,7 +75,8 @@ class System:
 
 
 @partial(jax.jit, static_argnames=("robot", "frame"))
-def system_frame_pose(system: System, q, robot, frame: str, point=None):
+def system_frame_pose(system: System, q: Float[ArrayLike, " n"], robot, frame: str,
+                      point: Float[ArrayLike, " 3"] | None = None) -> tuple[Float[Array, " 3"], Float[Array, " 4"]]:
     """Pose (position (3,), quaternion (4,)) of a frame of one robot of the system."""
     r = system.robot(robot)
     R, p = fk.frame_transform(r, system.split(q)[system.index(robot)], frame)
@@ -84,7 +86,7 @@ def system_frame_pose(system: System, q, robot, frame: str, point=None):
 
 
 @partial(jax.jit, static_argnames=("pocs",))
-def system_jacobian(system: System, q, pocs: tuple):
+def system_jacobian(system: System, q: Float[ArrayLike, " n"], pocs: tuple) -> Float[Array, "6*k n"]:
     """Block-diagonal J (6K, dof) of (3.33) for PoCs ((robot, frame), …), K = len(pocs).
 
     Rows 6k..6k+5 are [v; ω] of PoC k; its non-zero columns are those of its robot. PoCs are

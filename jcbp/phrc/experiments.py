@@ -91,12 +91,10 @@ def sontag_fields(out: Path, n: int = 41, K_h=300.0, D_h=15.0, M_h=1.5, tb=tbm.T
 
 
 def _plot_fields(out, XD, FH, h, zdot):
-    import matplotlib
+    from matplotlib.figure import Figure  # no pyplot: the caller's backend (a notebook's inline one) stays
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axs = plt.subplots(1, 3, figsize=(14, 4))
+    fig = Figure(figsize=(14, 4))
+    axs = fig.subplots(1, 3)
     for i, ax in enumerate(axs[:2]):
         c = ax.contourf(XD, FH, h[..., i], 30)
         fig.colorbar(c, ax=ax)
@@ -105,7 +103,6 @@ def _plot_fields(out, XD, FH, h, zdot):
     axs[2].set(xlabel="ẋ [m/s]", ylabel="f_h [N]", title="closed loop (ẍ, ḟ_h) (Fig. 4)")
     fig.tight_layout()
     fig.savefig(out / "sontag_fields.png", dpi=90)
-    plt.close(fig)
 
 
 # ---------------------------------------------------------------- data, model fit (Fig. 6-7)
@@ -180,12 +177,10 @@ def model_fit(out: Path, size: Size, key, tb=tbm.Testbed(), plot=True) -> tuple[
 
 
 def _plot_fit(out, tr, te, meas, pred):
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axs = plt.subplots(1, 4, figsize=(16, 3.5))
+    fig = Figure(figsize=(16, 3.5))
+    axs = fig.subplots(1, 4)
     axs[0].semilogy(tr, "r", label="train")
     axs[0].semilogy(te, "b", label="test")
     axs[0].set(xlabel="epoch", ylabel="E_m (9), normalised", title="Fig. 6: ensemble loss")
@@ -198,7 +193,6 @@ def _plot_fit(out, tr, te, meas, pred):
     axs[1].legend()
     fig.tight_layout()
     fig.savefig(out / "model_fit.png", dpi=90)
-    plt.close(fig)
 
 
 # ---------------------------------------------------------------- population comparison

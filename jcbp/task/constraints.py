@@ -14,6 +14,7 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, ArrayLike, Float
 
 from .. import kin
 from ..kin.quat import T_prime, pose_error
@@ -368,14 +369,14 @@ def _poses(system, q, pocs):
     return {poc: kin.system_frame_pose(system, q, poc[0], poc[1]) for poc in pocs}
 
 
-def evaluate(system: kin.System, constraints, q, t):
+def evaluate(system: kin.System, constraints, q: Float[ArrayLike, " n"], t: Float[ArrayLike, ""]) -> Float[Array, " m"]:
     """Stacked e(q, t) (Σ dim,) with the PoC poses from forward kinematics."""
     pocs = _pocs(constraints)
     poses = _poses(system, q, pocs)
     return jnp.concatenate([c.fn(poses, q, t) for c in constraints])
 
 
-def linearise(system: kin.System, constraints, q, t) -> Linearisation:
+def linearise(system: kin.System, constraints, q: Float[ArrayLike, " n"], t: Float[ArrayLike, ""]) -> Linearisation:
     """e, E_q, E_p = E_pa T' (3.7), e_t and J_c = E_q + E_p J (3.10) for stacked constraints, with J the
     block matrix of (3.33) over all PoCs; all partial derivatives by autodiff."""
     constraints = tuple(constraints)
@@ -402,7 +403,8 @@ def linearise(system: kin.System, constraints, q, t) -> Linearisation:
     return Linearisation(e=e, J_c=E_q + E_p @ J, e_t=e_t, E_q=E_q, E_p=E_p, J=J)
 
 
-def second_order(system: kin.System, constraints, q, qd, t):
+def second_order(system: kin.System, constraints, q: Float[ArrayLike, " n"], qd: Float[ArrayLike, " n"],
+                 t: Float[ArrayLike, ""]) -> tuple[Float[Array, " m"], Float[Array, " m"], Float[Array, " m"]]:
     """(J̇_c q̇ (m,), ė_t (m,), ∂e_t/∂t (m,)) along q(t) with q̈ = 0 (3.34)-(3.35).
 
     ë = J_c q̈ + J̇_c q̇ + ė_t, where J̇_c and ė_t are total time derivatives along the motion

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, ArrayLike, Float
 
 from .. import esns, kin
 from .constraints import EQUALITY, linearise, second_order
@@ -113,7 +114,8 @@ def _equality_rows(system, cons, q, qd, t, control, gains, overrides):
     return lin.J_c, acceleration_reference(lin.e, e_dot, et_dot, D, K), jdq
 
 
-def system_dynamics(system: kin.System, q, qd):
+def system_dynamics(system: kin.System, q: Float[ArrayLike, " n"], qd: Float[ArrayLike, " n"]
+                    ) -> tuple[Float[Array, "n n"], Float[Array, " n"]]:
     """Block-diagonal M(q) (n, n) and h = c + g (n,) of the System, from MJX per robot."""
     Ms, hs = [], []
     for robot, qr, qdr in zip(system.robots, system.split(q), system.split(qd)):
@@ -127,7 +129,8 @@ def system_dynamics(system: kin.System, q, qd):
     return M, jnp.concatenate(hs)
 
 
-def to_problem(system: kin.System, levels, q, qd, t, *, control="velocity", gains: Gains = Gains(), overrides=None,
+def to_problem(system: kin.System, levels, q: Float[ArrayLike, " n"], qd: Float[ArrayLike, " n"], t: Float[ArrayLike, ""],
+               *, control="velocity", gains: Gains = Gains(), overrides=None,
                metric=None, u_ref=None, torque_limits=True, dynamics=None) -> esns.Problem:
     """Map a task (levels of constraints, highest priority first) at state (q, q̇, t) to an
     `esns.Problem` by Tab. 4.1. overrides: {constraint name: Gains}. metric H and u_ref are in the

@@ -81,6 +81,12 @@ CHECKS = {"euler_vs_rk4.ipynb": check_euler_vs_rk4, "convergence_bounds.ipynb": 
           "esns_tour.ipynb": check_esns_tour, "gain_tuning.ipynb": check_gain_tuning,
           "approach_search.ipynb": check_approach_search}
 NOTEBOOKS = tuple(CHECKS)
+FIGURES = dict.fromkeys(NOTEBOOKS, 1)  # the figures each notebook promises in its first cell
+
+
+def images(nb) -> int:
+    """The image/png outputs of an executed notebook (what a reader sees displayed)."""
+    return sum("image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
 
 
 def closing_numbers(nb) -> dict:
@@ -101,6 +107,7 @@ def test_notebook_executes_and_its_closing_numbers_hold(name, monkeypatch):
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(ROOT)}}).execute()
     outs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not any(o.get("output_type") == "error" for o in outs)
+    assert images(nb) >= FIGURES[name], f"{name} displays {images(nb)} figures, promises {FIGURES[name]}"
     res = closing_numbers(nb)
     assert res["notebook"] == Path(name).stem and res["full"] is False
     CHECKS[name](res)

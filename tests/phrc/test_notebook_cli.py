@@ -40,6 +40,8 @@ def test_notebook_executes_at_small_size(tmp_path):
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+    shown = sum("image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
+    assert shown >= 3  # the Sontag fields, the model fit and one user's session (Fig. 10), displayed
     res = json.loads((tmp_path / "qlmpvic_out" / "notebook.json").read_text())
     sc = res["compare"]["scenarios"]
     for scen in ("no_payload", "payload"):
