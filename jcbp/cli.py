@@ -1,5 +1,5 @@
 """Command line: `jcbp demo` (the main job), `jcbp run scene.toml task.task`, `jcbp list`,
-`jcbp reproduce <case>`, `jcbp zoo`, `jcbp --version`."""
+`jcbp view scene.toml [task] [--motion motion.npz]`, `jcbp reproduce <case>`, `jcbp zoo`, `jcbp --version`."""
 
 from __future__ import annotations
 
@@ -212,6 +212,28 @@ def run_files(scene_path: Path, task_path: Path, out: Path, short: bool = False,
     return 0
 
 
+def view_files(args) -> int:
+    """`jcbp view`: serve until Ctrl-C; exit 2 with one line on stderr for a bad file."""
+    import time
+
+    from .ksmg import TaskFileError
+    from .ksmg.scenefile import SceneFileError
+    from .viewer import view
+
+    try:
+        v = view(args.scene, args.task, args.motion, host=args.host, port=args.port, targets=args.targets)
+    except (SceneFileError, TaskFileError, ValueError, OSError) as err:
+        print(f"jcbp view: {err}", file=sys.stderr)
+        return 2
+    print(f"jcbp view: {v.url} (Ctrl-C ends)", flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        v.stop()
+    return 0
+
+
 def list_cases() -> str:
     """Every key `jcbp reproduce` takes: the thesis cases and the Sec. 4.4 analysis studies."""
     from . import cases
@@ -254,6 +276,14 @@ def main(argv=None) -> int:
     p_run.add_argument("--short", action="store_true", help="at most 2 s of each process (CI)")
     p_run.add_argument("--no-animation", action="store_true", help="skip the GIF")
     p_run.add_argument("--check", action="store_true", help="only load and compile the files, print the task")
+    p_view = sub.add_parser("view", help="the web viewer (viser): scene, task primitives, a motion on a time slider")
+    p_view.add_argument("scene", type=Path, help="scene file (TOML)")
+    p_view.add_argument("task", type=Path, nargs="?", default=None, help="task file: its primitives, constraint "
+                        "values, task scales and approach targets")
+    p_view.add_argument("--motion", type=Path, default=None, help="motion.npz written by jcbp run")
+    p_view.add_argument("--host", default="127.0.0.1")
+    p_view.add_argument("--port", type=int, default=8080)
+    p_view.add_argument("--targets", type=int, default=5, help="approach-search targets shown as ghosts (0: none)")
     sub.add_parser("list", help="every key `reproduce` knows (thesis cases and Sec. 4.4 studies)")
     p_rep = sub.add_parser("reproduce", help="run a thesis case: figures (PNG) and <case>.json")
     p_rep.add_argument("case", help="a case key (jcbp list) or fig4.24 | tab4.7 | fig4.26 | fig4.29 | theorem1")
@@ -277,6 +307,8 @@ def main(argv=None) -> int:
     if args.cmd == "run":
         return run_files(args.scene, args.task, args.out, short=args.short, animate=not args.no_animation,
                          check=args.check)
+    if args.cmd == "view":
+        return view_files(args)
     if args.cmd == "list":
         print(list_cases())
         return 0

@@ -87,6 +87,16 @@ def guard_level(scene: kin.Scene, d_safe: float):
     return cons, gains
 
 
+def process_rollout(loaded, tk) -> sim.Rollout:
+    """The process phase's closed loop: the guard level over the task's levels (also what
+    `jcbp view` evaluates for the task scales at a logged state)."""
+    cfg = loaded.run
+    guard, gains = guard_level(loaded.scene, float(cfg["d_safe"]))
+    gains.update(tk.gains)
+    return sim.Rollout(loaded.system, [guard] + tk.levels, T=float(cfg["cycle"]), method=cfg["method"],
+                       gains=task.Gains(K=float(cfg["K"])), overrides=gains)
+
+
 def stop_time(tk, cycle: float, max_duration: float):
     """The first cycle time at which the task's Stop Condition holds, or PipelineError."""
     ts = np.arange(0.0, max_duration + cycle / 2, cycle)
@@ -132,10 +142,7 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0, ret
     for tk in tasks:
         t_stop = stop_time(tk, cycle, float(cfg["max_duration"]))
         duration = min(t_stop, 2.0) if short else t_stop
-        guard, gains = guard_level(scene, d_safe)
-        gains.update(tk.gains)
-        process = sim.Rollout(system, [guard] + tk.levels, T=cycle, method=cfg["method"],
-                              gains=task.Gains(K=float(cfg["K"])), overrides=gains)
+        process = process_rollout(loaded, tk)
         steps = max(1, int(round(duration / cycle)))
         if holds_at(system, tk.levels, q):
             note(f"{tk.name}: the constraints hold at t = 0, no approach; process {duration:g} s")
