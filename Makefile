@@ -14,11 +14,20 @@ $(BIN)/python:
 	$(PIP) install --quiet --upgrade pip
 
 $(STAMP_CORE): pyproject.toml | $(BIN)/python
-	$(PIP) install --quiet -e '.[plan]'
+	$(PIP) install --quiet -e '.[plan,view]'
 	touch $@
 
-# torch is pinned and installed first so pytorch-kinematics does not pull a CUDA build.
+# torch is pinned and installed first so pytorch-kinematics does not pull a CUDA build. The viewer
+# test drives Debian's headless Chromium (chromium + chromium-driver): installed with apt-get when
+# missing (CI runs as root on a fresh machine; elsewhere through sudo -n, or a note to install them).
+BROWSER_PKGS := chromium chromium-driver
 $(STAMP_TEST): pyproject.toml | $(BIN)/python
+	@if ! command -v chromium >/dev/null || ! command -v chromedriver >/dev/null; then \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=; elif sudo -n true 2>/dev/null; then SUDO="sudo -n"; else SUDO=none; fi; \
+	  if [ "$$SUDO" = none ]; then echo "make: apt-get install $(BROWSER_PKGS) (as root) for tests/viewer"; \
+	  else $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq \
+	    --no-install-recommends $(BROWSER_PKGS); fi; \
+	fi
 	$(PIP) install --quiet torch==2.13.0
 	$(PIP) install --quiet -e '.[test,bench]'
 	touch $@ $(STAMP_CORE)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 GHOST_OPACITY = 0.25
-POINT_RADIUS = 0.012  # [m] the drawn task points
+POINT_RADIUS = 0.02  # [m] the drawn task points
 LINE_LENGTH = 0.6  # [m] how much of an infinite line is drawn, centred on its origin
 PLANE_HALF = 0.25  # [m] half-side of the drawn patch of a plane
 
@@ -98,6 +98,9 @@ class Viewer:
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.url = f"http://{host}:{self.server.get_port()}"
         self.server.scene.set_up_direction("+z")
+        centre, extent = np.asarray(self.m.stat.center, dtype=np.float64), float(self.m.stat.extent)
+        self.server.initial_camera.look_at = tuple(centre)
+        self.server.initial_camera.position = tuple(centre + extent * np.array([1.1, -1.1, 0.8]))  # the cell fills the view
         self.server.scene.add_grid("/floor", width=4.0, height=4.0, cell_size=0.1, position=(0.0, 0.0, -1e-3))
         self._geoms = self._add_geoms("/scene", opacity=None)
         from .search.planning import _Checker
@@ -203,11 +206,11 @@ class Viewer:
 
     def _primitive_sets(self, k):
         """{name: primitive} to draw at frame k and the task time there: the scene file's, and the
-        current task's Motion Description values."""
+        current task's (Context and Motion Description)."""
         prims = dict(self.loaded.primitives)
         tk, t_local = self._task_at(k)
-        if tk is not None:
-            for name, v in tk.env_at(t_local).items():
+        if tk is not None:  # the task's primitives (createPoint …; a moving one resolves at t_local)
+            for name, v in tk.variables.items():
                 if hasattr(v, "poc"):
                     prims[f"{tk.name}.{name}"] = v
         return prims, t_local
