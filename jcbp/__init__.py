@@ -3,7 +3,8 @@
 Subpackages: `kin` (models, kinematics, scenes, dynamics), `task` (constraints, linearisation,
 bounds, Tab. 4.1 mapping), `esns` (the eSNS solver family), `sim` (closed-loop rollouts), `search`
 (approach search, target selection, OMPL paths), `cases` (the thesis scenarios), `analysis`
-(Euler/RK4, Theorem 1, sweeps; `import jcbp.analysis`), `phrc` (Q-LMPVIC; `import jcbp.phrc`).
+(Euler/RK4, Theorem 1, sweeps; `import jcbp.analysis`), `phrc` (Q-LMPVIC; `import jcbp.phrc`), `viewer`
+(the `jcbp view` web viewer on viser; `import jcbp.viewer`, the `view` extra).
 """
 
 from . import _xla

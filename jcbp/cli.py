@@ -218,6 +218,12 @@ def view_files(args) -> int:
 
     from .ksmg import TaskFileError
     from .ksmg.scenefile import SceneFileError
+
+    try:
+        import viser  # noqa: F401
+    except ImportError:
+        print("jcbp view: needs viser (pip install 'jcbp[view]')", file=sys.stderr)
+        return 2
     from .viewer import view
 
     try:

@@ -111,7 +111,7 @@ def test_the_static_contact_layout_equals_the_one_mjx_collision_produces():
     np.testing.assert_array_equal(static, sc._traced_contact_geoms(small._key))
 
 
-THREE_LINK = Path(__file__).resolve().parents[1] / "data" / "three_link" / "three_link.urdf"
+THREE_LINK = Path(__file__).resolve().parents[2] / "examples" / "own_robot" / "three_link.urdf"
 
 
 def test_urdf_geoms_get_stable_names_and_the_root_link_is_excluded_against_its_child():

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from jcbp import cli
 
-DATA = Path(__file__).resolve().parents[1] / "data" / "three_link"
+DATA = Path(__file__).resolve().parents[2] / "examples" / "own_robot"
 
 
 def test_a_three_link_urdf_arm_runs_through_jcbp_run(tmp_path):
