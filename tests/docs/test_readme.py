@@ -52,7 +52,11 @@ def test_the_task_file_block_compiles_to_the_shipped_deburring_task(tmp_path):
     np.testing.assert_allclose(np.concatenate(e[0]), np.concatenate(e[1]), atol=1e-12)
 
 
-@pytest.mark.parametrize("name", sorted(p.stem for p in DOCS.glob("*.py")))
+SLOW = {"closed_loop", "scene_search"}  # ~25 s of CPU each; their calls are covered by tests/sim and tests/search
+
+
+@pytest.mark.parametrize("name", [pytest.param(p.stem, marks=pytest.mark.slow) if p.stem in SLOW else p.stem
+                                  for p in sorted(DOCS.glob("*.py"))])
 def test_docs_example_runs(name):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (str(REPO), os.environ.get("PYTHONPATH")))),
                MPLBACKEND="Agg")
