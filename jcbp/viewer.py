@@ -84,12 +84,16 @@ def _geom_mesh(m, g):
 class Viewer:
     """The viser server of a loaded scene (`ksmg.scenefile.load_scene`), optional tasks (the
     scene's `load_tasks`) and motion (`load_motion`). `show(k)` poses everything at frame k (what
-    the slider calls); `geom_pose(name)` is a drawn geom's (position, wxyz); `url` is the page."""
+    the slider calls); `geom_pose(name)` is a drawn geom's (position, wxyz); `url` is the page.
+    targets: how many approach-search targets to show as ghosts (0: no search); scales: compile the
+    process controller (in the background) for the task scales."""
 
     def __init__(self, loaded, tasks=(), motion: Motion | None = None, targets: int = 5, host: str = "127.0.0.1",
                  port: int = 8080, seed: int = 0, scales: bool = True):
         import mujoco
         import viser
+
+        from .search.planning import _Checker
 
         self.loaded, self.tasks, self.motion = loaded, tuple(tasks), motion
         self.system = loaded.system
@@ -103,11 +107,8 @@ class Viewer:
         self.server.initial_camera.position = tuple(centre + extent * np.array([1.1, -1.1, 0.8]))  # the cell fills the view
         self.server.scene.add_grid("/floor", width=4.0, height=4.0, cell_size=0.1, position=(0.0, 0.0, -1e-3))
         self._geoms = self._add_geoms("/scene", opacity=None)
-        from .search.planning import _Checker
-
         self._closest = _Checker(loaded.scene, 0.0)
         self._ghosts = []
-        self._primitives = {}
         self._scales = {}
         self._lock = threading.Lock()
         self._show_lock = threading.RLock()
@@ -333,7 +334,7 @@ def _wxyz_z_to(n):
 
 
 def view(scene_path: Path, task_path: Path | None = None, motion_path: Path | None = None, host: str = "127.0.0.1",
-         port: int = 8080, targets: int = 5) -> Viewer:
+         port: int = 8080, targets: int = 5, scales: bool = True) -> Viewer:
     """Load the files and start the viewer (returns it serving; `jcbp view` then waits for Ctrl-C)."""
     from .ksmg import load_tasks
     from .ksmg.scenefile import load_scene
@@ -341,4 +342,4 @@ def view(scene_path: Path, task_path: Path | None = None, motion_path: Path | No
     loaded = load_scene(scene_path)
     tasks = load_tasks(task_path, loaded.names, start_poses=loaded.start_poses) if task_path is not None else ()
     motion = load_motion(motion_path, loaded.system) if motion_path is not None else None
-    return Viewer(loaded, tasks, motion, targets=targets, host=host, port=port)
+    return Viewer(loaded, tasks, motion, targets=targets, host=host, port=port, scales=scales)

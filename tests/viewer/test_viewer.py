@@ -123,3 +123,13 @@ def test_the_page_shows_constraint_values_scales_and_approach_targets(viewer, br
     page = browser.find_element("tag name", "body").text
     _wait(lambda: "coincident" in browser.find_element("tag name", "body").text, timeout=30, what="the values panel")
     assert "closest pair:" in browser.find_element("tag name", "body").text or "closest pair:" in page
+
+
+def test_jcbp_view_refuses_a_motion_of_other_joints(tmp_path, capsys):
+    from jcbp import cli
+
+    np.savez(tmp_path / "motion.npz", t=np.zeros(2), q=np.zeros((2, 3)), phase=np.zeros(2, int),
+             labels=np.asarray(["task1:process"]), joints=np.asarray(["a/j1", "a/j2", "a/j3"]))
+    argv = ["view", str(DATA / "scene.toml"), str(DATA / "task.task"), "--motion", str(tmp_path / "motion.npz")]
+    assert cli.main(argv) == 2
+    assert "are not the scene's ['three_link/yaw', 'three_link/shoulder', 'three_link/elbow']" in capsys.readouterr().err
