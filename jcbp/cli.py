@@ -1,5 +1,5 @@
 """Command line: `jcbp demo` (the main job), `jcbp run scene.toml task.task`, `jcbp list`,
-`jcbp reproduce <case>`, `jcbp zoo`."""
+`jcbp view scene.toml [task] [--motion motion.npz]`, `jcbp reproduce <case>`, `jcbp zoo`, `jcbp --version`."""
 
 from __future__ import annotations
 
@@ -204,23 +204,73 @@ def run_files(scene_path: Path, task_path: Path, out: Path, short: bool = False,
         if "e_iq_violation_max_second_half" in ph:
             extra += f", inequality violation {ph['e_iq_violation_max_second_half']:.2e}"
         md = ph["min_distance_m"]
-        print(f"  {ph['task']} {ph['phase']}: {ph['duration_s']:.2f} s{extra}, min distance "
+        label = ph["phase"] if ph["task"] == ph["phase"] else f"{ph['task']} {ph['phase']}"
+        print(f"  {label}: {ph['duration_s']:.2f} s{extra}, min distance "
               f"{'n/a' if md is None else f'{md * 1e3:.1f} mm'}, joint limits exceeded by "
               + ", ".join(f"{k} {v:.2g}" for k, v in ph["limit_violation"].items()))
     print(f"  outputs in {out}/: {', '.join(rep['outputs'])}; wall time {time.perf_counter() - t0:.1f} s")
     return 0
 
 
-def list_cases() -> str:
-    from . import cases
+def view_files(args) -> int:
+    """`jcbp view`: serve until Ctrl-C; exit 2 with one line on stderr for a bad file."""
+    import time
 
-    rows = ["| case | title |", "|---|---|"]
+    from .ksmg import TaskFileError
+    from .ksmg.scenefile import SceneFileError
+
+    try:
+        import viser  # noqa: F401
+    except ImportError:
+        print("jcbp view: needs viser (pip install 'jcbp[view]')", file=sys.stderr)
+        return 2
+    from .viewer import view
+
+    try:
+        v = view(args.scene, args.task, args.motion, host=args.host, port=args.port, targets=args.targets)
+    except (SceneFileError, TaskFileError, ValueError, OSError) as err:
+        print(f"jcbp view: {err}", file=sys.stderr)
+        return 2
+    print(f"jcbp view: {v.url} (Ctrl-C ends)", flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        v.stop()
+    return 0
+
+
+def list_cases() -> str:
+    """Every key `jcbp reproduce` takes: the thesis cases and the Sec. 4.4 analysis studies."""
+    from . import cases
+    from .analysis.reproduce import TITLES
+
+    rows = ["| key | title |", "|---|---|"]
     rows += [f"| {k} | {cases.get(k).TITLE} |" for k in cases.KEYS]
+    rows += [f"| {k} | {title} |" for k, title in TITLES.items()]
     return "\n".join(rows)
+
+
+def version() -> str:
+    """jcbp's version and the versions of what it runs on."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist
+
+    from . import __version__
+
+    def known(name):
+        try:
+            return dist(name)
+        except PackageNotFoundError:
+            return "not installed"
+
+    return f"jcbp {__version__} (jax {known('jax')}, jaxlib {known('jaxlib')}, mujoco {known('mujoco')}, python " \
+           f"{sys.version.split()[0]})"
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="jcbp", description="JAX constraint-based robot programming")
+    parser.add_argument("--version", action="version", version=version())
     sub = parser.add_subparsers(dest="cmd", required=True)
     p_demo = sub.add_parser("demo", help="the main job: multi-robot welding end to end (approach, process, retreat)")
     p_demo.add_argument("--out", type=Path, default=Path("demo_out"))
@@ -232,9 +282,17 @@ def main(argv=None) -> int:
     p_run.add_argument("--short", action="store_true", help="at most 2 s of each process (CI)")
     p_run.add_argument("--no-animation", action="store_true", help="skip the GIF")
     p_run.add_argument("--check", action="store_true", help="only load and compile the files, print the task")
-    sub.add_parser("list", help="the thesis cases `reproduce` knows")
+    p_view = sub.add_parser("view", help="the web viewer (viser): scene, task primitives, a motion on a time slider")
+    p_view.add_argument("scene", type=Path, help="scene file (TOML)")
+    p_view.add_argument("task", type=Path, nargs="?", default=None, help="task file: its primitives, constraint "
+                        "values, task scales and approach targets")
+    p_view.add_argument("--motion", type=Path, default=None, help="motion.npz written by jcbp run")
+    p_view.add_argument("--host", default="127.0.0.1")
+    p_view.add_argument("--port", type=int, default=8080)
+    p_view.add_argument("--targets", type=int, default=5, help="approach-search targets shown as ghosts (0: none)")
+    sub.add_parser("list", help="every key `reproduce` knows (thesis cases and Sec. 4.4 studies)")
     p_rep = sub.add_parser("reproduce", help="run a thesis case: figures (PNG) and <case>.json")
-    p_rep.add_argument("case", help="a case key (jcbp list) or fig4.24 | tab4.7 | fig4.26 | fig4.29 | theorem1")
+    p_rep.add_argument("case", help="a case key or an analysis key (jcbp list)")
     p_rep.add_argument("--out", type=Path, default=Path("reproduce_out"))
     p_rep.add_argument("--method", default=None, choices=("basic", "fast", "opt"),
                        help="eSNS method (default: the one the thesis used for the case)")
@@ -255,6 +313,8 @@ def main(argv=None) -> int:
     if args.cmd == "run":
         return run_files(args.scene, args.task, args.out, short=args.short, animate=not args.no_animation,
                          check=args.check)
+    if args.cmd == "view":
+        return view_files(args)
     if args.cmd == "list":
         print(list_cases())
         return 0

@@ -10,7 +10,17 @@ from pathlib import Path
 
 import numpy as np
 
-KEYS = ("fig4.24", "tab4.7", "fig4.26", "fig4.29", "fig4.30", "fig4.31", "fig4.32", "theorem1")
+TITLES = {
+    "fig4.24": "Fig. 4.24: CLIK iterations to converge vs γT, Euler vs RK4 (iiwa7, constant pose)",
+    "tab4.7": "Tab. 4.7: Euler vs RK4 iterations from 9 random initial configurations",
+    "fig4.26": "Fig. 4.26: tracking error vs T with and without feed-forward, Euler vs RK4",
+    "fig4.29": "Fig. 4.29: case 3 with feed-forward, joint velocities, Euler vs RK4",
+    "fig4.30": "Fig. 4.30: case 3 with feed-forward, tracking error, Euler vs RK4",
+    "fig4.31": "Fig. 4.31: case 3 without feed-forward, joint velocities, Euler vs RK4",
+    "fig4.32": "Fig. 4.32: case 3 without feed-forward, tracking error, Euler vs RK4",
+    "theorem1": "Theorem 1: certified convergence constants and admissible (γ, ‖e₀‖) sets vs rollouts (4.4.2)",
+}
+KEYS = tuple(TITLES)
 CASE3 = {"fig4.29": ("feedforward", "qd"), "fig4.30": ("feedforward", "e"), "fig4.31": ("no_feedforward", "qd"),
          "fig4.32": ("no_feedforward", "e")}  # Case 3: (feedforward?, joint velocity | tracking error)
 

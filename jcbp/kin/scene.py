@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from .dynamics import DISTANCE_MARGIN, _contact, _mjx
 from .model import _spec, _unit_quat, _vec
@@ -141,7 +142,12 @@ def _compile(key, margin: float | None = None):
             size[2] = 0.05  # grid spacing of the drawn patch
         spec.worldbody.add_geom(name=f"obstacle/{o.name}", type=gtype[o.type], size=size, pos=list(o.pos),
                                 quat=list(o.quat), rgba=list(o.rgba))
-    spec.worldbody.add_light(pos=[0.0, 0.0, 4.0], dir=[0.0, 0.0, -1.0], diffuse=[0.6, 0.6, 0.6])
+    # what renderings need (no effect on contacts): a sky gradient instead of a black void, a key
+    # light from above with shadows and a fill light from the side
+    spec.add_texture(name="jcbp_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.93, 0.95, 0.98], rgb2=[0.62, 0.68, 0.78], width=64, height=64)
+    spec.worldbody.add_light(pos=[0.0, 0.0, 4.0], dir=[0.0, 0.0, -1.0], diffuse=[0.6, 0.6, 0.6], castshadow=True)
+    spec.worldbody.add_light(pos=[3.0, -3.0, 2.0], dir=[-0.6, 0.6, -0.4], diffuse=[0.25, 0.25, 0.25], castshadow=False)
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
     m = spec.compile()
@@ -184,6 +190,7 @@ def _static_contact_geoms(m):
     when this MJX has no such internals (then `_traced_contact_geoms`). A test checks both agree."""
     import mujoco
 
+    _mjx()  # the package first, quietly
     try:
         from mujoco.mjx._src import collision_driver as cd
     except ImportError:
@@ -276,7 +283,7 @@ def check_scene_q(scene: Scene, q):
 
 
 @functools.partial(jax.jit, static_argnames=("scene",))
-def scene_distances(scene: Scene, q):
+def scene_distances(scene: Scene, q: Float[ArrayLike, " n"]) -> Float[Array, " P"]:
     """Signed distance (P,) [m] of every geom pair of the scene that MuJoCo's filters keep
     (negative = penetration), in the order of `scene.pairs`."""
     mjx = _mjx()
@@ -302,8 +309,15 @@ def scene_distances(scene: Scene, q):
     return dist
 
 
+def named_distances(scene: Scene, q: Float[ArrayLike, " n"]) -> dict:
+    """{(geom a, geom b): signed distance [m]} of every pair `scene_distances` reports, closest
+    first (eager; for reading, not under jit)."""
+    d = np.asarray(scene_distances(scene, q))
+    return {tuple(scene.pairs[1][i]): float(d[i]) for i in np.argsort(d, kind="stable")}
+
+
 @functools.partial(jax.jit, static_argnames=("scene",))
-def min_distance(scene: Scene, q):
+def min_distance(scene: Scene, q: Float[ArrayLike, " n"]) -> tuple[Float[Array, ""], Int[Array, ""]]:
     """(minimum signed distance over all pairs [m], index of that pair)."""
     d = scene_distances(scene, q)
     return jnp.min(d), jnp.argmin(d)
