@@ -1,7 +1,8 @@
 """Cross-entropy method, Alg. 2 of Roveda et al. 2022: Gaussian sampling of input sequences, saturation
 to the box, elite refit with smoothing α; returns the best sample seen.
-Sec. 3.4.4 settings: α = 0.9, horizon N = 7, N_it = 4, 15 samples, 4 elites (Tab. 1 says 16 samples
-and 3 iterations; the text of 3.4.4 is taken, as the issue asks)."""
+Defaults: Tab. 1, 16 samples, 3 iterations, 4 elites, horizon N = 7, with α = 0.9 of Sec. 3.4.4 (whose text
+says 15 samples and N_it = 4: the paper contradicts itself; the table is taken, as the authors' public code
+runs 3 iterations and 4 elites). `CEMConfig(samples=15, iterations=4)` is the text's variant."""
 
 from __future__ import annotations
 
@@ -13,8 +14,8 @@ import jax.numpy as jnp
 
 @dataclasses.dataclass(frozen=True)
 class CEMConfig:
-    samples: int = 15
-    iterations: int = 4
+    samples: int = 16  # Tab. 1
+    iterations: int = 3  # Tab. 1
     elites: int = 4
     smoothing: float = 0.9  # α
     horizon: int = 7  # N

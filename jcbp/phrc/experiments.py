@@ -1,11 +1,12 @@
-"""Experiments of issue 8 (CLI `jcbp phrc <experiment>`): Sontag fields (Fig. 2-4), model fit
-(Fig. 6-7), Q-LMPVIC vs MBRLC over a simulated population with and without payload (effort, jerk,
-setpoint-force lag (Fig. 10), oscillations), training time from scratch. Every run writes a JSON
-of all numbers (and PNG figures) to `out`.
+"""Experiments of issues 8 and 16 (CLI `jcbp phrc <experiment>`): Sontag fields (Fig. 2-4), model fit
+(Fig. 6-7), Q-LMPVIC vs MBRLC over a simulated population with and without payload, repeated over seeds
+(effort, jerk, setpoint-force lag (Fig. 10), oscillations; mean ± 95 % CI over seeds and per-user win
+fractions against MBRLC), training time from scratch. Every run writes a JSON of all numbers and PNG
+figures (Fig. 8/11-like bars, a Fig. 10-like session, learning curves, Sontag fields) to `out`.
 
-Sizes: `small` (tests, notebook: tiny nets, few users/motions), `cpu` (20 users × 10 motions with
-reduced model nets, what this repository's CPU numbers come from), `full` (Tab. 1 sizes everywhere;
-meant for a GPU)."""
+Sizes: `small` (tests, notebook: tiny nets, few users/motions, 2 seeds), `cpu` (5 seeds × 20 users × 10
+motions with reduced model nets, what this repository's CPU numbers come from), `full` (Tab. 1 sizes
+everywhere; meant for a GPU)."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy import stats
 
 from . import human as hm
 from . import mbrlc, metrics, models, qlmpvic, session, sontag
@@ -29,6 +31,7 @@ from .cem import CEMConfig
 class Size:
     users: int = 20
     motions: int = 10
+    seeds: int = 5  # independent repetitions of the whole pipeline (exploration, fit, pre-training, population)
     explore_sessions: int = 8  # exploration sessions (random inputs) for the model pre-fit
     fit_epochs: int = 300
     pretrain_sessions: int = 6  # online sessions on the nominal user (the paper's pre-training)
@@ -38,46 +41,78 @@ class Size:
     actor_hidden: tuple = (64,) * 3
     critic_hidden: tuple = (128,) * 3
     cem_horizon: int = 7
-    ablation: bool = True  # also run Q-LMPVIC without the Lyapunov bounds (87)
+    variants: tuple = ("qlmpvic", "qlmpvic_projected", "qlmpvic_no_lyapunov", "qlmpvic_band", "mbrlc", "mbrlc_assist",
+                       "fixed")
 
 
 SIZES = {
-    "small": Size(users=3, motions=2, explore_sessions=2, fit_epochs=30, pretrain_sessions=2, scratch_users=2,
-                  scratch_sessions=2, model_hidden=(32, 32), actor_hidden=(16, 16, 16), critic_hidden=(16, 16, 16),
-                  cem_horizon=3, ablation=False),
+    "small": Size(users=3, motions=2, seeds=2, explore_sessions=2, fit_epochs=30, pretrain_sessions=2,
+                  scratch_users=2, scratch_sessions=2, model_hidden=(32, 32), actor_hidden=(16, 16, 16),
+                  critic_hidden=(16, 16, 16), cem_horizon=3, variants=("qlmpvic", "mbrlc", "fixed")),
     "cpu": Size(model_hidden=(128,) * 3),
     "full": Size(),
 }
 
+AUTHORS_BAND = ((0.48, 2.0), (0.52, 3.0))  # the clip of h in the authors' public code (h₁ [m], h₂)
+INDICATORS = ("mean_abs_force", "peak_abs_force", "rms_jerk", "oscillations", "setpoint_force_lag")
+
 
 def configs(size: Size, tb: tbm.Testbed):
+    """The paper's Q-LMPVIC and MBRLC configurations at this size."""
     cemc = CEMConfig(horizon=size.cem_horizon)
     q = qlmpvic.QConfig(model_hidden=size.model_hidden, actor_hidden=size.actor_hidden,
-                        critic_hidden=size.critic_hidden, cem=cemc, dt_hl=tb.hl_dt, deadband=tb.deadband)
+                        critic_hidden=size.critic_hidden, cem=cemc, dt_hl=tb.hl_dt)
     m = mbrlc.MConfig(model_hidden=size.model_hidden, cem=cemc, dt_hl=tb.hl_dt,
                       wall_low=tb.wall_low, wall_high=tb.wall_high)
     return q, m
 
 
+def variant_controllers(size: Size, tb: tbm.Testbed) -> dict:
+    """name → (family "qlmpvic" | "mbrlc" | None, Controller, config): every variant one switch away from
+    the paper's configuration."""
+    q, m = configs(size, tb)
+    qv = {"qlmpvic": q, "qlmpvic_projected": dataclasses.replace(q, project_applied=True),
+          "qlmpvic_no_lyapunov": dataclasses.replace(q, lyapunov=False),
+          "qlmpvic_band": dataclasses.replace(q, sontag_band=AUTHORS_BAND)}
+    mv = {"mbrlc": m, "mbrlc_assist": m.assist()}
+    out = {}
+    for name in size.variants:
+        if name in qv:
+            out[name] = ("qlmpvic", session.qlmpvic_controller(qv[name], tb.stiffness), qv[name])
+        elif name in mv:
+            out[name] = ("mbrlc", session.mbrlc_controller(mv[name]), mv[name])
+        elif name == "fixed":
+            out[name] = (None, session.fixed_controller(), None)
+        else:
+            raise ValueError(f"unknown variant {name!r}; known: {', '.join([*qv, *mv, 'fixed'])}")
+    if "mbrlc" not in out:
+        raise ValueError("the variants must include 'mbrlc' (the reference of the win fractions)")
+    return out
+
+
 # ---------------------------------------------------------------- Fig. 2-4: Sontag fields
+
+
+def analytic_fields(z, K_h, D_h, M_h, tb=tbm.Testbed()):
+    """f, g₁, g₂ of the analytic model (6)/(33)-(36) along z (each (..., 3)) with u₂ the damping *ratio*
+    of testbed.py: D_r = 2 ζ √(K_r M_r) is linear in ζ, so g₂ = [-2 √(K_r M_r) ẋ / M, 0, 0], M = M_r + M_h,
+    K_tot = K_r + K_h, z = [ẋ, x, f_h] (x measured from the setpoint's origin)."""
+    M, Kt = tb.mass + M_h, tb.stiffness + K_h
+    zero = 0 * z[..., 0]
+    f = jnp.stack([-(D_h * z[..., 0] + Kt * z[..., 1] - z[..., 2]) / M, z[..., 0], -K_h * z[..., 0]], -1)
+    g1 = jnp.stack([Kt / M + zero, zero, zero], -1)
+    g2 = jnp.stack([-tbm.damping_from_ratio(1.0, tb.stiffness, tb.mass) * z[..., 0] / M, zero, zero], -1)
+    return f, g1, g2
 
 
 def sontag_fields(out: Path, n: int = 41, K_h=300.0, D_h=15.0, M_h=1.5, tb=tbm.Testbed()) -> dict:
     """h₁, h₂ (31) and the closed-loop field over (ẋ, f_h) for the analytic model (6) with constant
     human parameters (mid-range of human.RANGES), x on the quasi-static manifold x = -f_h / K_h."""
-    M, Kt = tb.mass + M_h, tb.stiffness + K_h
     xd = np.linspace(-0.5, 0.5, n)
     fh = np.linspace(-20.0, 20.0, n)
     XD, FH = np.meshgrid(xd, fh)
     Z = jnp.stack([XD, -FH / K_h, FH], -1)
-
-    def fields(z):
-        f = jnp.stack([-(D_h * z[..., 0] + Kt * z[..., 1] - z[..., 2]) / M, z[..., 0], -K_h * z[..., 0]], -1)
-        g1 = jnp.stack([Kt / M + 0 * z[..., 0], 0 * z[..., 0], 0 * z[..., 0]], -1)
-        g2 = jnp.stack([-z[..., 0] / M, 0 * z[..., 0], 0 * z[..., 0]], -1)
-        return f, g1, g2
-
-    f, g1, g2 = fields(Z)
+    f, g1, g2 = analytic_fields(Z, K_h, D_h, M_h, tb)
     a, b, _ = sontag.lie_derivatives(sontag.lyapunov_gradient(Z), f, g1, g2)
     h = sontag.sontag(a, b)
     zdot = f + g1 * h[..., :1] + g2 * h[..., 1:]
@@ -91,16 +126,13 @@ def sontag_fields(out: Path, n: int = 41, K_h=300.0, D_h=15.0, M_h=1.5, tb=tbm.T
 
 
 def _plot_fields(out, XD, FH, h, zdot):
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axs = plt.subplots(1, 3, figsize=(14, 4))
     for i, ax in enumerate(axs[:2]):
         c = ax.contourf(XD, FH, h[..., i], 30)
         fig.colorbar(c, ax=ax)
-        ax.set(xlabel="ẋ [m/s]", ylabel="f_h [N]", title=f"Sontag h{i + 1} (Fig. {2 + i})")
+        ax.set(xlabel="ẋ [m/s]", ylabel="f_h [N]", title=f"Sontag h{i + 1} [{('m', 'ratio')[i]}] (Fig. {2 + i})")
     axs[2].streamplot(XD, FH, zdot[..., 0], zdot[..., 2], density=1.2)
     axs[2].set(xlabel="ẋ [m/s]", ylabel="f_h [N]", title="closed loop (ẍ, ḟ_h) (Fig. 4)")
     fig.tight_layout()
@@ -145,44 +177,45 @@ def fit(agent, data, key, cfg, epochs, split=0.8):
 
 
 def model_fit(out: Path, size: Size, key, tb=tbm.Testbed(), plot=True) -> tuple[dict, dict]:
-    """Fig. 6 (train/test loss) and Fig. 7 (measured vs predicted Δz) for the Q-LMPVIC ensemble.
-    Returns (json dict, fitted artefacts for the comparison)."""
-    qc, mc = configs(size, tb)
+    """Fig. 6 (train/test loss) and Fig. 7 (measured vs predicted Δz) for the Q-LMPVIC ensemble; the MBRLC
+    ensembles (one per setpoint law among the variants) fitted the same way on their own exploration data.
+    Returns (json dict, fitted agents by variant name: every Q-LMPVIC variant shares one model)."""
+    qc, _ = configs(size, tb)
+    mconfs = {n: c for n, (fam, _, c) in variant_controllers(size, tb).items() if fam == "mbrlc"}
     k = jax.random.split(key, 6)
     users = _stack_users([hm.nominal()] + [jax.tree_util.tree_map(lambda l: l[i], hm.sample_population(k[0], size.explore_sessions))
                                             for i in range(size.explore_sessions - 1)])
     q_imp = lambda u, z: (u[0], jnp.asarray(tb.stiffness, u.dtype), u[1])  # noqa: E731
-    m_imp = lambda u, z: (mbrlc.setpoint(z, u[0], mc), u[0], u[1])  # noqa: E731
     t0 = time.perf_counter()
     qdata = explore(tb, q_imp, qc.u_min, qc.u_max, users, k[1], size.motions)
-    mdata = explore(tb, m_imp, mc.u_min, mc.u_max, users, k[2], size.motions)
     t_explore = time.perf_counter() - t0
     qa = qlmpvic.init(k[3], qc)
     t0 = time.perf_counter()
     qa, qtr, qte, (zt, ut, znt) = fit(qa, qdata, k[4], qc, size.fit_epochs)
     t_fit = time.perf_counter() - t0
-    ma = mbrlc.init(k[3], mc)
-    ma_q = qlmpvic.Agent(ma.model, ma.model_opt, qa.actor, qa.actor_opt, qa.critic, qa.critic_opt, ma.norm)
-    ma_q, mtr, mte, _ = fit(ma_q, mdata, k[5], qc, size.fit_epochs)
-    ma = mbrlc.MAgent(ma_q.model, ma_q.model_opt, ma_q.norm)
+    fitted = {n: qa for n, (fam, _, _) in variant_controllers(size, tb).items() if fam == "qlmpvic"}
+    res = {"transitions": int(len(qdata[0])), "epochs": size.fit_epochs,
+           "qlmpvic_train_loss": [float(qtr[0]), float(qtr[-1])], "qlmpvic_test_loss": [float(qte[0]), float(qte[-1])]}
+    for name, mc in mconfs.items():
+        m_imp = lambda u, z, mc=mc: (mbrlc.setpoint(z, u[0], mc), u[0], u[1])  # noqa: E731
+        mdata = explore(tb, m_imp, mc.u_min, mc.u_max, users, k[2], size.motions)
+        ma = mbrlc.init(k[3], mc)
+        ma_q = qlmpvic.Agent(ma.model, ma.model_opt, qa.actor, qa.actor_opt, qa.critic, qa.critic_opt, ma.norm)
+        ma_q, mtr, mte, _ = fit(ma_q, mdata, k[5], qc, size.fit_epochs)
+        fitted[name] = mbrlc.MAgent(ma_q.model, ma_q.model_opt, ma_q.norm)
+        res[f"{name}_train_loss"], res[f"{name}_test_loss"] = [float(mtr[0]), float(mtr[-1])], [float(mte[0]), float(mte[-1])]
     pred = np.asarray(qlmpvic.mean_delta(qa, jnp.asarray(zt), jnp.asarray(ut)))
     meas = znt - zt
     rmse = np.sqrt(np.mean((pred - meas) ** 2, 0))
-    res = {"transitions": int(len(qdata[0])), "epochs": size.fit_epochs,
-           "qlmpvic_train_loss": [float(qtr[0]), float(qtr[-1])], "qlmpvic_test_loss": [float(qte[0]), float(qte[-1])],
-           "mbrlc_train_loss": [float(mtr[0]), float(mtr[-1])], "mbrlc_test_loss": [float(mte[0]), float(mte[-1])],
-           "test_rmse_dz": {"dxdot_m_s": float(rmse[0]), "dx_m": float(rmse[1]), "dfh_N": float(rmse[2])},
-           "test_std_dz": {"dxdot_m_s": float(meas[:, 0].std()), "dx_m": float(meas[:, 1].std()), "dfh_N": float(meas[:, 2].std())},
-           "explore_s": t_explore, "fit_s": t_fit}
+    res.update({"test_rmse_dz": {"dxdot_m_s": float(rmse[0]), "dx_m": float(rmse[1]), "dfh_N": float(rmse[2])},
+                "test_std_dz": {"dxdot_m_s": float(meas[:, 0].std()), "dx_m": float(meas[:, 1].std()), "dfh_N": float(meas[:, 2].std())},
+                "explore_s": t_explore, "fit_s": t_fit})
     if plot:
         _plot_fit(out, qtr, qte, meas, pred)
-    return res, {"qlmpvic": qa, "mbrlc": ma}
+    return res, fitted
 
 
 def _plot_fit(out, tr, te, meas, pred):
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axs = plt.subplots(1, 4, figsize=(16, 3.5))
@@ -215,9 +248,8 @@ def _metrics_all(log, users, tb, motions):
 
 
 def _summary(rows):
-    keys = rows[0].keys()
     return {k: {"mean": float(np.mean([r[k] for r in rows])), "std": float(np.std([r[k] for r in rows])),
-                "per_user": [float(r[k]) for r in rows]} for k in keys}
+                "per_user": [float(r[k]) for r in rows]} for k in rows[0]}
 
 
 def pretrain(tb, ctrl, agent, h, key, sessions, motions):
@@ -234,57 +266,202 @@ def pretrain(tb, ctrl, agent, h, key, sessions, motions):
     return agent, hist
 
 
-def compare(out: Path, size: Size, key, tb=tbm.Testbed(), fitted=None) -> dict:
-    """Q-LMPVIC vs MBRLC (and the fixed-impedance reference) over the population, without and with
-    payload, each user one session of `motions` up-down motions with online learning on."""
-    qc, mc = configs(size, tb)
+def box_collapsed_fraction(box) -> list:
+    """Fraction of logged steps where Ū of (87) is a single point, per input; box (..., 4) = [lo, hi] as
+    session.SessionLog.box logs it (the model in use at each step)."""
+    lo, hi = np.asarray(box)[..., :2].reshape(-1, 2), np.asarray(box)[..., 2:].reshape(-1, 2)
+    return [float(v) for v in np.mean(np.isclose(lo, hi), 0)]
+
+
+def compare_seed(size: Size, key, tb=tbm.Testbed(), fitted=None, keep_logs: bool = False) -> dict:
+    """One repetition: pre-train every variant on the nominal user (from the same fitted models), then
+    the population (without and with payload; the same users and session keys for every variant), each
+    user one session of `motions` up-down motions with online learning on. Per-user indicators."""
+    variants = variant_controllers(size, tb)
     k = jax.random.split(key, 8)
     if fitted is None:
-        _, fitted = model_fit(out, size, k[0], tb, plot=False)
-    qctrl, mctrl = session.qlmpvic_controller(qc, tb.stiffness), session.mbrlc_controller(mc)
-    qc_free = dataclasses.replace(qc, lyapunov=False)
-    fctrl = session.qlmpvic_controller(qc_free, tb.stiffness)
+        _, fitted = model_fit(Path("."), size, k[0], tb, plot=False)
+    res = {"pretrain_mean_abs_force": {}, "scenarios": {}}
+    agents = {}
     t0 = time.perf_counter()
-    qa, qhist = pretrain(tb, qctrl, fitted["qlmpvic"], hm.nominal(), k[1], size.pretrain_sessions, size.motions)
-    fa, fhist = (pretrain(tb, fctrl, fitted["qlmpvic"], hm.nominal(), k[1], size.pretrain_sessions, size.motions)
-                 if size.ablation else (None, []))
-    ma, mhist = pretrain(tb, mctrl, fitted["mbrlc"], hm.nominal(), k[2], size.pretrain_sessions, size.motions)
-    t_pre = time.perf_counter() - t0
-    res = {"pretrain_mean_abs_force": {"qlmpvic": qhist, "mbrlc": mhist, "qlmpvic_no_lyapunov": fhist},
-           "pretrain_s": t_pre, "scenarios": {}}
-    nb = session.n_blocks_for(tb, qc.n_h, float(hm.max_session_duration(size.motions)))
+    for name, (fam, ctrl, _) in variants.items():
+        if fam is not None:
+            agents[name], res["pretrain_mean_abs_force"][name] = pretrain(
+                tb, ctrl, fitted[name], hm.nominal(), k[1] if fam == "qlmpvic" else k[2], size.pretrain_sessions, size.motions)
+        else:
+            agents[name] = None
+    res["pretrain_s"] = time.perf_counter() - t0
+    logs = {}
     for payload in (False, True):
+        scen_name = "payload" if payload else "no_payload"
         users = hm.sample_population(k[3], size.users, payload=payload)
         scen = {}
-        runs = [("qlmpvic", qctrl, qa), ("mbrlc", mctrl, ma), ("fixed", session.fixed_controller(), None)]
-        if size.ablation:
-            runs.insert(2, ("qlmpvic_no_lyapunov", fctrl, fa))
-        for name, ctrl, st in runs:
+        for name, (fam, ctrl, _) in variants.items():
             t0 = time.perf_counter()
-            _, log, info = _population_run(tb, ctrl, st, users, k[4], nb, True, size.motions, False)
+            nb = session.n_blocks_for(tb, ctrl.n_h, float(hm.max_session_duration(size.motions)))
+            _, log, info = _population_run(tb, ctrl, agents[name], users, k[4], nb, True, size.motions, False)
             jax.block_until_ready(log)
-            wall = time.perf_counter() - t0
-            scen[name] = _summary(_metrics_all(log, users, tb, size.motions))
-            scen[name]["wall_s"] = wall
+            scen[name] = {"wall_s": time.perf_counter() - t0, **_summary(_metrics_all(log, users, tb, size.motions))}
             if "finite" in info:  # training blocks whose update (model, critic, actor, CEM) was non-finite
                 bad = np.asarray(~info["finite"])
                 scen[name]["nonfinite_blocks"] = bad.reshape(bad.shape[0] * bad.shape[1], -1).sum(0).tolist()
-            if name.startswith("qlmpvic"):
+            if fam == "qlmpvic":
                 u = np.asarray(log.u)
-                scen[name]["setpoint_at_a_bound_frac"] = float(np.mean(np.isclose(u[..., 0], qc.u_min[0])
-                                                                       | np.isclose(u[..., 0], qc.u_max[0])))
-                lo, hi, _, _ = jax.vmap(lambda z: qlmpvic.lyapunov_box(qa, z, qc))(jnp.asarray(log.z).reshape(-1, 3))
-                scen[name]["lyapunov_box_collapsed_frac"] = [float(v) for v in np.mean(np.isclose(lo, hi), 0)]
-        m = scen["mbrlc"]
-        for qn in [n for n in ("qlmpvic", "qlmpvic_no_lyapunov") if n in scen]:  # users where the Q variant beats MBRLC
-            q = scen[qn]
-            scen[f"{qn}_better_frac"] = {kk: float(np.mean(np.array(q[kk]["per_user"]) < np.array(m[kk]["per_user"])))
-                                         for kk in ("mean_abs_force", "peak_abs_force", "rms_jerk", "oscillations")}
-            scen[f"{qn}_beats_mbrlc_on_effort"] = bool(q["mean_abs_force"]["mean"] < m["mean_abs_force"]["mean"])
-        res["scenarios"]["payload" if payload else "no_payload"] = scen
-    res["users"], res["motions"] = size.users, size.motions
-    res["agents"] = {"qlmpvic": qa, "mbrlc": ma}
+                scen[name]["setpoint_at_a_bound_frac"] = float(np.mean(np.isclose(u[..., 0], variants[name][2].u_min[0])
+                                                                       | np.isclose(u[..., 0], variants[name][2].u_max[0])))
+                scen[name]["lyapunov_box_collapsed_frac"] = box_collapsed_fraction(log.box)
+            if keep_logs and not payload:
+                logs[name] = jax.tree_util.tree_map(lambda l: np.asarray(l[0]), log)  # user 0
+        res["scenarios"][scen_name] = scen
+    res["agents"] = agents
+    if keep_logs:
+        res["session_logs"] = logs
     return res
+
+
+def _ci95(x):
+    """Mean and half-width of the 95 % Student-t interval of the mean of x (n ≥ 2; 0 for n = 1)."""
+    x = np.asarray(x, float)
+    n = len(x)
+    half = float(stats.t.ppf(0.975, n - 1) * x.std(ddof=1) / np.sqrt(n)) if n > 1 else 0.0
+    return {"mean": float(x.mean()), "ci95": half, "per_seed": x.tolist()}
+
+
+def statistics(seed_results: list) -> dict:
+    """Over seeds, per scenario, variant and indicator: population mean ± 95 % CI (the seed is the
+    independent unit: users of one seed share its trained agents), the per-user win fraction against
+    MBRLC (the same user and session keys; ties do not count as wins) and the paired difference to MBRLC."""
+    out = {}
+    for scen in seed_results[0]["scenarios"]:
+        out[scen] = {}
+        for name in seed_results[0]["scenarios"][scen]:
+            row = {}
+            for ind in INDICATORS:
+                per = [r["scenarios"][scen][name][ind]["per_user"] for r in seed_results]
+                ref = [r["scenarios"][scen]["mbrlc"][ind]["per_user"] for r in seed_results]
+                row[ind] = _ci95([np.mean(p) for p in per])
+                if name != "mbrlc":
+                    row[ind]["win_frac_vs_mbrlc"] = _ci95([np.mean(np.array(p) < np.array(q)) for p, q in zip(per, ref)])
+                    row[ind]["diff_vs_mbrlc"] = _ci95([np.mean(p) - np.mean(q) for p, q in zip(per, ref)])
+            if "lyapunov_box_collapsed_frac" in seed_results[0]["scenarios"][scen][name]:
+                row["lyapunov_box_collapsed_frac"] = [
+                    _ci95([r["scenarios"][scen][name]["lyapunov_box_collapsed_frac"][i] for r in seed_results]) for i in range(2)]
+            out[scen][name] = row
+    return out
+
+
+def compare(out: Path, size: Size, key, tb=tbm.Testbed(), seeds: int | None = None, fitted0=None, plot=True) -> dict:
+    """`seeds` repetitions of model fit + compare_seed (seed i uses fold_in(key, i); seed 0 may reuse the
+    fitted models of `fitted0`), statistics over them, figures; a partial JSON after every seed."""
+    n_seeds = size.seeds if seeds is None else seeds
+    if n_seeds < 1:
+        raise ValueError(f"seeds must be ≥ 1, got {n_seeds}")
+    per_seed = []
+    t0 = time.perf_counter()
+    for i in range(n_seeds):
+        ki = jax.random.fold_in(key, i)
+        kf, kc = jax.random.split(ki)
+        fitted = fitted0 if (i == 0 and fitted0 is not None) else model_fit(out, size, kf, tb, plot=False)[1]
+        r = compare_seed(size, kc, tb, fitted, keep_logs=(i == 0))
+        per_seed.append(r)
+        print(f"phrc compare: seed {i + 1}/{n_seeds} done ({time.perf_counter() - t0:.0f} s)", flush=True)
+        (out / "phrc_compare_partial.json").write_text(json.dumps(_jsonable({"seeds_done": i + 1, "per_seed": per_seed})))
+    res = {"seeds": n_seeds, "users": size.users, "motions": size.motions, "variants": list(size.variants),
+           "stats": statistics(per_seed), "per_seed": per_seed, "wall_s": time.perf_counter() - t0,
+           "agents": per_seed[0]["agents"], "session_logs": per_seed[0]["session_logs"]}
+    if plot:
+        plot_indicators(out, res["stats"])
+        plot_session(out, res["session_logs"], tb)
+    return res
+
+
+def table(stats_: dict) -> str:
+    """The comparison as text: mean ± 95 % CI over seeds, and the per-user win fraction against MBRLC."""
+    lines = [f"{'scenario':10s} {'variant':20s} " + " ".join(f"{i:>22s}" for i in INDICATORS) + f" {'win|f| vs MBRLC':>16s}"]
+    for scen, sc in stats_.items():
+        for name, row in sc.items():
+            cells = " ".join(f"{row[i]['mean']:12.4g} ± {row[i]['ci95']:<7.3g}" for i in INDICATORS)
+            w = row["mean_abs_force"].get("win_frac_vs_mbrlc")
+            wins = f"{w['mean']:8.2f} ± {w['ci95']:<5.2f}" if w else f"{'—':>16s}"
+            lines.append(f"{scen:10s} {name:20s} {cells} {wins}")
+    return "\n".join(lines)
+
+
+LABELS = {"mean_abs_force": "mean |f_h| [N] (effort)", "peak_abs_force": "peak |f_h| [N]",
+          "rms_jerk": "RMS jerk [m/s³] (smoothness)", "oscillations": "extra reversals (stability)",
+          "setpoint_force_lag": "setpoint-force lag [s] (Fig. 10)"}
+
+
+def plot_indicators(out: Path, stats_: dict):
+    """Fig. 8/11-like: one panel per indicator, bars per variant (mean over seeds, 95 % CI whiskers),
+    no payload (scenario i) and payload (scenario ii) side by side."""
+    import matplotlib.pyplot as plt
+
+    scens = list(stats_)
+    names = list(stats_[scens[0]])
+    fig, axs = plt.subplots(1, len(INDICATORS), figsize=(4 * len(INDICATORS), 4))
+    w = 0.8 / len(names)
+    for ax, ind in zip(axs, INDICATORS):
+        for j, name in enumerate(names):
+            m = [stats_[s][name][ind]["mean"] for s in scens]
+            c = [stats_[s][name][ind]["ci95"] for s in scens]
+            ax.bar(np.arange(len(scens)) + (j - (len(names) - 1) / 2) * w, m, w, yerr=c, capsize=3, label=name)
+        ax.set_xticks(range(len(scens)), scens)
+        ax.set_title(LABELS[ind], fontsize=9)
+    axs[0].legend(fontsize=7)
+    fig.suptitle("indicators, mean over seeds ± 95 % CI (cf. Fig. 8 / Fig. 11)")
+    fig.tight_layout()
+    fig.savefig(out / "fig8_11_indicators.png", dpi=80)
+    plt.close(fig)
+
+
+def plot_session(out: Path, logs: dict, tb=tbm.Testbed()):
+    """Fig. 10-like: one user's session (seed 0, user 0, no payload) per variant: setpoint and hand
+    position, interaction force, K and ζ."""
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(4, 1, figsize=(11, 9), sharex=True)
+    for name, log in logs.items():
+        t_hl = np.arange(len(log.x_d)) * tb.hl_dt
+        line = axs[0].step(t_hl, log.x_d, where="post", lw=1, label=f"{name} x_d")[0]
+        axs[0].plot(np.arange(len(log.ticks.x)) * tb.dt, log.ticks.x, color=line.get_color(), lw=0.5, ls=":")
+        axs[1].plot(np.arange(len(log.ticks.f_hand)) * tb.dt, log.ticks.f_hand, color=line.get_color(), lw=0.6, label=name)
+        axs[2].step(t_hl, log.stiffness, where="post", color=line.get_color(), lw=1)
+        axs[3].step(t_hl, log.zeta, where="post", color=line.get_color(), lw=1)
+    axs[0].set(ylabel="x_d (steps), x (dotted) [m]")
+    axs[1].set(ylabel="f_hand [N]")
+    axs[2].set(ylabel="K [N/m]")
+    axs[3].set(ylabel="ζ", xlabel="t [s]")
+    axs[0].legend(fontsize=7, ncol=3)
+    fig.suptitle("one session (seed 0, user 0, no payload), cf. Fig. 10")
+    fig.tight_layout()
+    fig.savefig(out / "fig10_session.png", dpi=80)
+    plt.close(fig)
+
+
+def plot_learning(out: Path, per_seed: list, training: dict | None):
+    """Learning curves: mean |f_h| per pre-training session (nominal user; mean over seeds) per variant,
+    and per training-from-scratch session per user (scenario iii)."""
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(1, 2, figsize=(12, 4))
+    for name in per_seed[0]["pretrain_mean_abs_force"]:
+        h = np.array([r["pretrain_mean_abs_force"][name] for r in per_seed])
+        axs[0].errorbar(np.arange(1, h.shape[1] + 1), h.mean(0), yerr=h.std(0), capsize=2, label=name)
+    axs[0].set(xlabel="pre-training session (nominal user)", ylabel="mean |f_h| [N]", title="pre-training, mean ± sd over seeds")
+    axs[0].legend(fontsize=7)
+    if training is not None:
+        hist = np.array(training["mean_abs_force_per_session"])
+        minutes = np.arange(1, hist.shape[0] + 1) * training["session_s"] / 60
+        for i in range(hist.shape[1]):
+            axs[1].plot(minutes, hist[:, i], marker=".", label=f"user {i}")
+        if training.get("reference") is not None:
+            axs[1].axhline(1.1 * training["reference"], color="k", ls="--", lw=0.8, label="1.1 × pre-trained")
+        axs[1].legend(fontsize=7)
+    axs[1].set(xlabel="simulated training time [min]", ylabel="session mean |f_h| [N]", title="Q-LMPVIC from scratch (scenario iii)")
+    fig.tight_layout()
+    fig.savefig(out / "learning_curves.png", dpi=80)
+    plt.close(fig)
 
 
 def training_time(size: Size, key, tb=tbm.Testbed(), reference=None) -> dict:
@@ -320,7 +497,7 @@ def training_time(size: Size, key, tb=tbm.Testbed(), reference=None) -> dict:
 
 def _jsonable(d):
     if isinstance(d, dict):
-        return {k: _jsonable(v) for k, v in d.items() if k != "agents"}
+        return {k: _jsonable(v) for k, v in d.items() if k not in ("agents", "session_logs")}
     if isinstance(d, (list, tuple)):
         return [_jsonable(v) for v in d]
     if isinstance(d, (np.floating, np.integer)):
@@ -331,7 +508,7 @@ def _jsonable(d):
 EXPERIMENTS = ("fields", "model", "compare", "training", "all")
 
 
-def run(experiment: str, out: Path, size: str = "small", seed: int = 0) -> dict:
+def run(experiment: str, out: Path, size: str = "small", seed: int = 0, seeds: int | None = None) -> dict:
     if experiment not in EXPERIMENTS:
         raise ValueError(f"unknown phrc experiment {experiment!r}; known: {', '.join(EXPERIMENTS)}")
     if size not in SIZES:
@@ -350,11 +527,16 @@ def run(experiment: str, out: Path, size: str = "small", seed: int = 0) -> dict:
     if experiment in ("model", "all", "compare"):
         res["model"], fitted = model_fit(out, sz, k[1])
     if experiment in ("compare", "all"):
-        res["compare"] = compare(out, sz, k[2], fitted=fitted)
+        res["compare"] = compare(out, sz, k[2], seeds=seeds, fitted0=fitted)
     if experiment in ("training", "all"):
-        ref = res["compare"]["scenarios"]["no_payload"]["qlmpvic"]["mean_abs_force"]["mean"] if "compare" in res else None
+        ref = res["compare"]["stats"]["no_payload"]["qlmpvic"]["mean_abs_force"]["mean"] if "compare" in res else None
         res["training"] = training_time(sz, k[3], reference=ref)
+    if experiment in ("compare", "training", "all"):
+        plot_learning(out, res["compare"]["per_seed"] if "compare" in res else
+                      [{"pretrain_mean_abs_force": {}}], res.get("training"))
     res["wall_s"] = time.perf_counter() - t0
+    if "compare" in res:
+        res["table"] = table(res["compare"]["stats"])
     res = _jsonable(res)
     (out / f"phrc_{experiment}.json").write_text(json.dumps(res, indent=1))
     return res
@@ -364,11 +546,14 @@ def add_arguments(p: argparse.ArgumentParser):
     p.add_argument("experiment", choices=EXPERIMENTS)
     p.add_argument("--out", type=Path, default=Path("phrc_out"))
     p.add_argument("--size", default="small", choices=tuple(SIZES))
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="base key; repetition i uses fold_in(key, i)")
+    p.add_argument("--seeds", type=int, default=None, help="repetitions of the comparison (default: the size's, 5 at cpu/full)")
 
 
 def main(args) -> int:
-    res = run(args.experiment, args.out, args.size, args.seed)
+    res = run(args.experiment, args.out, args.size, args.seed, args.seeds)
     print(json.dumps({k: v for k, v in res.items() if k in ("size", "devices", "wall_s")}, indent=1))
+    if "table" in res:
+        print(res["table"])
     print(f"phrc_{args.experiment}.json and figures in {args.out}/")
     return 0

@@ -1,12 +1,19 @@
-"""MBRLC baseline (Roveda et al. 2020, J. Intell. Robot. Syst. 100:417-433, as described in Roveda et
-al. 2022, Sec. 1.2 and 1.3): an ensemble of ANNs learns the interaction dynamics; an MPC solved by CEM
-at *every* high-level step chooses the impedance stiffness and damping minimising the predicted
-interaction force; the setpoint follows a predefined update law, no Lyapunov constraint.
+"""MBRLC baseline (Roveda et al. 2020, J. Intell. Robot. Syst. 100:417-433) as the Q-LMPVIC paper
+describes it (Roveda et al. 2022, Sec. 1.2): an ensemble of ANNs learns the interaction dynamics and is
+kept updated during the task; an MPC solved by CEM at *every* control step optimises the impedance
+*stiffness and damping* to minimise the predicted interaction force; "the impedance control setpoint
+update law is predefined, and its optimization is not considered"; no stability constraint.
 
-Inputs u = [K_r, ζ_r]: stiffness in [200, 1000] N/m around the nominal 500 N/m (our range), damping
-ratio in [0.1, 5.0] (the Q-LMPVIC range). The predefined setpoint law (our reading: the 2020 paper is
-not in this repository) places the setpoint where the robot's spring adds the measured human force
-once more along the intended direction, x_d = clip(x + c_sp f_h / K_r, walls), c_sp = 1.
+Inputs u = [K_r, ζ_r]: stiffness in [200, 1000] N/m around the nominal 500 N/m (our range; the
+authors' public code uses [50, 5000]), damping ratio in [0.1, 5.0] (the Q-LMPVIC range).
+The 2022 paper does not write the predefined law out. `setpoint_gain` c_sp sets it,
+x_d = clip(x + c_sp f_h / K_r, walls):
+- c_sp = 0 (default, `MConfig()`): the setpoint is the measured position at every step — a law
+  with nothing optimised or added, so the robot moves only by the human's own force against the
+  optimised K and D (the reading we take as the paper's baseline);
+- c_sp = 1 (`MConfig().assist()`, reported as "mbrlc_assist"): the spring adds the measured force
+  once more along the intended direction (the human's push is doubled) — the stronger variant this
+  package used before; not what the paper describes.
 Same ensemble, normalisation, CEM settings and model updates (every N_h steps) as Q-LMPVIC, so the
 comparison isolates the controller structure."""
 
@@ -34,7 +41,7 @@ class MConfig:
     n_h: int = 5
     u_min: tuple = (200.0, 0.1)  # [N/m], ratio
     u_max: tuple = (1000.0, 5.0)
-    setpoint_gain: float = 1.0  # c_sp
+    setpoint_gain: float = 0.0  # c_sp of x_d = x + c_sp f_h / K (0: the paper's predefined law, see above)
     wall_low: float = 0.3
     wall_high: float = 0.7
     cem: CEMConfig = CEMConfig()
@@ -45,6 +52,10 @@ class MConfig:
     def __post_init__(self):
         if any(a >= b for a, b in zip(self.u_min, self.u_max)) or min(self.u_min[0], self.u_max[0]) <= 0:
             raise ValueError(f"MBRLC: need 0 < u_min < u_max, got {self.u_min}, {self.u_max}")
+
+    def assist(self, gain: float = 1.0) -> "MConfig":
+        """The stronger, non-paper variant: x_d = x + gain · f_h / K (gain 1 doubles the human's push)."""
+        return dataclasses.replace(self, setpoint_gain=gain)
 
     def small(self, **kw) -> "MConfig":
         d = dict(model_hidden=(32, 32))
@@ -66,23 +77,15 @@ def init(key, cfg: MConfig, norm: models.Normaliser | None = None, dtype=None) -
 
 
 def setpoint(z, stiffness, cfg: MConfig):
-    """The predefined setpoint law x_d = clip(x + c_sp f_h / K, walls)."""
+    """The predefined setpoint law x_d = clip(x + c_sp f_h / K, walls) [m]; z = [ẋ, x, f_h], K [N/m]."""
     return jnp.clip(z[1] + cfg.setpoint_gain * z[2] / stiffness, cfg.wall_low, cfg.wall_high)
 
 
 def mpc_cost(agent: MAgent, z0, seqs, cfg: MConfig):
-    """Σ_k γ^k (f_h,k+1 / f_scale)² over the horizon, members rolled out separately, averaged. (S,)"""
-    H = seqs.shape[1]
-
-    def member(p):
-        def step(z, u):
-            z1 = z + models.model_delta(jax.tree_util.tree_map(lambda l: l[None], p), agent.norm, z, u)[0]
-            return z1, z1
-
-        zs = jax.lax.scan(step, jnp.broadcast_to(z0, (seqs.shape[0], 3)), jnp.swapaxes(seqs, 0, 1))[1]
-        return jnp.einsum("k,ks->s", cfg.gamma ** jnp.arange(H, dtype=z0.dtype), (zs[..., 2] / cfg.force_scale) ** 2)
-
-    return jax.vmap(member)(agent.model).mean(0)
+    """Σ_{k=1}^{H} γ^{k-1} (f_h,k / f_scale)² over the horizon, members rolled out separately, averaged. (S,)"""
+    zs = models.ensemble_rollout(agent.model, agent.norm, z0, seqs)  # (H, E, S, 3)
+    disc = cfg.gamma ** jnp.arange(seqs.shape[1], dtype=z0.dtype)
+    return jnp.einsum("k,kes->s", disc, (zs[..., 2] / cfg.force_scale) ** 2) / zs.shape[1]
 
 
 def act(agent: MAgent, z, key, cfg: MConfig):

@@ -83,6 +83,21 @@ def model_delta(params, norm: Normaliser, z, u):
     return ensemble_apply(params, x) * norm.out_std + norm.out_mean
 
 
+def ensemble_rollout(params, norm: Normaliser, z0, seqs):
+    """Every member rolled out on its own from z0 (3,) under input sequences seqs (S, H, 2) by (8),
+    z_{k+1} = z_k + f̌(z_k, u_k) → (H, E, S, 3), the states z_1 … z_H. Members × samples form one
+    batched product per layer, (E, S, in) @ (E, in, out), at every horizon step."""
+    E = jax.tree_util.tree_leaves(params)[0].shape[0]
+    S = seqs.shape[0]
+
+    def step(z, u):  # z (E, S, 3), u (S, 2)
+        x = (jnp.concatenate([z, jnp.broadcast_to(u, (E, S, 2))], axis=-1) - norm.in_mean) / norm.in_std
+        z1 = z + jax.vmap(mlp_apply)(params, x) * norm.out_std + norm.out_mean
+        return z1, z1
+
+    return jax.lax.scan(step, jnp.broadcast_to(z0, (E, S, 3)), jnp.swapaxes(seqs, 0, 1))[1]
+
+
 def actor_apply(params, norm: Normaliser, z, u_min, u_max):
     """ū = tanh(MLP(ẑ)) · u_std + u_avr, eq. (67)-(71); z (..., 3) → (..., 2)."""
     zn = (z - norm.in_mean[:3]) / norm.in_std[:3]

@@ -5,22 +5,17 @@ The high-level input is u = [x̃_d, ζ̃] (setpoint [m], damping ratio, see test
 u_min = [0.3, 0.1], u_max = [0.7, 5.0] (Sec. 3.4.4).
 
 Two jitted entry points (make them with `jitted(cfg)`):
-- `act(agent, z)`: actor inference (67)-(69), then projection onto Ū(z) of (87) computed from the
-  ensemble's control-affine split (11)-(13). The projection is our addition: the actor only
-  approximates the Lyapunov-constrained CEM solution, and (87) is meant to hold for the applied input.
+- `act(agent, z)`: Alg. 3 lines 6-7, the actor's output (67)-(69) is applied. With
+  `QConfig.project_applied` (not in the paper) it is first projected onto Ū(z) of (87).
 - `train(agent, batch, key)`: one training block of Alg. 3 lines 9-19 on N_h transitions: the model
-  update (9) (Adam), the critic Bellman update (78)-(81) per transition (SGD), CEM (Alg. 2) from every
-  z_{n+1} and the actor update (73)-(75) towards the CEM action (Adam, lr 1e-4, 5e-5 when the
-  measured force is inside the deadband — the paper's "decreased when operator and robot do not
-  interact").
+  update (9) (Adam), the critic Bellman update (78)-(81) per transition (SGD), CEM (Alg. 2) inside Ū
+  from every z_{n+1}, and the actor update (73)-(75) towards the CEM action (Adam, lr 1e-4, 5e-5
+  when operator and robot do not interact, Sec. 2.8 / 3.4.3).
 
-Choices the paper leaves open (documented): the stage cost r = (f_h / f_scale)², f_scale = 10 N
-(normalises the critic's target); Q̄(z_{N-1}, u_{N-1}) is the terminal cost of (82) with discount
-γ = 0.9 along the horizon (Tab. 1); Ū is computed at the CEM's initial state and applied to the
-whole sequence (Alg. 2 saturates once, before the prediction loop); the CEM mean starts at the
-actor's action, σ₀ = (u_max - u_min)/4; the CEM cost averages the ensemble members, each rolled
-out on its own (uncertainty-aware, as 2.3 intends); the actor error (73) is measured in the
-normalised [-1, 1] units of the tanh output so the setpoint (m) and the ratio weigh alike.
+`QConfig` holds every switch a comparison needs (one configuration, no code forks): `lyapunov` (Ū of
+(87) or U in the CEM), `project_applied`, `sontag_band` (clip Sontag's h to a band first), `gamma`
+(the critic's discount; (79) is undiscounted) and `cem_gamma` (Tab. 1's γ = 0.9, listed under CEM,
+weighting the horizon of (82)). Choices the paper leaves open are listed in jcbp/phrc/README.md.
 """
 
 from __future__ import annotations
@@ -39,6 +34,8 @@ from .cem import CEMConfig, cem
 
 @dataclasses.dataclass(frozen=True)
 class QConfig:
+    """Hashable (a jit-static closure); every field is a number, tuple or flag."""
+
     model_hidden: tuple = (512,) * 5  # Tab. 1
     ensemble: int = 2
     actor_hidden: tuple = (64,) * 3  # Sec. 2.6: 3 layers, 64 units
@@ -47,7 +44,8 @@ class QConfig:
     lr_critic: float = 1e-3
     lr_actor: float = 1e-4
     lr_actor_idle: float = 5e-5
-    gamma: float = 0.9
+    gamma: float = 1.0  # critic discount: (79) is undiscounted
+    cem_gamma: float = 0.9  # Tab. 1 (CEM): weight γ^k of the k-th step of (82)
     n_h: int = 5  # buffer N_h
     u_min: tuple = (0.3, 0.1)
     u_max: tuple = (0.7, 5.0)
@@ -55,17 +53,26 @@ class QConfig:
     p2: float = sontag.P2
     cem: CEMConfig = CEMConfig()
     dt_hl: float = 0.167  # Δ [s]
-    force_scale: float = 10.0  # [N] cost normalisation
-    deadband: float = 2.0  # [N] |f_h| at or below: "no interaction" (actor lr_actor_idle)
+    force_scale: float = 10.0  # [N] cost normalisation r = (f_h / force_scale)²
+    value_scale: float = 10.0  # Q̄ = value_scale · critic network output (targets of order 1)
+    idle_force: float = 0.0  # [N] measured |f_h| at or below: no interaction (actor lr_actor_idle);
+    #                          z's f_h is already dead-banded, so 0 means "inside the deadband"
     model_epochs: int = 1  # Adam steps on the buffer per training block
     critic_clip: float = 1.0  # global-norm clip of the critic's SGD step
-    lyapunov: bool = True  # Ū = U ∩ L_U (87) in the CEM and for the applied action; False: Ū = U (ablation)
+    lyapunov: bool = True  # Ū = U ∩ L_U (87) in the CEM; False: Ū = U (ablation)
+    project_applied: bool = False  # also project the applied action onto Ū (not in Alg. 3)
+    sontag_band: tuple | None = None  # ((h1_lo, h2_lo), (h1_hi, h2_hi)): clip h (31) before (87)
 
     def __post_init__(self):
         if len(self.u_min) != 2 or len(self.u_max) != 2 or any(a >= b for a, b in zip(self.u_min, self.u_max)):
             raise ValueError(f"u_min {self.u_min} must be < u_max {self.u_max}, two inputs")
-        if self.n_h < 1 or self.ensemble < 1 or not 0 < self.gamma <= 1:
-            raise ValueError("n_h ≥ 1, ensemble ≥ 1, 0 < γ ≤ 1 needed")
+        if self.n_h < 1 or self.ensemble < 1 or not 0 < self.gamma <= 1 or not 0 < self.cem_gamma <= 1:
+            raise ValueError("n_h ≥ 1, ensemble ≥ 1, 0 < γ ≤ 1 and 0 < cem_gamma ≤ 1 needed")
+        if self.value_scale <= 0:
+            raise ValueError(f"value_scale must be > 0, got {self.value_scale}")
+        if self.sontag_band is not None and (len(self.sontag_band) != 2 or any(
+                len(b) != 2 for b in self.sontag_band) or any(a > b for a, b in zip(*self.sontag_band))):
+            raise ValueError(f"sontag_band must be ((lo1, lo2), (hi1, hi2)) with lo ≤ hi, got {self.sontag_band}")
 
     def small(self, **kw) -> "QConfig":
         """Reduced networks for tests/CPU experiments (the claims that do not depend on Tab. 1 sizes)."""
@@ -126,7 +133,9 @@ def mean_delta(agent: Agent, z, u):
 def lyapunov_box(agent: Agent, z, cfg: QConfig):
     """Ū(z) of (87) from the learned model: lo, hi, h, b (each (..., 2))."""
     u_min, u_max = _bounds(cfg, z.dtype)
-    return sontag.lyapunov_box(lambda zz, uu: mean_delta(agent, zz, uu), z, u_min, u_max, cfg.dt_hl, cfg.p1, cfg.p2)
+    band = None if cfg.sontag_band is None else tuple(jnp.asarray(b, z.dtype) for b in cfg.sontag_band)
+    return sontag.lyapunov_box(lambda zz, uu: mean_delta(agent, zz, uu), z, u_min, u_max, cfg.dt_hl, cfg.p1, cfg.p2,
+                               band)
 
 
 def actor(agent: Agent, z, cfg: QConfig):
@@ -135,17 +144,19 @@ def actor(agent: Agent, z, cfg: QConfig):
 
 
 def act(agent: Agent, z, cfg: QConfig):
-    """The high-level step (Alg. 3 lines 6-7): u (2,) for the measured z (3,)."""
+    """The high-level step (Alg. 3 lines 6-7): the actor's u (2,) for the measured z (3,); with
+    `project_applied` clipped to Ū(z) of (87) (U when `lyapunov` is off, which the actor meets anyway).
+    Also the action of the SARSA target (Alg. 3 line 13), so the critic learns the applied policy."""
     u = actor(agent, z, cfg)
-    if cfg.lyapunov:
+    if cfg.project_applied and cfg.lyapunov:
         lo, hi, _, _ = lyapunov_box(agent, z, cfg)
         u = jnp.clip(u, lo, hi)
     return u
 
 
 def critic_value(critic, norm, z, u, cfg: QConfig):
-    """Q̄ in cost units: the network outputs (1 - γ) Q̄, which is of the order of one stage cost."""
-    return models.critic_apply(critic, norm, z, u) / (1.0 - cfg.gamma)
+    """Q̄ (77) in cost units: value_scale × the network's output."""
+    return models.critic_apply(critic, norm, z, u) * cfg.value_scale
 
 
 def stage_cost(z, cfg: QConfig):
@@ -153,28 +164,35 @@ def stage_cost(z, cfg: QConfig):
     return (z[..., 2] / cfg.force_scale) ** 2
 
 
+def critic_target(agent: Agent, critic, z1, cfg: QConfig):
+    """Bellman target (79) for a transition into z1: r(z1) + γ Q̄(z1, ū(z1)) with ū the applied policy
+    (Alg. 3 lines 13-15); γ = 1 as (79) is written."""
+    return stage_cost(z1, cfg) + cfg.gamma * critic_value(critic, agent.norm, z1, act(agent, z1, cfg), cfg)
+
+
+def actor_learning_rate(f_h, cfg: QConfig):
+    """Sec. 2.8 / 3.4.3: lr_actor while operator and robot interact (measured |f_h| > idle_force), else
+    lr_actor_idle. f_h is the dead-banded measurement of z, so idle_force = 0 is the deadband itself."""
+    return jnp.where(jnp.abs(f_h) > cfg.idle_force, cfg.lr_actor, cfg.lr_actor_idle)
+
+
 def mpc_cost(agent: Agent, z0, seqs, cfg: QConfig):
-    """Cost (82) of sequences (S, H, 2) from z0 (3,): Σ_{k<H-1} γ^k r(z_{k+1}) + γ^{H-1} Q̄(z_{H-1}, u_{H-1}),
-    each ensemble member rolled out on its own, costs averaged over members. → (S,)."""
+    """Cost (82) of sequences (S, H, 2) from z0 (3,): Σ_{k=1}^{H-1} γ_c^{k-1} r(z_k) + γ_c^{H-1} Q̄(z_{H-1}, u_{H-1}),
+    γ_c = cem_gamma, each ensemble member rolled out on its own, costs averaged over members. → (S,)."""
     H = seqs.shape[1]
-
-    def member(p):
-        def step(z, u):
-            z1 = z + models.model_delta(jax.tree_util.tree_map(lambda l: l[None], p), agent.norm, z, u)[0]
-            return z1, z1
-
-        zs = jax.lax.scan(step, jnp.broadcast_to(z0, (seqs.shape[0], 3)), jnp.swapaxes(seqs, 0, 1))[1]  # (H, S, 3)
-        disc = cfg.gamma ** jnp.arange(H - 1, dtype=z0.dtype)
-        run = jnp.einsum("k,ks->s", disc, stage_cost(zs[: H - 1], cfg))
-        z_last = zs[H - 2] if H > 1 else jnp.broadcast_to(z0, (seqs.shape[0], 3))
-        term = critic_value(agent.critic, agent.norm, z_last, seqs[:, H - 1], cfg)
-        return run + cfg.gamma ** (H - 1) * term
-
-    return jax.vmap(member)(agent.model).mean(0)
+    disc = cfg.cem_gamma ** jnp.arange(H, dtype=z0.dtype)
+    if H > 1:
+        zs = models.ensemble_rollout(agent.model, agent.norm, z0, seqs[:, : H - 1])  # (H-1, E, S, 3)
+        run = jnp.einsum("k,kes->es", disc[: H - 1], stage_cost(zs, cfg))
+        z_last = zs[-1]
+    else:
+        run, z_last = 0.0, jnp.broadcast_to(z0, (agent.model[0][0].shape[0], seqs.shape[0], 3))
+    term = critic_value(agent.critic, agent.norm, z_last, jnp.broadcast_to(seqs[:, H - 1], z_last.shape[:-1] + (2,)), cfg)
+    return (run + disc[H - 1] * term).mean(0)
 
 
 def cem_action(agent: Agent, z0, key, cfg: QConfig, with_cost: bool = False):
-    """ū̄ of (72)/(82) by CEM inside Ū(z0): first input of the best sequence (2,)."""
+    """ū̄ of (72)/(82) by CEM inside Ū(z0) (U without `lyapunov`): first input of the best sequence (2,)."""
     u_min, u_max = _bounds(cfg, z0.dtype)
     lo, hi = lyapunov_box(agent, z0, cfg)[:2] if cfg.lyapunov else (u_min, u_max)
     H = cfg.cem.horizon
@@ -226,12 +244,10 @@ def train(agent: Agent, b: Batch, key, cfg: QConfig):
     def cstep(carry, tr):
         c, s = carry
         z, u, z1 = tr
-        u1 = actor(agent, z1, cfg)
-        target = stage_cost(z1, cfg) + cfg.gamma * critic_value(c, agent.norm, z1, u1, cfg)  # (79)
-        target = jax.lax.stop_gradient(target)
-        w = 1.0 - cfg.gamma  # E_c (78) measured in the network's output units
-
-        loss, g = jax.value_and_grad(lambda cc: 0.5 * (w * (critic_value(cc, agent.norm, z, u, cfg) - target)) ** 2)(c)
+        target = jax.lax.stop_gradient(critic_target(agent, c, z1, cfg))  # (79)
+        # E_c (78), measured in the network's output units (÷ value_scale)
+        loss, g = jax.value_and_grad(
+            lambda cc: 0.5 * ((critic_value(cc, agent.norm, z, u, cfg) - target) / cfg.value_scale) ** 2)(c)
         upd, s = oc.update(g, s, c)
         return (optax.apply_updates(c, upd), s), loss
 
@@ -246,7 +262,7 @@ def train(agent: Agent, b: Batch, key, cfg: QConfig):
     def astep(carry, tr):
         a, s = carry
         z1, ut = tr
-        lr = jnp.where(jnp.abs(z1[2]) > cfg.deadband, cfg.lr_actor, cfg.lr_actor_idle)
+        lr = actor_learning_rate(z1[2], cfg)
         s = s._replace(hyperparams={**s.hyperparams, "learning_rate": jnp.asarray(lr, s.hyperparams["learning_rate"].dtype)})
 
         def loss_fn(aa):

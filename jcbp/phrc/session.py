@@ -6,6 +6,8 @@ A controller is three pure functions over its own state pytree:
   act(cstate, z, key) → u (2,)   the high-level input (what the model learns with)
   impedance(u, z) → (x_d [m], K [N/m], ζ)
   train(cstate, Batch, key) → (cstate, info)
+and optionally diag(cstate, z) → (4,), logged per high-level step (Q-LMPVIC: the box Ū(z) of (87),
+[lo₁, lo₂, hi₁, hi₂], from the model in use at that step).
 """
 
 from __future__ import annotations
@@ -27,13 +29,20 @@ class Controller(NamedTuple):
     impedance: Callable
     train: Callable | None
     n_h: int
+    diag: Callable | None = None
+
+
+def _qlmpvic_box(a, z, cfg):
+    lo, hi, _, _ = qlmpvic.lyapunov_box(a, z, cfg)
+    return jnp.concatenate([lo, hi])
 
 
 @functools.cache
 def qlmpvic_controller(cfg: qlmpvic.QConfig, stiffness: float = 500.0) -> Controller:
     return Controller(lambda a, z, k: qlmpvic.act(a, z, cfg),
                       lambda u, z: (u[0], jnp.asarray(stiffness, u.dtype), u[1]),
-                      lambda a, b, k: qlmpvic.train(a, b, k, cfg), cfg.n_h)
+                      lambda a, b, k: qlmpvic.train(a, b, k, cfg), cfg.n_h,
+                      lambda a, z: _qlmpvic_box(a, z, cfg))
 
 
 @functools.cache
@@ -73,6 +82,7 @@ class SessionLog(NamedTuple):
     x_d: jax.Array  # (n_hl,)
     stiffness: jax.Array
     zeta: jax.Array
+    box: jax.Array  # (n_hl, 4) the controller's diag (zeros without one)
     ticks: tbm.Tick  # fields (n_hl * substeps,)
 
 
@@ -93,9 +103,10 @@ def run(tb: tbm.Testbed, ctrl: Controller, cstate, h: hm.Human, key, n_blocks: i
             ka, ks = jax.random.split(k)
             u = ctrl.act(cst, z, ka)
             x_d, K, zeta = ctrl.impedance(u, z)
+            box = ctrl.diag(cst, z) if ctrl.diag is not None else jnp.zeros(4, z.dtype)
             s, ticks = tbm.interval(tb, h, s, x_d, K, zeta, ks, n_motions)
             z1 = tbm.observe(tb, s)
-            return (s, z1), (z, u, z1, x_d, K, zeta, ticks)
+            return (s, z1), (z, u, z1, x_d, K, zeta, box, ticks)
 
         return step
 
@@ -110,6 +121,6 @@ def run(tb: tbm.Testbed, ctrl: Controller, cstate, h: hm.Human, key, n_blocks: i
 
     (_, _, cstate), (out, info) = jax.lax.scan(block, (s0, tbm.observe(tb, s0), cstate), jax.random.split(key, n_blocks))
     flat = jax.tree_util.tree_map(lambda l: l.reshape((-1,) + l.shape[2:]), out)
-    z, u, z1, x_d, K, zeta, ticks = flat
+    z, u, z1, x_d, K, zeta, box, ticks = flat
     ticks = jax.tree_util.tree_map(lambda l: l.reshape(-1), ticks)
-    return cstate, SessionLog(z, u, z1, x_d, K, zeta, ticks), info
+    return cstate, SessionLog(z, u, z1, x_d, K, zeta, box, ticks), info

@@ -66,10 +66,14 @@ def lyapunov_bounds(b, h, u_min, u_max):
     return lo + 0 * hi, hi + 0 * lo  # both broadcast to the common shape
 
 
-def lyapunov_box(delta_fn, z, u_min, u_max, dt: float, p1=P1, p2=P2):
-    """Ū at z for the learned model delta_fn (ensemble mean): lo, hi, h, b."""
+def lyapunov_box(delta_fn, z, u_min, u_max, dt: float, p1=P1, p2=P2, band=None):
+    """Ū at z for the learned model delta_fn (ensemble mean): lo, hi, h, b. band = (lo (2,), hi (2,))
+    clips h to that band before (87) (not in the paper; the authors' public code clips h₁ to
+    [0.48, 0.52] m and h₂ to [2, 3]); None: h as (31) gives it."""
     f, g1, g2 = control_affine_split(delta_fn, z, dt)
     a, b, _ = lie_derivatives(lyapunov_gradient(z, p1, p2), f, g1, g2)
     h = sontag(a, b)
+    if band is not None:
+        h = jnp.clip(h, band[0], band[1])
     lo, hi = lyapunov_bounds(b, h, u_min, u_max)
     return lo, hi, h, b
