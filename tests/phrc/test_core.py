@@ -1,6 +1,7 @@
 """Core claims of jcbp.phrc: Sontag (31), the control-affine split (11)-(13), CEM (Alg. 2), the bounds
 (87) on the returned action, determinism, energy conservation of the 1-DoF testbed, the population."""
 
+import dataclasses
 import functools
 
 import jax
@@ -155,19 +156,23 @@ def _independent_bounds(agent, z, cfg):
     return lo, hi
 
 
-def test_returned_action_always_satisfies_the_lyapunov_bounds_87():
-    act, _ = small_jitted()
+def test_projected_action_always_satisfies_the_lyapunov_bounds_87():
+    """With the project_applied switch (not in Alg. 3) the applied action lies in Ū(z)."""
+    cfg = dataclasses.replace(SMALL, project_applied=True)
+    act = jax.jit(lambda a, z: qlmpvic.act(a, z, cfg))
     rng = np.random.default_rng(1)
     n_active = 0
     for seed in range(4):
-        agent = qlmpvic.init(jax.random.PRNGKey(seed), SMALL)
+        agent = qlmpvic.init(jax.random.PRNGKey(seed), cfg)
         for _ in range(10):
             z = jnp.array([rng.normal(0, 0.4), rng.uniform(0.3, 0.7), rng.normal(0, 15)])
             u = np.asarray(act(agent, z))
-            u_free = np.asarray(qlmpvic.actor(agent, z, SMALL))
-            lo, hi = _independent_bounds(agent, z, SMALL)
+            u_free = np.asarray(qlmpvic.actor(agent, z, cfg))
+            lo, hi = _independent_bounds(agent, z, cfg)
             assert np.all(u >= lo - 1e-9) and np.all(u <= hi + 1e-9), (z, u, lo, hi)
             n_active += int(np.any(np.abs(u - u_free) > 1e-9))
+            # Alg. 3 lines 6-7 (the default): the actor's output is applied as it is
+            np.testing.assert_array_equal(np.asarray(small_jitted()[0](agent, z)), u_free)
     assert n_active > 0  # the projection was exercised, not vacuous
     # and at ẋ = f_h = 0 the box is all of U (88)
     lo, hi, _, _ = qlmpvic.lyapunov_box(agent, jnp.array([0.0, 0.5, 0.0]), SMALL)

@@ -41,8 +41,14 @@ def test_notebook_executes_at_small_size(tmp_path):
             else:
                 os.environ[k] = v
     res = json.loads((tmp_path / "qlmpvic_out" / "notebook.json").read_text())
-    sc = res["compare"]["scenarios"]
+    cmp = res["compare"]
+    assert cmp["seeds"] == 2 and len(cmp["per_seed"]) == 2
     for scen in ("no_payload", "payload"):
-        for name in ("qlmpvic", "mbrlc", "fixed"):  # the no-Lyapunov ablation runs at sizes cpu/full
-            assert sc[scen][name]["mean_abs_force"]["mean"] > 0
-    assert (tmp_path / "qlmpvic_out" / "fig10_session.png").exists()
+        for name in ("qlmpvic", "mbrlc", "fixed"):
+            row = cmp["stats"][scen][name]["mean_abs_force"]
+            assert row["mean"] > 0 and row["ci95"] >= 0 and len(row["per_seed"]) == 2
+        assert 0.0 <= cmp["stats"][scen]["qlmpvic"]["mean_abs_force"]["win_frac_vs_mbrlc"]["mean"] <= 1.0
+    # the notebook displays its figures (not only saves them): one image/png output per figure
+    pngs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+            if "image/png" in o.get("data", {})]
+    assert len(pngs) == 5, len(pngs)  # Sontag fields, model fit, indicators (Fig. 8/11), session (Fig. 10), learning
