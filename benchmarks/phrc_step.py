@@ -5,10 +5,12 @@ Also the MBRLC step (CEM every step) and a population session (users × motions,
 with online training) in simulated seconds per wall second.
 
 Peer: the paper's rates on its hardware (Tab. 1: 1 GPU + 12 cores, ROS rt kernel): high level
-6 Hz, training 1.2 Hz (Sec. 2.8); ratio = our rate / the paper's rate. Goals (issue 8): ≥ 1 kHz
-for the training step on an H100, ≥ 100 Hz on CPU.
+6 Hz, training 1.2 Hz (Sec. 2.8); ratio = our rate / the paper's rate. Goals (issues 8, 16): ≥ 1 kHz
+for the training step on an H100, ≥ 100 Hz on CPU. `--breakdown` times the four parts of the
+training step (model update, critic, CEM from the N_h states, actor) as separate jitted functions
+(the profile: which part to make faster) and prints the FLOP-bound rate of the CEM.
 
-    python benchmarks/phrc_step.py [--sizes tab1,small] [--batch 20] [--session cpu] [--append]
+    python benchmarks/phrc_step.py [--sizes tab1,small] [--batch 20] [--session cpu] [--breakdown] [--append]
 Records jax.devices() in its header; medians of --repeats runs after compilation, compile time apart.
 """
 
@@ -34,9 +36,9 @@ PAPER_HL_HZ = 6.0  # Sec. 3.4.4
 PAPER_TRAIN_HZ = 1.2  # Sec. 2.8
 
 SIZES = {
-    "tab1": {},  # Tab. 1: model 2 × 5 × 512, actor 3 × 64, critic 3 × 128, CEM 15 × 4 × horizon 7
+    "tab1": {},  # Tab. 1: model 2 × 5 × 512, actor (67) 3 → 64 → 64 → 2, critic (77) 5 → 128 → 128 → 1, CEM 16 samples × 3 iterations × horizon 7
     "cpu": {"model_hidden": (128,) * 3},
-    "small": {"model_hidden": (32, 32), "actor_hidden": (16,) * 3, "critic_hidden": (16,) * 3},
+    "small": {"model_hidden": (32, 32), "actor_hidden": (16, 16), "critic_hidden": (16, 16)},
 }
 
 
@@ -53,11 +55,40 @@ def timed(f, *args, repeats=20):
 
 
 def train_flops(cfg: qlmpvic.QConfig) -> float:
-    """Forward multiply-adds ×2 of the CEM rollouts (dominant): N_h · samples · iterations · horizon · E · MLP."""
+    """Forward multiply-adds ×2 of the CEM rollouts (dominant): N_h · samples · iterations · (horizon − 1)
+    model steps (the last input is scored by the critic, (82)) · E · MLP."""
     sizes = (5, *cfg.model_hidden, 3)
     macs = sum(a * b for a, b in zip(sizes[:-1], sizes[1:]))
     c = cfg.cem
-    return 2.0 * macs * cfg.n_h * c.samples * c.iterations * c.horizon * cfg.ensemble
+    return 2.0 * macs * cfg.n_h * c.samples * c.iterations * max(c.horizon - 1, 1) * cfg.ensemble
+
+
+def bench_breakdown(name, repeats):
+    """The training step's parts, each its own jitted function, on the same agent and batch."""
+    import optax
+
+    cfg = qlmpvic.QConfig(**SIZES[name])
+    key = jax.random.PRNGKey(0)
+    agent = qlmpvic.init(key, cfg)
+    b = _batch()
+    om = optax.adam(cfg.lr_model)
+    parts = {
+        "model update (9), Adam": lambda a, k: qlmpvic.model_steps(a.model, a.model_opt, a.norm, b, om, cfg.model_epochs)[0],
+        "critic, N_h SGD steps (78)-(81)": lambda a, k: qlmpvic.critic_steps(a, b, cfg)[0].critic,
+        "CEM from the N_h states (Alg. 2)": lambda a, k: qlmpvic.cem_targets(a, b.z_next, k, cfg),
+        "actor, N_h Adam steps (73)-(75)": lambda a, k: qlmpvic.actor_steps(a, b.z_next, b.u, cfg)[0].actor,
+    }
+    rows = []
+    for what, f in parts.items():
+        t, c = timed(jax.jit(f), agent, key, repeats=repeats)
+        rows.append((name, f"part: {what}", 1, t, c, float("nan")))
+    return rows
+
+
+def _batch():
+    z = jnp.array([0.2, 0.5, 6.0], jnp.float32)
+    return qlmpvic.Batch(jnp.tile(z, (5, 1)) * jnp.linspace(0.8, 1.2, 5)[:, None], jnp.tile(jnp.array([0.5, 1.0]), (5, 1)),
+                         jnp.tile(z, (5, 1)) * jnp.linspace(0.9, 1.3, 5)[:, None])
 
 
 def bench_size(name, batch, repeats):
@@ -67,11 +98,10 @@ def bench_size(name, batch, repeats):
     agent = qlmpvic.init(key, cfg)
     act, train = qlmpvic.jitted(cfg)
     z = jnp.array([0.2, 0.5, 6.0], jnp.float32)
-    b = qlmpvic.Batch(jnp.tile(z, (5, 1)) * jnp.linspace(0.8, 1.2, 5)[:, None], jnp.tile(jnp.array([0.5, 1.0]), (5, 1)),
-                      jnp.tile(z, (5, 1)) * jnp.linspace(0.9, 1.3, 5)[:, None])
+    b = _batch()
     rows = []
     t, c = timed(act, agent, z, repeats=repeats)
-    rows.append((name, "Q-LMPVIC high-level step (actor + box (87))", 1, t, c, 1 / t / PAPER_HL_HZ))
+    rows.append((name, "Q-LMPVIC high-level step (actor (67)-(69), Alg. 3 line 6)", 1, t, c, 1 / t / PAPER_HL_HZ))
     t, c = timed(train, agent, b, key, repeats=repeats)
     rows.append((name, f"Q-LMPVIC training step ({train_flops(cfg) / 1e9:.2f} GFLOP CEM)", 1, t, c, 1 / t / PAPER_TRAIN_HZ))
     agents = jax.vmap(lambda k: qlmpvic.init(k, cfg))(jax.random.split(key, batch))
@@ -130,12 +160,15 @@ def main():
     ap.add_argument("--users", type=int, default=20)
     ap.add_argument("--motions", type=int, default=10)
     ap.add_argument("--panda", action="store_true", help="also time the Panda testbed tick (ratio vs 1 kHz real time)")
+    ap.add_argument("--breakdown", action="store_true", help="also time the training step's parts (the profile)")
     ap.add_argument("--append", action="store_true", help="append the table to BENCHMARKS.md")
     args = ap.parse_args()
     devs = jax.devices()
     rows = []
     for s in filter(None, args.sizes.split(",")):
         rows += bench_size(s, args.batch, args.repeats)
+        if args.breakdown:
+            rows += bench_breakdown(s, args.repeats)
     if args.session:
         rows.append(bench_session(args.session, args.users, args.motions))
     if args.panda:
@@ -147,7 +180,7 @@ def main():
              "the session row's ratio is simulated seconds per wall second (all users); the panda row's ratio is tick rate / 1 kHz", "",
              "| size | step | batch | time per item [ms] | rate [Hz] | compile [s] | ratio vs paper |", "|---|---|---|---|---|---|---|"]
     for name, what, batch, t, c, ratio in rows:
-        rate = 1 / t if "session" not in what else float("nan")  # per tick for the panda row
+        rate = 1 / t if "session" not in what else float("nan")  # per tick for the panda row; per part for "part:" rows
         lines.append(f"| {name} | {what} | {batch} | {t * 1e3:.3g} | {rate:.4g} | {c:.1f} | {ratio:.3g} |")
     table = "\n".join(lines)
     print(table)

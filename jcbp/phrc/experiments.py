@@ -38,8 +38,8 @@ class Size:
     scratch_users: int = 5  # scenario iii: 5 users train from scratch
     scratch_sessions: int = 15
     model_hidden: tuple = (512,) * 5
-    actor_hidden: tuple = (64,) * 3
-    critic_hidden: tuple = (128,) * 3
+    actor_hidden: tuple = (64, 64)  # (67)
+    critic_hidden: tuple = (128, 128)  # (77)
     cem_horizon: int = 7
     variants: tuple = ("qlmpvic", "qlmpvic_projected", "qlmpvic_no_lyapunov", "qlmpvic_band", "mbrlc", "mbrlc_assist",
                        "fixed")
@@ -47,8 +47,8 @@ class Size:
 
 SIZES = {
     "small": Size(users=3, motions=2, seeds=2, explore_sessions=2, fit_epochs=30, pretrain_sessions=2,
-                  scratch_users=2, scratch_sessions=2, model_hidden=(32, 32), actor_hidden=(16, 16, 16),
-                  critic_hidden=(16, 16, 16), cem_horizon=3, variants=("qlmpvic", "mbrlc", "fixed")),
+                  scratch_users=2, scratch_sessions=2, model_hidden=(32, 32), actor_hidden=(16, 16),
+                  critic_hidden=(16, 16), cem_horizon=3, variants=("qlmpvic", "mbrlc", "fixed")),
     "cpu": Size(model_hidden=(128,) * 3),
     "full": Size(),
 }

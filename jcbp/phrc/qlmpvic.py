@@ -38,8 +38,8 @@ class QConfig:
 
     model_hidden: tuple = (512,) * 5  # Tab. 1
     ensemble: int = 2
-    actor_hidden: tuple = (64,) * 3  # Sec. 2.6: 3 layers, 64 units
-    critic_hidden: tuple = (128,) * 3
+    actor_hidden: tuple = (64, 64)  # (67): three linear layers A₁ 64×3, A₂ 64×64, A₃ 2×64 (Tab. 1's "3 layers")
+    critic_hidden: tuple = (128, 128)  # (77): C₁ 128×5, C₂ 128×128, C₃ 1×128
     lr_model: float = 1e-3  # Sec. 3.4.3
     lr_critic: float = 1e-3
     lr_actor: float = 1e-4
@@ -76,7 +76,7 @@ class QConfig:
 
     def small(self, **kw) -> "QConfig":
         """Reduced networks for tests/CPU experiments (the claims that do not depend on Tab. 1 sizes)."""
-        d = dict(model_hidden=(32, 32), actor_hidden=(16, 16, 16), critic_hidden=(16, 16, 16))
+        d = dict(model_hidden=(32, 32), actor_hidden=(16, 16), critic_hidden=(16, 16))
         d.update(kw)
         return dataclasses.replace(self, **d)
 
@@ -232,15 +232,11 @@ def model_steps(model, opt_state, norm, b: Batch, opt, epochs: int):
     return new, new_state, losses, ok
 
 
-def train(agent: Agent, b: Batch, key, cfg: QConfig):
-    """One training block (Alg. 3 lines 9-19). Returns (agent, info dict of scalars)."""
-    om, oa, oc = _opts(cfg)
-    u_min, u_max = _bounds(cfg, b.z.dtype)
-    # line 10: model approximators
-    model, model_opt, mloss, ok_m = model_steps(agent.model, agent.model_opt, agent.norm, b, om, cfg.model_epochs)
-    agent = agent._replace(model=model, model_opt=model_opt)
+def critic_steps(agent: Agent, b: Batch, cfg: QConfig):
+    """Alg. 3 lines 11-16: one SGD step of the critic per transition, in acquisition order, towards
+    the target (79). Returns (agent, losses (N_h,), finite)."""
+    oc = _opts(cfg)[2]
 
-    # lines 11-16: critic, one SGD step per transition, in acquisition order
     def cstep(carry, tr):
         c, s = carry
         z, u, z1 = tr
@@ -251,12 +247,21 @@ def train(agent: Agent, b: Batch, key, cfg: QConfig):
         upd, s = oc.update(g, s, c)
         return (optax.apply_updates(c, upd), s), loss
 
-    (critic, critic_opt), closs = jax.lax.scan(cstep, (agent.critic, agent.critic_opt), (b.z, b.u, b.z_next))
-    (critic, critic_opt), ok_c = _keep_finite((critic, critic_opt), (agent.critic, agent.critic_opt))
-    agent = agent._replace(critic=critic, critic_opt=critic_opt)
+    (critic, critic_opt), losses = jax.lax.scan(cstep, (agent.critic, agent.critic_opt), (b.z, b.u, b.z_next))
+    (critic, critic_opt), ok = _keep_finite((critic, critic_opt), (agent.critic, agent.critic_opt))
+    return agent._replace(critic=critic, critic_opt=critic_opt), losses, ok
 
-    # lines 17-19: CEM from every z_{n+1} (batched), then the actor steps in order
-    targets, cem_cost = jax.vmap(lambda z1, k: cem_action(agent, z1, k, cfg, True))(b.z_next, jax.random.split(key, b.z.shape[0]))
+
+def cem_targets(agent: Agent, z_next, key, cfg: QConfig):
+    """Alg. 3 line 18 for every z_{n+1} (N_h, 3) at once: the CEM actions (N_h, 2) and their costs (N_h,)."""
+    return jax.vmap(lambda z1, k: cem_action(agent, z1, k, cfg, True))(z_next, jax.random.split(key, z_next.shape[0]))
+
+
+def actor_steps(agent: Agent, z_next, targets, cfg: QConfig):
+    """Alg. 3 line 19: one Adam step of the actor per transition towards its CEM action, E_a (73)-(75)
+    in the normalised units of the tanh output; lr by `actor_learning_rate`. Returns (agent, losses, finite)."""
+    oa = _opts(cfg)[1]
+    u_min, u_max = _bounds(cfg, z_next.dtype)
     half = (u_max - u_min) / 2.0
 
     def astep(carry, tr):
@@ -273,9 +278,19 @@ def train(agent: Agent, b: Batch, key, cfg: QConfig):
         upd, s = oa.update(g, s, a)
         return (optax.apply_updates(a, upd), s), loss
 
-    (act_p, actor_opt), aloss = jax.lax.scan(astep, (agent.actor, agent.actor_opt), (b.z_next, targets))
-    (act_p, actor_opt), ok_a = _keep_finite((act_p, actor_opt), (agent.actor, agent.actor_opt))
-    agent = agent._replace(actor=act_p, actor_opt=actor_opt)
+    (act_p, actor_opt), losses = jax.lax.scan(astep, (agent.actor, agent.actor_opt), (z_next, targets))
+    (act_p, actor_opt), ok = _keep_finite((act_p, actor_opt), (agent.actor, agent.actor_opt))
+    return agent._replace(actor=act_p, actor_opt=actor_opt), losses, ok
+
+
+def train(agent: Agent, b: Batch, key, cfg: QConfig):
+    """One training block (Alg. 3 lines 9-19): model (line 10), critic (11-16), CEM targets and actor
+    (17-19), each part on the result of the one before. Returns (agent, info dict of scalars)."""
+    model, model_opt, mloss, ok_m = model_steps(agent.model, agent.model_opt, agent.norm, b, _opts(cfg)[0], cfg.model_epochs)
+    agent = agent._replace(model=model, model_opt=model_opt)
+    agent, closs, ok_c = critic_steps(agent, b, cfg)
+    targets, cem_cost = cem_targets(agent, b.z_next, key, cfg)
+    agent, aloss, ok_a = actor_steps(agent, b.z_next, targets, cfg)
     info = {"model_loss": mloss[-1], "critic_loss": closs.mean(), "actor_loss": aloss.mean(),
             "finite": jnp.stack([ok_m, ok_c, ok_a, jnp.all(jnp.isfinite(cem_cost))])}  # model, critic, actor update kept; CEM costs finite
     return agent, info

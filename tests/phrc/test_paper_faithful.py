@@ -25,10 +25,14 @@ def test_default_config_is_the_papers():
     """Tab. 1 / Sec. 3.4 / (79): CEM 16 samples × 3 iterations × 4 elites, horizon 7, α = 0.9; critic
     target undiscounted; Tab. 1's γ = 0.9 on the CEM horizon; bounds (87) on; actor output applied."""
     c = qlmpvic.QConfig()
+    agent = qlmpvic.init(jax.random.PRNGKey(0), c)
+    # (67): A₁ 64×3, A₂ 64×64, A₃ 2×64; (77): C₁ 128×5, C₂ 128×128, C₃ 1×128 (weights stored transposed)
+    assert [w.shape for w, _ in agent.actor] == [(3, 64), (64, 64), (64, 2)]
+    assert [w.shape for w, _ in agent.critic] == [(5, 128), (128, 128), (128, 1)]
     assert (c.cem.samples, c.cem.iterations, c.cem.elites, c.cem.horizon, c.cem.smoothing) == (16, 3, 4, 7, 0.9)
     assert c.gamma == 1.0 and c.cem_gamma == 0.9
     assert c.lyapunov and not c.project_applied and c.sontag_band is None
-    assert (c.model_hidden, c.ensemble, c.actor_hidden, c.critic_hidden, c.n_h) == ((512,) * 5, 2, (64,) * 3, (128,) * 3, 5)
+    assert (c.model_hidden, c.ensemble, c.actor_hidden, c.critic_hidden, c.n_h) == ((512,) * 5, 2, (64, 64), (128, 128), 5)
     with pytest.raises(ValueError):
         qlmpvic.QConfig(sontag_band=((0.5, 3.0), (0.4, 2.0)))  # lo > hi
 
