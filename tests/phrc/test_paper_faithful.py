@@ -13,7 +13,11 @@ from jcbp.phrc import cem, experiments, human, mbrlc, models, qlmpvic, session, 
 
 EXACT = 1e-12
 SMALL = qlmpvic.QConfig().small(cem=cem.CEMConfig(horizon=3))
-PROJECTED = dataclasses.replace(SMALL, project_applied=True)
+
+
+@functools.cache
+def _projected():
+    return dataclasses.replace(SMALL, project_applied=True)
 
 
 @functools.cache
@@ -62,6 +66,7 @@ def _active_projection_state(agent, cfg):
 def test_sarsa_target_uses_the_applied_projected_action():
     """With projection on, Alg. 3 line 13's ū_{n+1} is the action the system gets (projected), not the raw actor's."""
     agent = _agent()
+    PROJECTED = _projected()
     z1 = _active_projection_state(agent, PROJECTED)
     u_applied = qlmpvic.act(agent, z1, PROJECTED)
     expect = qlmpvic.stage_cost(z1, PROJECTED) + qlmpvic.critic_value(agent.critic, agent.norm, z1, u_applied, PROJECTED)
@@ -162,3 +167,19 @@ def test_ci95_and_win_fraction():
     w = st["s"]["q"]["mean_abs_force"]["win_frac_vs_mbrlc"]
     assert w["per_seed"] == [0.5, 1.0]
     assert st["s"]["q"]["mean_abs_force"]["diff_vs_mbrlc"]["per_seed"] == [1.0, -1.0]
+
+
+def test_sontag_h_depends_on_the_ratio_p2_over_p1_not_on_their_scale():
+    """At the published P₁, P₂ the term β² q(β) of (31) is negligible against a², so h ≈ −2ab/β for
+    a > 0 (0 for a < 0): unchanged when P₁ and P₂ are scaled together, changed when their ratio is."""
+    rng = np.random.default_rng(0)
+    z = jnp.asarray(np.stack([rng.uniform(-0.6, 0.6, 200), rng.uniform(-0.05, 0.05, 200), rng.uniform(-20, 20, 200)], -1))
+    f, g1, g2 = experiments.analytic_fields(z, 300.0, 15.0, 1.5)
+
+    def h(p1, p2):
+        a, b, _ = sontag.lie_derivatives(sontag.lyapunov_gradient(z, p1, p2), f, g1, g2)
+        return np.asarray(sontag.sontag(a, b))
+
+    base = h(sontag.P1, sontag.P2)
+    np.testing.assert_allclose(h(10 * sontag.P1, 10 * sontag.P2), base, rtol=1e-3, atol=1e-6)
+    assert np.median(np.abs(h(sontag.P1, 10 * sontag.P2) - base)) > 1e-2 * np.median(np.abs(base))
