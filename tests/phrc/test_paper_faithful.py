@@ -9,7 +9,17 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jcbp.phrc import cem, experiments, human, mbrlc, models, qlmpvic, session, sontag, testbed
+from jcbp.phrc import (
+    cem,
+    experiments,
+    human,
+    mbrlc,
+    models,
+    qlmpvic,
+    session,
+    sontag,
+    testbed,
+)
 
 EXACT = 1e-12
 SMALL = qlmpvic.QConfig().small(cem=cem.CEMConfig(horizon=3))
@@ -29,7 +39,7 @@ def test_default_config_is_the_papers():
     """Tab. 1 / Sec. 3.4 / (79): CEM 16 samples × 3 iterations × 4 elites, horizon 7, α = 0.9; critic
     target undiscounted; Tab. 1's γ = 0.9 on the CEM horizon; bounds (87) on; actor output applied."""
     c = qlmpvic.QConfig()
-    agent = qlmpvic.init(jax.random.PRNGKey(0), c)
+    agent = jax.eval_shape(lambda: qlmpvic.init(jax.random.PRNGKey(0), c))  # shapes only
     # (67): A₁ 64×3, A₂ 64×64, A₃ 2×64; (77): C₁ 128×5, C₂ 128×128, C₃ 1×128 (weights stored transposed)
     assert [w.shape for w, _ in agent.actor] == [(3, 64), (64, 64), (64, 2)]
     assert [w.shape for w, _ in agent.critic] == [(5, 128), (128, 128), (128, 1)]
@@ -104,7 +114,7 @@ def test_fused_rollout_equals_each_member_alone():
     z0 = jnp.array([0.1, 0.45, 4.0])
     zs = models.ensemble_rollout(agent.model, agent.norm, z0, seqs)
     for e in range(SMALL.ensemble):
-        p = jax.tree_util.tree_map(lambda l: l[e : e + 1], agent.model)
+        p = jax.tree_util.tree_map(lambda l, e=e: l[e : e + 1], agent.model)
         z = jnp.broadcast_to(z0, (6, 3))
         for k in range(3):
             z = z + models.model_delta(p, agent.norm, z, seqs[:, k])[0]
@@ -118,7 +128,7 @@ def test_analytic_g2_is_the_derivative_in_the_damping_ratio():
     K_h, D_h, M_h = 300.0, 15.0, 1.5
     z = jnp.array([0.4, 0.02, 5.0])
     _, _, g2 = experiments.analytic_fields(z, K_h, D_h, M_h, tb)
-    acc = lambda zeta: -testbed.damping_from_ratio(zeta, tb.stiffness, tb.mass) * z[0] / (tb.mass + M_h)  # noqa: E731
+    acc = lambda zeta: -testbed.damping_from_ratio(zeta, tb.stiffness, tb.mass) * z[0] / (tb.mass + M_h)
     np.testing.assert_allclose(g2[0], jax.grad(acc)(1.0), rtol=1e-12)
     np.testing.assert_allclose(g2[1:], 0.0)
 
@@ -161,7 +171,7 @@ def test_session_logs_the_box_from_the_model_in_use():
 def test_ci95_and_win_fraction():
     ci = experiments._ci95([1.0, 2.0, 3.0])
     assert ci["mean"] == pytest.approx(2.0) and ci["ci95"] == pytest.approx(4.302652729911275 / np.sqrt(3))
-    seed = lambda a, b: {"scenarios": {"s": {"mbrlc": {i: {"per_user": b} for i in experiments.INDICATORS},  # noqa: E731
+    seed = lambda a, b: {"scenarios": {"s": {"mbrlc": {i: {"per_user": b} for i in experiments.INDICATORS},
                                              "q": {i: {"per_user": a} for i in experiments.INDICATORS}}}}
     st = experiments.statistics([seed([1.0, 5.0], [2.0, 2.0]), seed([1.0, 1.0], [2.0, 2.0])])
     w = st["s"]["q"]["mean_abs_force"]["win_frac_vs_mbrlc"]
