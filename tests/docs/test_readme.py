@@ -52,7 +52,7 @@ def test_the_task_file_block_compiles_to_the_shipped_deburring_task(tmp_path):
     np.testing.assert_allclose(np.concatenate(e[0]), np.concatenate(e[1]), atol=1e-12)
 
 
-SLOW = {"closed_loop", "scene_search"}  # ~25 s of CPU each; their calls are covered by tests/sim and tests/search
+SLOW = {"closed_loop", "scene_search", "ik"}  # ~25 s of CPU each (ik: minutes); covered by tests/sim and tests/search
 
 
 @pytest.mark.parametrize("name", [pytest.param(p.stem, marks=pytest.mark.slow) if p.stem in SLOW else p.stem
