@@ -16,7 +16,10 @@ box (thesis 4.3.4 with the joint position limits as the only inequality rows):
   the thesis's CLIK (4.58) with a fixed gain scales its task towards zero;
 * seed pruning: all `starts` run `first_iters` iterations, the `keep` best of each problem are
   refined in chunks of `chunk` iterations (fixed trip counts; between chunks one on-device test
-  whether every problem has a converged start), up to `iters` iterations in all.
+  whether every problem has a converged start), up to `iters` iterations in all; a refined start
+  whose λ has climbed to `restart_lam` (stalled, typically on the box boundary) restarts from a
+  fresh uniform start at the next chunk (float32 Panda, 300 targets, two keys: 100 % converged with
+  restarts at λ = 10, 99.0-99.7 % at λ = 100, 97.0 % without).
 
 A start has converged when ‖p − p_d‖ < tol_pos and the rotation angle < tol_rot. Everything in the
 loop is elementwise over the batch (`jcbp.search._soa`): no LAPACK call, no dot product (exact
@@ -84,6 +87,7 @@ class IKOptions:
     lam_min: float = 1e-7
     lam_max: float = 1e4
     max_step: float = 1.0  # [rad | m] per iteration, ∞-norm
+    restart_lam: float | None = 10.0  # a refined start whose λ reached this restarts from a fresh uniform start
     sns_passes: int = 2
     position_only: bool = False
     backend: str = "auto"
@@ -111,6 +115,8 @@ class IKOptions:
             raise ValueError(f"IK option tol_rot must be below π, got {self.tol_rot!r}")
         if not (0 < self.down < 1 < self.up and np.isfinite(self.up)):
             raise ValueError(f"IK options need 0 < down < 1 < up, got down={self.down!r}, up={self.up!r}")
+        if self.restart_lam is not None and not (np.isfinite(self.restart_lam) and self.restart_lam > self.lam0):
+            raise ValueError(f"IK option restart_lam must be None or finite and > lam0, got {self.restart_lam!r}")
         if not self.lam_min <= self.lam0 <= self.lam_max:
             raise ValueError(f"IK options need lam_min ≤ lam0 ≤ lam_max, got {self.lam_min}, {self.lam0}, {self.lam_max}")
         if self.backend not in BACKENDS:
@@ -220,8 +226,19 @@ def _step(spec: _Spec, q, e, J, lam):
 EPS_PIVOT = 1e-30  # floor of the Cholesky pivots and of ‖Δq‖∞ (λ ≥ lam_min keeps the system SPD)
 
 
-def _dot(spec, subscripts, *xs):
-    return jnp.einsum(subscripts, *xs, precision=jax.lax.Precision.HIGHEST)
+def _dot(spec, subscripts, a, b):
+    """The small contractions of the damped step as products and sums over one axis: with the batch
+    in the trailing axes, XLA's CPU dot runs one tiny matrix product per start; this is one
+    vectorised loop (and exact in float32 on any backend)."""
+    if subscripts == "ij...,j...->i...":
+        return jnp.sum(a * b[None], axis=1)
+    if subscripts == "ik...,jk...->ij...":
+        return jnp.sum(a[:, None] * b[None, :], axis=2)
+    if subscripts == "ij...,i...->j...":
+        return jnp.sum(a * b[:, None], axis=0)
+    if subscripts == "k...,k...->...":
+        return jnp.sum(a * b, axis=0)
+    raise ValueError(subscripts)
 
 
 def _step_arrays(spec: _Spec, q, e, J, lam):
@@ -421,7 +438,7 @@ class IK:
             return "pallas" if jax.default_backend() == "gpu" else "xla"
         return b
 
-    def _solve(self, pos, quat, q0):
+    def _solve(self, pos, quat, q0, key):
         """pos (P, 3), quat (P, 4), q0 (P, S, dof) → IKResult over P."""
         o = self.options
         dt = q0.dtype
@@ -456,9 +473,22 @@ class IK:
             s, k = c
             return (k < n_chunks) & ~jnp.all(solved(s))
 
+        def restart(s, k):
+            """Starts stalled at a local minimum (λ driven up to restart_lam by rejected steps; on the
+            box boundary, typically) begin again from a fresh uniform start."""
+            stalled = (s.lam >= o.restart_lam) & (s.done < 0.5)
+            u = jax.random.uniform(jax.random.fold_in(key, k), (len(s.q),) + s.cost.shape, dt)
+            fresh = [jnp.asarray(a, dt) + u[j] * jnp.asarray(b - a, dt) for j, (a, b) in enumerate(zip(spec.lo, spec.hi))]
+            q = [jnp.where(stalled, f, x) for f, x in zip(fresh, s.q)]
+            e_n, _ = _residual(spec, q, tgt)
+            return s._replace(q=q, cost=jnp.where(stalled, _cost(spec, e_n), s.cost),
+                              lam=jnp.where(stalled, o.lam0, s.lam).astype(dt))
+
         def body(c):
             s, k = c
             s = s._replace(done=jnp.where(solved(s)[:, None], 1.0, s.done).astype(dt))  # a solved problem's starts stop
+            if o.restart_lam is not None:
+                s = restart(s, k)
             return iterations(spec, s, tgt, o.chunk), k + 1
 
         if n_chunks:
@@ -509,8 +539,8 @@ class IK:
             quat = quat / nrm[:, None]
         if not np.all(np.isfinite(pos)):
             raise ValueError("pos must be finite")
+        key = jax.random.key(0) if key is None else (jax.random.key(key) if isinstance(key, int) else key)
         if q0 is None:
-            key = jax.random.key(0) if key is None else (jax.random.key(key) if isinstance(key, int) else key)
             q0 = self.starts_for(P, key, dtype)
         else:
             q0 = jnp.asarray(q0, dtype)
@@ -522,7 +552,7 @@ class IK:
                 raise ValueError(f"q0 has {q0.shape[1]} starts per problem, fewer than keep = {self.options.keep}")
             if not bool(jnp.all(jnp.isfinite(q0))):
                 raise ValueError("q0 must be finite")
-        out = self._run(jnp.asarray(pos, dtype), jnp.asarray(quat, dtype), q0)
+        out = self._run(jnp.asarray(pos, dtype), jnp.asarray(quat, dtype), q0, jax.random.fold_in(key, 1))
         return jax.tree.map(lambda x: x[0], out) if single else out
 
 
