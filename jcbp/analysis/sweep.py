@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .. import kin, sim, task
+from .. import _shard, kin, sim, task
 
 PARAMS = ("K", "gamma", "D", "K1", "k_damp", "T")
 METRICS = ("max_e", "rms_e", "min_limit_margin", "max_velocity_ratio", "effort", "min_scale", "cost")
@@ -113,9 +113,14 @@ def _runner(ro, names, T, steps, weights, q0, qd0):
 
 
 def sweep(ro: sim.Rollout, q0, *, duration: float, grid: dict, qd0=None, chunk: int = 64, weights=None,
-          progress: bool = True) -> dict:
+          progress: bool = True, devices=None) -> dict:
     """Rollouts of `ro` over the Cartesian product of `grid` ({name: values}); returns
-    dict(names, axes, shape, metrics {name: array of the grid's shape}, best (index, params, cost))."""
+    dict(names, axes, shape, metrics {name: array of the grid's shape}, best (index, params, cost)).
+
+    devices: a `jax.sharding.Mesh` or a list of devices (across processes after
+    `jcbp.configure_distributed`; every process then calls `sweep` with the same arguments and
+    gets the whole result): each step runs `chunk` rollouts on every device (`shard_map`, the
+    one-device program on each), so the metrics are those of the one-device sweep."""
     if not grid:
         raise ValueError("grid is empty")
     names = list(grid)
@@ -137,15 +142,18 @@ def sweep(ro: sim.Rollout, q0, *, duration: float, grid: dict, qd0=None, chunk: 
     res = {m: np.empty((len(Ts), len(pts))) for m in METRICS}
     from tqdm.auto import tqdm
 
-    total = len(Ts) * math.ceil(len(pts) / chunk)
-    bar = tqdm(total=total, desc="gain sweep", unit="chunk", disable=not progress)
+    mesh = _shard.mesh_of(devices)
+    step = chunk * (mesh.size if mesh is not None else 1)  # rollouts per call
+    total = len(Ts) * math.ceil(len(pts) / step)
+    bar = tqdm(total=total, desc="gain sweep", unit="chunk", disable=not progress or jax.process_index() != 0)
     for iT, T in enumerate(Ts):
         steps = max(1, int(round(duration / T)))
-        fn = jax.jit(jax.vmap(_runner(ro, traced, float(T), steps, weights, q0, qd0)))
-        for s in range(0, len(pts), chunk):
-            blk = pts[s:s + chunk]
-            pad = np.concatenate([blk, np.repeat(blk[-1:], chunk - len(blk), axis=0)]) if len(blk) < chunk else blk
-            out = jax.device_get(fn(jnp.asarray(pad)))
+        one = jax.vmap(_runner(ro, traced, float(T), steps, weights, q0, qd0))
+        fn = jax.jit(one) if mesh is None else _shard.sharded(one, mesh, 1)
+        for s in range(0, len(pts), step):
+            blk = pts[s:s + step]
+            pad = np.concatenate([blk, np.repeat(blk[-1:], step - len(blk), axis=0)]) if len(blk) < step else blk
+            out = jax.device_get(fn(jnp.asarray(pad))) if mesh is None else _shard.run(fn, mesh, (pad,))
             for m in METRICS:
                 res[m][iT, s:s + len(blk)] = np.asarray(out[m])[: len(blk)]
             bar.update(1)

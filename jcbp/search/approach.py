@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import esns, kin, task
+from .. import _shard, esns, kin, task
 from ..task.levels import Gains
 
 CENTRING = "approach_centring"
@@ -121,6 +121,7 @@ class Approach:
             raise ValueError(f"q_current must have shape ({system.dof},), got {self.q_current.shape}")
         self.box = (system.limits("q_min"), system.limits("q_max"))
         self._run = jax.jit(self._batch)
+        self._sharded = {}  # mesh → the compiled shard_map over problems
 
     def _check(self, levels):
         levels = [tuple(lv) for lv in levels]
@@ -223,8 +224,12 @@ class Approach:
 
     def __call__(self, q0s, params=None, devices=None) -> ApproachResult:
         """Solve from starts q0s (N, dof) — or (P, N, dof) with params a pytree of P problems'
-        parameters for a levels function. devices: a list of JAX devices to shard the starts over
-        (the batch axis; padded to a multiple of the device count)."""
+        parameters for a levels function. devices: a `jax.sharding.Mesh` or a list of JAX devices
+        (across processes after `jcbp.configure_distributed`) to shard over — with params, the
+        problems (`shard_map`: each device loops over its own problems, nothing is exchanged);
+        without, the starts (the jitted search partitioned by XLA: the loop's stop test stays
+        global, so until="any" keeps its meaning). Batches are padded to a multiple of the device
+        count; the answers are the one-device run's, returned as NumPy arrays."""
         q0s = jnp.asarray(q0s, dtype=jnp.result_type(float))
         n = self.system.dof
         lead = 1 if params is None else 2
@@ -237,10 +242,15 @@ class Approach:
                 raise ValueError(f"params leaves must all have leading size P = {q0s.shape[0]}, got {P}")
         if not bool(jnp.all(jnp.isfinite(q0s))):
             raise ValueError("starts must be finite")
-        if devices is None or len(devices) < 2:
+        mesh = _shard.mesh_of(devices)
+        if mesh is None:
             out = self._run(q0s, params)
+        elif params is None:
+            out = _shard.fetch(self._run(_shard.put(mesh, q0s, q0s.shape[0]), None), q0s.shape[0])
         else:
-            out = _sharded(self._run, q0s, params, devices)
+            if mesh not in self._sharded:
+                self._sharded[mesh] = _shard.sharded(jax.vmap(self._problem), mesh, 2)
+            out = _shard.run(self._sharded[mesh], mesh, (q0s, params))
         if self.scene is not None and self.collision_check == "mujoco":
             out = self._host_collision(out)
         return out
@@ -267,25 +277,6 @@ def _inward(lo, hi, dtype):
     lo_c = np.where(lo_c.astype(np.float64) < lo, np.nextafter(lo_c, np.asarray(np.inf, dt)), lo_c)
     hi_c = np.where(hi_c.astype(np.float64) > hi, np.nextafter(hi_c, np.asarray(-np.inf, dt)), hi_c)
     return jnp.asarray(lo_c), jnp.asarray(hi_c)
-
-
-def _sharded(run, q0s, params, devices):
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-    mesh = Mesh(np.asarray(devices), ("batch",))
-    axis = 0 if params is None else 1
-    N = q0s.shape[axis]
-    pad = (-N) % len(devices)
-    if pad:
-        widths = [(0, 0)] * q0s.ndim
-        widths[axis] = (0, pad)
-        q0s = jnp.pad(q0s, widths, mode="edge")
-    spec = PartitionSpec("batch") if axis == 0 else PartitionSpec(None, "batch")
-    q0s = jax.device_put(q0s, NamedSharding(mesh, spec))
-    if params is not None:
-        params = jax.device_put(params, NamedSharding(mesh, PartitionSpec()))
-    out = run(q0s, params)
-    return jax.tree_util.tree_map(lambda x: jax.lax.slice_in_dim(x, 0, N, axis=axis), out)
 
 
 def approach(system: kin.System, levels, starts, **options) -> ApproachResult:

@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import kin
+from .. import _shard, kin
 from . import _soa
 
 
@@ -322,6 +322,10 @@ class IK:
     `IK(robot, "flange")(pos, quat)` solves the targets pos (P, 3) [m], quat (P, 4) (η, εx, εy, εz)
     — or one target (3,), (4,) — from `options.starts` uniform random starts per target drawn
     from `key` (or given: q0 (P, S, dof) or (S, dof)). With `position_only`, quat is ignored.
+    devices (a `jax.sharding.Mesh` or a list of devices, across processes after
+    `jcbp.configure_distributed`): the problems are split over them by `shard_map` (each device
+    runs the same solver, Pallas kernel included, on its slice; the answers are those of the
+    one-device run) and the result comes back as NumPy arrays.
     """
 
     def __init__(self, robot: kin.Robot, frame: str, options: IKOptions | None = None, **kw):
@@ -338,6 +342,7 @@ class IK:
             hi = np.where(np.isfinite(hi), hi, home + np.pi)
         self.box = (lo, hi)
         self._run = jax.jit(self._solve)
+        self._sharded = {}  # mesh → the compiled shard_map of _solve
 
     def _spec(self, dtype) -> _Spec:
         lo, hi = _inward(self.box[0], self.box[1], dtype)
@@ -413,7 +418,7 @@ class IK:
         u = jax.random.uniform(key, (P, self.options.starts, self.robot.dof), dtype=dtype)
         return jnp.asarray(lo, dtype) + u * jnp.asarray(hi - lo, dtype)
 
-    def __call__(self, pos, quat=None, *, key=None, q0=None, dtype=None) -> IKResult:
+    def __call__(self, pos, quat=None, *, key=None, q0=None, dtype=None, devices=None) -> IKResult:
         dtype = jnp.dtype(dtype or jnp.result_type(float))
         if not jnp.issubdtype(dtype, jnp.floating):
             raise TypeError(f"dtype must be a floating type, got {dtype}")
@@ -450,7 +455,13 @@ class IK:
                 raise ValueError(f"q0 has {q0.shape[1]} starts per problem, fewer than keep = {self.options.keep}")
             if not bool(jnp.all(jnp.isfinite(q0))):
                 raise ValueError("q0 must be finite")
-        out = self._run(jnp.asarray(pos, dtype), jnp.asarray(quat, dtype), q0)
+        mesh = _shard.mesh_of(devices)
+        if mesh is None:
+            out = self._run(jnp.asarray(pos, dtype), jnp.asarray(quat, dtype), q0)
+        else:
+            if mesh not in self._sharded:
+                self._sharded[mesh] = _shard.sharded(self._solve, mesh, 3)
+            out = _shard.run(self._sharded[mesh], mesh, (pos.astype(dtype), quat.astype(dtype), np.asarray(q0)))
         return jax.tree.map(lambda x: x[0], out) if single else out
 
 
@@ -484,17 +495,19 @@ def _fingerprint(robot: kin.Robot) -> str:
     return h.hexdigest()
 
 
-def solve_ik(robot: kin.Robot, frame: str, pos, quat=None, *, key=None, q0=None, dtype=None, **options) -> IKResult:
+def solve_ik(robot: kin.Robot, frame: str, pos, quat=None, *, key=None, q0=None, dtype=None, devices=None,
+             **options) -> IKResult:
     """Solve IK for one target (pos (3,), quat (4,)) or many (P, 3), (P, 4) in one call.
 
     Returns an `IKResult` (the best start per target, its errors, whether it converged). The
     compiled solver is cached per (robot, frame, options): later calls with the same shapes
     compile nothing. Options: the fields of `IKOptions` (starts, keep, iters, tol_pos, tol_rot,
     rot_weight, position_only, …). Joint limits are hard: every returned q is inside the box.
+    devices: a `jax.sharding.Mesh` or a list of devices to split the problems over (see `IK`).
     """
     opts = IKOptions(**options)
     k = (_fingerprint(robot), frame, opts)
     ik = _CACHE.get(k)
     if ik is None:
         ik = _CACHE[k] = IK(robot, frame, opts)
-    return ik(pos, quat, key=key, q0=q0, dtype=dtype)
+    return ik(pos, quat, key=key, q0=q0, dtype=dtype, devices=devices)
