@@ -1,5 +1,6 @@
 """Command line: `jcbp demo` (the main job), `jcbp run scene.toml task.task`, `jcbp list`,
-`jcbp reproduce <case>`, `jcbp zoo`."""
+`jcbp reproduce <case>`, `jcbp zoo`, `jcbp search ik` (over every device, and every host that
+JAX_COORDINATOR_ADDRESS / JAX_NUM_PROCESSES / JAX_PROCESS_ID join)."""
 
 from __future__ import annotations
 
@@ -211,6 +212,48 @@ def run_files(scene_path: Path, task_path: Path, out: Path, short: bool = False,
     return 0
 
 
+def search_ik(robot_name: str, targets: Path, out: Path, frame: str | None, devices: int | None, seed: int,
+              **options) -> int:
+    """`jcbp search ik`: IK of every target row (x y z [m], then η εx εy εz unless position_only) of a
+    .npy or whitespace/comma-separated text file, the problems split over the devices; process 0
+    writes out (.npz: q, pos_error, rot_error, converged, iterations) and prints a summary."""
+    import time
+
+    import jax
+
+    from . import kin, search
+
+    try:
+        rows = np.load(targets) if targets.suffix == ".npy" else np.loadtxt(targets, delimiter="," if targets.suffix == ".csv" else None, ndmin=2)
+    except (OSError, ValueError) as err:
+        print(f"jcbp search ik: cannot read {targets}: {err}", file=sys.stderr)
+        return 2
+    rows = np.atleast_2d(np.asarray(rows, float))
+    width = 3 if options.get("position_only") else 7
+    if rows.ndim != 2 or rows.shape[1] != width:
+        print(f"jcbp search ik: {targets} must have {width} columns per target, got shape {rows.shape}", file=sys.stderr)
+        return 2
+    robot = kin.load(robot_name)
+    frame = frame or ("flange" if "flange" in robot.frame_names else robot.frame_names[-1])
+    devs = jax.devices() if devices is None else jax.devices()[:devices]
+    t0 = time.perf_counter()
+    try:
+        res = search.solve_ik(robot, frame, rows[:, :3], None if width == 3 else rows[:, 3:], key=seed,
+                              devices=devs, **options)
+    except (ValueError, KeyError) as err:
+        print(f"jcbp search ik: {err}", file=sys.stderr)
+        return 2
+    res = jax.tree.map(np.asarray, res)
+    wall = time.perf_counter() - t0
+    if jax.process_index() == 0:
+        np.savez(out, q=res.q, pos_error=res.pos_error, rot_error=res.rot_error, converged=res.converged,
+                 iterations=res.iterations)
+        print(f"{len(rows)} targets × {search.IKOptions(**options).starts} starts on {len(devs)} device(s), "
+              f"{jax.process_count()} process(es): {int(res.converged.sum())} converged, max position error "
+              f"{res.pos_error.max():.2e} m, {wall:.1f} s incl. compile → {out}")
+    return 0
+
+
 def list_cases() -> str:
     from . import cases
 
@@ -240,6 +283,19 @@ def main(argv=None) -> int:
                        help="eSNS method (default: the one the thesis used for the case)")
     p_rep.add_argument("--short", action="store_true", help="short horizons (CI)")
     sub.add_parser("zoo", help="print the zoo's DoF and limits table")
+    p_search = sub.add_parser("search", help="batched searches over every device (several hosts: JAX_COORDINATOR_ADDRESS, "
+                              "JAX_NUM_PROCESSES, JAX_PROCESS_ID)")
+    p_ik = p_search.add_subparsers(dest="search", required=True).add_parser("ik", help="IK of many pose targets")
+    p_ik.add_argument("robot", help="a zoo robot (jcbp zoo)")
+    p_ik.add_argument("targets", type=Path, help=".npy / .csv / text: one target per row, x y z [m] η εx εy εz")
+    p_ik.add_argument("--frame", default=None, help="robot frame (default: flange, else the last frame)")
+    p_ik.add_argument("--out", type=Path, default=Path("ik.npz"))
+    p_ik.add_argument("--devices", type=int, default=None, help="use the first N devices (default: all)")
+    p_ik.add_argument("--starts", type=int, default=64)
+    p_ik.add_argument("--keep", type=int, default=4)
+    p_ik.add_argument("--iters", type=int, default=64)
+    p_ik.add_argument("--position-only", action="store_true", help="targets are x y z only")
+    p_ik.add_argument("--seed", type=int, default=0)
     p_phrc = sub.add_parser("phrc", help="Q-LMPVIC vs MBRLC on the simulated pHRC testbed (JSON + figures)")
     from .phrc import experiments as phrc_experiments
 
@@ -247,6 +303,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.cmd == "phrc":  # float32, like the controllers it reproduces
         return phrc_experiments.main(args)
+    from ._shard import configure_distributed
+
+    configure_distributed()  # before any JAX computation; nothing without the JAX_* variables
     import jax
 
     jax.config.update("jax_enable_x64", True)  # reproductions and the demo run in float64
@@ -272,6 +331,9 @@ def main(argv=None) -> int:
             return 2
         reproduce(args.case, args.out, method=args.method, short=args.short)
         return 0
+    if args.cmd == "search":
+        return search_ik(args.robot, args.targets, args.out, args.frame, args.devices, args.seed, starts=args.starts,
+                         keep=args.keep, iters=args.iters, position_only=args.position_only)
     if args.cmd == "zoo":
         from . import kin
 

@@ -148,8 +148,7 @@ def sweep(ro: sim.Rollout, q0, *, duration: float, grid: dict, qd0=None, chunk: 
     bar = tqdm(total=total, desc="gain sweep", unit="chunk", disable=not progress or jax.process_index() != 0)
     for iT, T in enumerate(Ts):
         steps = max(1, int(round(duration / T)))
-        one = jax.vmap(_runner(ro, traced, float(T), steps, weights, q0, qd0))
-        fn = jax.jit(one) if mesh is None else _shard.sharded(one, mesh, 1)
+        fn = _sweep_fn(ro, tuple(traced), float(T), steps, weights, q0, qd0, mesh)
         for s in range(0, len(pts), step):
             blk = pts[s:s + step]
             pad = np.concatenate([blk, np.repeat(blk[-1:], step - len(blk), axis=0)]) if len(blk) < step else blk
@@ -173,6 +172,21 @@ def sweep(ro: sim.Rollout, q0, *, duration: float, grid: dict, qd0=None, chunk: 
     best = dict(index=[int(i) for i in ib], params={k: float(axes[j][ib[j]]) for j, k in enumerate(names)},
                 cost=float(cost[ib]))
     return dict(names=names, axes=[a.tolist() for a in axes], shape=shape, metrics=out, best=best)
+
+
+_SWEEP_CACHE = {}
+
+
+def _sweep_fn(ro, names, T, steps, weights, q0, qd0, mesh):
+    """The compiled chunk of rollouts (vmapped; shard_map over the mesh if any), kept per
+    (rollout, names, T, steps, weights, q0, qd0, mesh) so a repeated sweep compiles nothing."""
+    wkey = None if weights is None else tuple(sorted(weights.items()))
+    key = (id(ro), names, T, steps, wkey, np.asarray(q0).tobytes(), np.asarray(qd0).tobytes(), mesh)
+    if key not in _SWEEP_CACHE:
+        one = jax.vmap(_runner(ro, list(names), T, steps, weights, q0, qd0))
+        fn = jax.jit(one) if mesh is None else _shard.sharded(one, mesh, 1)
+        _SWEEP_CACHE[key] = (ro, fn)  # keep ro alive so its id is not reused
+    return _SWEEP_CACHE[key][1]
 
 
 def cost_and_grad(ro: sim.Rollout, q0, params: dict, *, duration: float, qd0=None, weights=None):

@@ -99,3 +99,25 @@ def test_configure_distributed_does_nothing_without_the_environment_and_names_wh
         jcbp.configure_distributed()
     with pytest.raises(ValueError, match="0 ≤ process id"):
         jcbp.configure_distributed(num_processes=2, process_id=2)
+
+
+def test_cli_search_ik_writes_the_answers_of_solve_ik_and_refuses_a_bad_targets_file(tmp_path, capsys):
+    from jcbp import cli, kin, search
+
+    robot = kin.load("iiwa7")
+    q = np.random.default_rng(2).uniform(0.8 * robot.q_min, 0.8 * robot.q_max, (5, robot.dof))
+    pos, quat = jax.vmap(lambda x: kin.frame_pose(robot, x, "flange"))(q)
+    targets = tmp_path / "targets.csv"
+    np.savetxt(targets, np.hstack([pos, quat]), delimiter=",")
+    out = tmp_path / "ik.npz"
+    small = ["--starts", "12", "--keep", "3", "--iters", "24"]  # tests/search/test_ik.py's compiled size
+    assert cli.main(["search", "ik", "iiwa7", str(targets), "--out", str(out), *small]) == 0
+    assert "5 targets × 12 starts on 1 device(s), 1 process(es)" in capsys.readouterr().out
+    got = np.load(out)
+    ref = search.solve_ik(robot, "flange", pos, quat, key=0, starts=12, keep=3, iters=24)
+    np.testing.assert_array_equal(got["q"], np.asarray(ref.q))
+    np.testing.assert_array_equal(got["converged"], np.asarray(ref.converged))
+    assert got["converged"].sum() >= 4
+    np.savetxt(targets, np.asarray(pos), delimiter=",")  # 3 columns without --position-only
+    assert cli.main(["search", "ik", "iiwa7", str(targets), "--out", str(out), *small]) == 2
+    assert "must have 7 columns" in capsys.readouterr().err
