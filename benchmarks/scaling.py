@@ -50,16 +50,16 @@ if a.cpu_devices:
     os.environ["JAX_PLATFORMS"] = "cpu"
     os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={a.cpu_devices}"
 
-import jcbp  # noqa: E402  (XLA flags before JAX starts)
+import jcbp  # (XLA flags before JAX starts)
 
 jcbp.configure_distributed()  # several hosts: JAX_COORDINATOR_ADDRESS / JAX_NUM_PROCESSES / JAX_PROCESS_ID
-import jax  # noqa: E402
+import jax
 
 if a.dtype == "float64":
     jax.config.update("jax_enable_x64", True)
-import numpy as np  # noqa: E402
+import numpy as np
 
-from jcbp import _shard, kin, search  # noqa: E402
+from jcbp import _shard, kin, search
 
 
 def _block(x):

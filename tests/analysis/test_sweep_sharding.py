@@ -62,7 +62,7 @@ def _env(**kw):
 
 def test_sharded_sweep_equals_one_device_sweep_on_four_cpu_devices():
     env = _env(XLA_FLAGS=os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4")
-    out = subprocess.run([sys.executable, "-c", FOUR], capture_output=True, text=True, env=env, timeout=600)
+    out = subprocess.run([sys.executable, "-c", FOUR], check=False, capture_output=True, text=True, env=env, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "SWEEP-4-OK" in out.stdout
 
