@@ -167,8 +167,8 @@ def main():
         for n in counts:
             first, t, share = sweep_case(ro, scen.q0, size(n), n)
             t1 = t if n == 1 else t1
-            label = f"{a.sweep_strong}" if mode == "strong" else f"{a.sweep_weak} per device"
-            add(f"star sweep {a.sweep_seconds:g} s at {ro.T * 1e3:g} ms", mode, f"{label} rollouts", n, first, t, t1, share,
+            label = f"{a.sweep_strong} rollouts" if mode == "strong" else f"{a.sweep_weak} rollouts per device"
+            add(f"star sweep {a.sweep_seconds:g} s at {ro.T * 1e3:g} ms", mode, label, n, first, t, t1, share,
                 f"{a.chunk} per device and call")
 
     kind = devs[0].device_kind
