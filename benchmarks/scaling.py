@@ -10,6 +10,8 @@ the unsharded program; n > 1 the `shard_map` program jcbp uses for devices=. Nev
 
     python benchmarks/scaling.py [--append]                 # GPU sizes: 10⁴, 10⁵ IK problems × 64 starts,
                                                             # 10⁴ rollouts of 8 s (strong), 2048 per device (weak)
+    python benchmarks/scaling.py --parts sweep-strong ...   # one table per command (a 10⁴-rollout sweep
+                                                            # takes ≈ 250 s on one H100)
     python benchmarks/scaling.py --cpu-devices 4 --smoke    # CPU smoke run on 4 forced host devices
 
 With `--cpu-devices N` the script forces N CPU host devices (XLA_FLAGS) before JAX starts; the
@@ -38,6 +40,8 @@ ap.add_argument("--sweep-weak", type=int, default=2048, help="rollouts per devic
 ap.add_argument("--sweep-seconds", type=float, default=8.0)
 ap.add_argument("--chunk", type=int, default=256, help="sweep rollouts per device and call")
 ap.add_argument("--repeats", type=int, default=3)
+ap.add_argument("--parts", default="ik-strong,ik-weak,sweep-strong,sweep-weak",
+                help="which tables to run (split a long GPU run over several commands)")
 ap.add_argument("--dtype", default="float32", choices=("float32", "float64"))
 ap.add_argument("--cpu-devices", type=int, default=0, help="force this many CPU host devices (smoke run)")
 ap.add_argument("--smoke", action="store_true", help="tiny sizes: 64 IK problems × 16 starts, 16 × 0.05 s rollouts")
@@ -84,10 +88,11 @@ def stages(fn, mesh, batched):
     return np.array([t1 - t0, t2 - t1, t3 - t2])
 
 
-def measure(run_once):
-    """(compile + first call [s], median total [s], transfer share) of run_once() → stage times."""
+def measure(run_once, warm=None):
+    """(compile + first call [s], median total [s], transfer share) of run_once() → stage times;
+    warm (default run_once) is the first, compiling call."""
     t0 = time.perf_counter()
-    run_once()
+    (warm or run_once)()
     first = time.perf_counter() - t0
     runs = [run_once() for _ in range(a.repeats)]
     tot = [float(r.sum()) for r in runs]
@@ -121,15 +126,15 @@ def sweep_case(ro, q0, N, n):
     pts = np.array(np.meshgrid(np.geomspace(5, 100, k), np.geomspace(1, 30, k))).reshape(2, -1).T[:N]
     per = a.chunk * n
 
-    def run_once():
+    def run_once(stop=N):
         tot = np.zeros(3)
-        for s in range(0, N, per):
+        for s in range(0, stop, per):
             blk = pts[s:s + per]
             blk = np.concatenate([blk, np.repeat(blk[-1:], per - len(blk), axis=0)]) if len(blk) < per else blk
             tot += stages(fn, mesh, (blk,))
         return tot
 
-    first, t, share = measure(run_once)
+    first, t, share = measure(run_once, warm=lambda: run_once(1))  # compile + one call
     return first, t, share
 
 
@@ -146,14 +151,15 @@ def main():
         rows.append(f"| {what} | {mode} | {size} | {n} | {first:.2f} | {t:.3f} | {eff:.2f} | {100 * share:.1f} | {extra} |")
         print(rows[-1], flush=True)
 
-    for P in (int(x) for x in a.ik_strong.split(",")):
+    parts = set(a.parts.split(","))
+    for P in (int(x) for x in a.ik_strong.split(",")) if "ik-strong" in parts else ():
         t1 = None
         for n in counts:
             first, t, share, succ = ik_case(robot, ik, P, n, dt)
             t1 = t if n == 1 else t1
             add("IK iiwa7", "strong", f"{P} × {a.starts}", n, first, t, t1, share, f"success {succ:.3f}")
     t1 = None
-    for n in counts:
+    for n in counts if "ik-weak" in parts else ():
         first, t, share, succ = ik_case(robot, ik, a.ik_weak * n, n, dt)
         t1 = t if n == 1 else t1
         add("IK iiwa7", "weak", f"{a.ik_weak} × {a.starts} per device", n, first, t, t1, share, f"success {succ:.3f}")
@@ -163,6 +169,8 @@ def main():
     scen = star.build_variant("velocity", method="fast")
     ro = scen.phases[0].rollout
     for mode, size in (("strong", lambda n: a.sweep_strong), ("weak", lambda n: a.sweep_weak * n)):
+        if f"sweep-{mode}" not in parts:
+            continue
         t1 = None
         for n in counts:
             first, t, share = sweep_case(ro, scen.q0, size(n), n)
