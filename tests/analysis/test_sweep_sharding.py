@@ -74,9 +74,9 @@ def _free_port() -> int:
 
 
 def test_two_processes_joined_by_jax_distributed_run_one_sweep_with_the_one_process_answer(tmp_path):
-    if jax.config.jax_cpu_collectives_implementation not in ("gloo", "mpi"):
-        pytest.skip(f"this jaxlib's CPU backend has no cross-process collectives "
-                    f"(jax_cpu_collectives_implementation = {jax.config.jax_cpu_collectives_implementation!r})")
+    impl = getattr(jax.config, "jax_cpu_collectives_implementation", "gloo")  # the option may go once gloo is fixed
+    if impl not in ("gloo", "mpi"):
+        pytest.skip(f"this jaxlib's CPU backend has no cross-process collectives (jax_cpu_collectives_implementation = {impl!r})")
     addr = f"127.0.0.1:{_free_port()}"
     procs = [subprocess.Popen([sys.executable, "-c", TWO, str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                               text=True, env=_env(JAX_COORDINATOR_ADDRESS=addr, JAX_NUM_PROCESSES="2", JAX_PROCESS_ID=str(i)))
