@@ -3,11 +3,14 @@
 `Level`, `Problem` describe the generalised prioritised problem (4.22)-(4.23) built by Tab. 4.1;
 `solve(problem, method="basic" | "fast" | "opt")` returns a `Solution` with status fields.
 `sns_problem` builds Flacco's SNS as the special case H = I, u_r = 0, joint box at top priority.
+`compile_step(builder, example_state)` compiles one control cycle (state → Problem → solve) ahead
+of time, NumPy in and out, and exports it with `jax.export` (`load_step` reloads it).
 The QP route used by tests and benchmarks lives in `jcbp.esns.reference` (needs the test extra).
 """
 
 from .problem import INFEASIBLE, INVALID, OK, SCALED, STATUS_NAMES, TASK_DROPPED, Level, Problem, Solution, WarmStart
 from .sns import sns_problem
 from .solver import METHODS, Tolerances, solve, tolerances
+from .step import ControlStep, Layout, LoadedStep, StepResult, compile_step, load_step
 
 __all__ = [name for name in dir() if not name.startswith("_")]
