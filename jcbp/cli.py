@@ -172,7 +172,8 @@ def demo(out: Path, short: bool = False) -> int:
 
 def run_files(scene_path: Path, task_path: Path, out: Path, short: bool = False, animate: bool = True,
               check: bool = False) -> int:
-    """`jcbp run`: exit status 0, or 2 with one clear line on stderr (bad file, no target, no path)."""
+    """`jcbp run`: exit status 0, or 2 with one clear line on stderr (bad file, no target, no path);
+    check: the conflict diagnosis only, exit status 1 when it finds anything."""
     import time
 
     from .ksmg import TaskFileError, load_tasks
@@ -190,7 +191,13 @@ def run_files(scene_path: Path, task_path: Path, out: Path, short: bool = False,
         print(f"task {tk.name}: " + "; ".join(f"level {k + 1}: " + ", ".join(c.name for c in lvl)
                                               for k, lvl in enumerate(tk.levels)))
     if check:
-        return 0
+        from .ksmg.check import check_tasks
+
+        found = False
+        for name, diag in check_tasks(loaded, tasks).items():
+            print(f"check {name}: " + diag.report().replace("\n", "\n  "))
+            found = found or bool(diag)
+        return 1 if found else 0
     try:
         phases = run(loaded, tasks, short=short, progress=lambda msg: print("  " + msg, flush=True))
     except PipelineError as err:
@@ -231,7 +238,8 @@ def main(argv=None) -> int:
     p_run.add_argument("--out", type=Path, default=Path("run_out"))
     p_run.add_argument("--short", action="store_true", help="at most 2 s of each process (CI)")
     p_run.add_argument("--no-animation", action="store_true", help="skip the GIF")
-    p_run.add_argument("--check", action="store_true", help="only load and compile the files, print the task")
+    p_run.add_argument("--check", action="store_true", help="load and compile the files, print the task and its conflict diagnosis "
+                       "(exit status 1 when there are findings); no motion")
     sub.add_parser("list", help="the thesis cases `reproduce` knows")
     p_rep = sub.add_parser("reproduce", help="run a thesis case: figures (PNG) and <case>.json")
     p_rep.add_argument("case", help="a case key (jcbp list) or fig4.24 | tab4.7 | fig4.26 | fig4.29 | theorem1")

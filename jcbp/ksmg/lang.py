@@ -459,6 +459,7 @@ class Task:
     variables: dict  # the Context and constant Motion Description values (numbers, primitives)
     env_at: Callable  # t → {variable: value} of the time-varying Motion Description (e.g. to draw targets)
     durations: tuple  # the durations of the actions' profiles, if any
+    sources: dict = dataclasses.field(default_factory=dict)  # constraint name → "file:line" of its call
 
 
 class Program:
@@ -471,6 +472,7 @@ class Program:
         self.scene_names = dict(names)
         self._start_poses = start_poses
         self.file = file
+        self.constraint_srcs: list = []  # the Src of each ConstraintSet `constraints` returned, in order
         self.consts: dict = {}
         self.motion: dict = {}  # name → Varying, in the order of the Motion Description
 
@@ -568,6 +570,7 @@ class Program:
                 raise s_expr.error(what if not isinstance(tree.body, ast.Call) else
                                    f"expected a constraint or an action, got a {_kind(v)}", tree.body)
             out.append(v)
+            self.constraint_srcs.append(s_expr)
         if not out:
             raise TaskFileError("the Constraints field is empty", src.file, src.line, src.col)
         return out
@@ -711,7 +714,8 @@ def parse_tasks(text: str, names: dict | None = None, *, file: str = "<task>", s
 def _assemble(name, prog, sets, conds, src):
     """Levels by priority (1 first); every constraint gets a unique name (`coincident`,
     `coincident_2`, …) so its gains and its rows in the log can be told apart."""
-    levels, gains, used = [], {}, {}
+    levels, gains, used, sources = [], {}, {}, {}
+    where = {id(s): w for s, w in zip(sets, prog.constraint_srcs)}
     for p in sorted({s.priority for s in sets}):
         lvl = []
         for s in (s for s in sets if s.priority == p):
@@ -719,6 +723,8 @@ def _assemble(name, prog, sets, conds, src):
                 used[c.name] = used.get(c.name, 0) + 1
                 c2 = c if used[c.name] == 1 else dataclasses.replace(c, name=f"{c.name}_{used[c.name]}")
                 lvl.append(c2)
+                if id(s) in where:
+                    sources[c2.name] = f"{where[id(s)].file}:{where[id(s)].line}"
                 if c.name in s.gains:
                     gains[c2.name] = s.gains[c.name]
         levels.append(lvl)
@@ -738,7 +744,7 @@ def _assemble(name, prog, sets, conds, src):
     else:
         raise TaskFileError(f"task {name}: the Stop Condition field is missing (needed unless an action gives the "
                             f"duration)", src.file, src.line, src.col)
-    return Task(name, levels, gains, stop, dict(prog.consts), prog.env_at, durations)
+    return Task(name, levels, gains, stop, dict(prog.consts), prog.env_at, durations, sources)
 
 
 def load_tasks(path, names: dict | None = None, start_poses=None) -> list:

@@ -30,6 +30,7 @@ from .constraints import (
     self_collision,
     signed_distance,
 )
+from .diagnose import CONTRADICTION, DEPENDENT, SACRIFICED, Diagnosis, Finding, diagnose
 from .levels import CONTROLS, Gains, system_dynamics, to_problem
 from .geometry import Cylinder, Frame, Line, Plane, Point, Segment, Sphere, resolve
 from .paths import circle_path, polyline_path, segment_path, star_path
