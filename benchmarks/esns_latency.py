@@ -49,8 +49,9 @@ def main():
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from jcbp.cases import iiwa_star, mobile_dual
     from esns_solve import publish
+
+    from jcbp.cases import iiwa_star, mobile_dual
 
     peer_calls = args.peer_calls or args.calls
     rows = []

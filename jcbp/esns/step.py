@@ -16,8 +16,9 @@ written next to it as JSON.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -58,14 +59,13 @@ class Layout:
         return self.n + 2 * self.levels + 1
 
     def to_json(self) -> str:
-        return json.dumps(dict(inputs=[dict(name=k, shape=list(s)) for k, s in self.inputs], n=self.n,
-                               levels=self.levels, dtype=self.dtype,
-                               outputs=[dict(name="u", shape=[self.n]), dict(name="scales", shape=[self.levels]),
-                                        dict(name="status", shape=[self.levels]), dict(name="converged", shape=[1])]),
-                          indent=1)
+        outputs = [{"name": "u", "shape": [self.n]}, {"name": "scales", "shape": [self.levels]},
+                   {"name": "status", "shape": [self.levels]}, {"name": "converged", "shape": [1]}]
+        return json.dumps({"inputs": [{"name": k, "shape": list(s)} for k, s in self.inputs], "n": self.n,
+                           "levels": self.levels, "dtype": self.dtype, "outputs": outputs}, indent=1)
 
     @classmethod
-    def from_json(cls, text: str) -> "Layout":
+    def from_json(cls, text: str) -> Layout:
         d = json.loads(text)
         return cls(tuple((i["name"], tuple(i["shape"])) for i in d["inputs"]), d["n"], d["levels"], d["dtype"])
 

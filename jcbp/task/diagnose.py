@@ -27,6 +27,7 @@ the contradiction test: they say nothing about where e can be.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import jax
@@ -172,7 +173,7 @@ def diagnose(system: kin.System, levels, q_region=None, trajectory=None, *, time
     ts, Q = _samples(system, q_region, trajectory, times, samples, seed)
     S = len(ts)
     offs = np.concatenate([[0], np.cumsum([c.dim for c in cons])])
-    rows = [slice(a, b) for a, b in zip(offs[:-1], offs[1:])]
+    rows = [slice(a, b) for a, b in itertools.pairwise(offs)]
 
     lin = jax.jit(jax.vmap(lambda q, t: linearise(system, cons, q, t).J_c))
     J = np.asarray(lin(jnp.asarray(Q), jnp.asarray(ts)))  # (S, m, n)

@@ -5,6 +5,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -109,16 +110,17 @@ def test_exported_step_reproduces_answers_in_a_fresh_process(iiwa, tmp_path):
     X = np.stack([np.concatenate([np.ravel(q), np.ravel(qd), [t]]) for q, qd, t in states])
     np.save(path + ".in.npy", X)
     out = subprocess.run([sys.executable, "-c", _FRESH, path], capture_output=True, text=True, timeout=600,
-                         env=dict(os.environ, JAX_PLATFORMS="cpu"))
+                         env=dict(os.environ, JAX_PLATFORMS="cpu"), check=False)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
     Y = np.load(path + ".out.npy")
-    layout = esns.Layout.from_json(open(path + ".json").read())
-    assert json.loads(open(path + ".json").read())["inputs"][0] == dict(name="q", shape=[7])
+    text = Path(path + ".json").read_text()
+    layout = esns.Layout.from_json(text)
+    assert json.loads(text)["inputs"][0] == {"name": "q", "shape": [7]}
     for x, y in zip(X, Y):
         want = step.call_packed(x)
         np.testing.assert_allclose(y, want, atol=EXPORT_ATOL)
         np.testing.assert_array_equal(layout.unpack(y).status, step.layout.unpack(want).status)
-    assert "func.func public @main" in open(path + ".mlir").read()  # the StableHLO module a PJRT client compiles
+    assert "func.func public @main" in Path(path + ".mlir").read_text()  # the StableHLO module a PJRT client compiles
     reloaded = esns.load_step(path)
     np.testing.assert_allclose(reloaded(*states[2]).u, step(*states[2]).u, atol=EXPORT_ATOL)
