@@ -221,8 +221,8 @@ def diagnose(system: kin.System, levels, q_region=None, trajectory=None, *, time
         kinds = " and ".join(("equality" if eq[i] else "inequality band") + f" {label[i]}" for i in (a, b))
         lvl_txt = f"level {lv[0]}" if lv[0] == lv[1] else f"levels {lv[0]} and {lv[1]}"
         out.append(Finding(CONTRADICTION, max(lv), (label[a], label[b]),
-                           f"{kinds} ({lvl_txt}) cannot hold together: each alone is met, together they stay "
-                           f"{gap:.3g} apart", where(hit), float(frac)))
+                           f"{kinds} ({lvl_txt}) cannot hold together: each alone is met, together their "
+                           f"least-squares residual stays {gap:.3g} [m | rad]", where(hit), float(frac)))
 
     # dependent equality rows within a level
     for i in range(C):

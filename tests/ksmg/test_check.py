@@ -29,3 +29,19 @@ def test_check_names_the_contradiction_added_to_the_thesis_deburring_task(capsys
     assert len(lines) == 1, out
     assert f"tangent_eq ({bad}:22)" in lines[0] and f"parallel ({bad}:23)" in lines[0]
     assert "cannot hold together" in lines[0] and "at 100% of the samples" in lines[0]
+
+
+def test_check_reports_each_kind_of_conflict_by_file_and_line(capsys):
+    """tests/ksmg/data/line_conflicts.task: following_a_line plus a height band the TCP target
+    violates (line 23), a band on level 2 the TCP coincidence locks (line 24), and the coincidence
+    written twice (line 25)."""
+    bad = ROOT / "tests" / "ksmg" / "data" / "line_conflicts.task"
+    scene = ROOT / "examples" / "following_a_line" / "scene.toml"
+    assert cli.main(["run", str(scene), str(bad), "--check"]) == 1
+    out = capsys.readouterr().out
+    found = [line.strip().removeprefix("check task1: ") for line in out.splitlines()[1:]]
+    at = {k: f"({bad}:{k})" for k in (21, 23, 24, 25)}
+    assert [line.split(":")[0] for line in found] == ["contradiction", "contradiction", "sacrificed", "dependent"], out
+    assert at[21] in found[0] and at[23] in found[0] and at[23] in found[1] and at[25] in found[1]
+    assert f"signed_distance_2 {at[24]} (level 2) has 1 of its 1 rows locked" in found[2]
+    assert at[21] in found[3] and at[25] in found[3]
