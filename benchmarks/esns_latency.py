@@ -9,7 +9,8 @@ them) are cycled through. Rows, all in one process, on one core (`--core`, defau
   Tab. 4.1 and the solve. eSNS solve, problem → u: the prebuilt Tab. 4.1 problem's arrays are the
   step's input (the scope of esns_solve's figures).
 * "scan": inside one jitted lax.scan over S states; a latency sample is one scan's time / S, so
-  p50/p99/max are over calls/S scans. "call": one Python call per cycle, each timed (perf_counter_ns).
+  p50/p99/max are over calls/S scans. "call": one Python call per cycle, each timed (perf_counter_ns): `step.call_packed(x)` with
+  the state already packed (`step(q, qd, t)` adds the copy into the step's buffer).
 * mink (PyPI, `solve_ik`, one step, daqp): same MJCF, the same (4.9)-shaped joint and elbow rows
   as mink `Limit`s; the tasks become weighted FrameTasks (mink has no
   priorities), per call `Configuration.update(q)`, `set_target`, `solve_ik`. State → Δq.
