@@ -1,7 +1,7 @@
 """jcbp.esns — the extended Saturation in the Null Space solver family (thesis Sec. 4.3).
 
 `Level`, `Problem` describe the generalised prioritised problem (4.22)-(4.23) built by Tab. 4.1;
-`solve(problem, method="basic" | "fast" | "opt")` returns a `Solution` with status fields.
+`solve(problem, method="basic" | "fast" | "opt" | "fast_opt")` returns a `Solution` with status fields.
 `sns_problem` builds Flacco's SNS as the special case H = I, u_r = 0, joint box at top priority.
 `compile_step(builder, example_state)` compiles one control cycle (state → Problem → solve) ahead
 of time, NumPy in and out, and exports it with `jax.export` (`load_step` reloads it).

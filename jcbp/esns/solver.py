@@ -32,6 +32,11 @@ covered by a test in tests/esns/):
   removes the one saturated row with the most negative multiplier (a standard active-set step;
   Alg. 4.3 removes every wrong-signed row at once, which can cycle).
 
+* Fast-Opt ("fast_opt", thesis 4.3.6's open combination) runs Fast-eSNS's iteration and, at an
+  admissible point with saturated rows, Opt-eSNS's check (4.47)/(4.49) in the whitened space
+  (H = I there, so the formulas are Opt's with plain pseudo-inverses); a removal recomputes the
+  terms and the CGS2 bases of the rows left. Only the additions are rank-one updates.
+
 Basic and Opt work in u-space with the H-weighted pseudo-inverse of the thesis. Fast works in the
 whitened coordinates v = Lᵀu (H = L Lᵀ), where X^{†H} = L^{-T}(X L^{-T})⁺ and every weighted
 projector becomes an orthogonal one; the update vector χ of (4.36) is then r/‖r‖² with
@@ -56,7 +61,7 @@ import numpy as np
 
 from .problem import INFEASIBLE, INVALID, OK, SCALED, TASK_DROPPED, Problem, Solution, WarmStart
 
-METHODS = ("basic", "fast", "opt")
+METHODS = ("basic", "fast", "opt", "fast_opt")
 
 
 class Tolerances(NamedTuple):
@@ -265,7 +270,7 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     last_active = jnp.where(jnp.any(has_rows), N - 1 - jnp.argmax(has_rows[::-1]), N - 1)
 
     # --- method space: basic/opt in u-space with H-weighted pinv, fast whitened --------------
-    whitened = method == "fast"
+    whitened = method in ("fast", "fast_opt")
     if whitened:
         Am, Cm, ur_m = A_w, C_w, ur_w
         to_w = from_w = (lambda X: X)  # noqa: E731
@@ -299,7 +304,7 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
         Tk, bT, dT = W @ Ak, W @ bk, W @ dk
         T_ref = jnp.ones(Tk.shape[:1], dtype)
         cap = max_iter if max_iter is not None else (
-            int(np.sum(row_level <= k)) + 1 if method != "opt" else 3 * (int(np.sum(row_level <= k)) + 1))
+            int(np.sum(row_level <= k)) + 1 if method not in ("opt", "fast_opt") else 3 * (int(np.sum(row_level <= k)) + 1))
 
         def scratch(sat, sat_d):
             """Terms (4.31) for a given saturation set, rank test, and the pinvs (4.47) needs."""
@@ -463,6 +468,37 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
                 new["Ahp"] = jnp.where(remove, Ahp_rm, new["Ahp"])
                 new["Csp"] = jnp.where(remove, Csp_rm, new["Csp"])
                 finish_ok = finish_ok & ~remove
+            elif method == "fast_opt":
+                # Opt-eSNS's check (4.47)/(4.49) on Fast-eSNS's whitened iteration (H = I there):
+                # the pseudo-inverses it needs are formed only at an admissible point with a
+                # saturated row (lax.cond), and a removal rebuilds the CGS2 bases of the rows left
+                check = finish_ok & jnp.any(st["sat"])
+
+                def multipliers():
+                    _, _, Ahp, Csp = scratch(st["sat"], st["sat_d"])
+                    grad = u_k - urk
+                    return -(Csp.T @ (grad - Tk.T @ (Ahp.T @ grad)))
+
+                mu_t = jax.lax.cond(check, multipliers, lambda: jnp.zeros((L,), dtype))
+                wrong = jnp.where(st["sat"], jnp.where(st["side"] < 0, mu_t, -mu_t), -jnp.inf)
+                mu_tol = tol.mu * (1.0 + jnp.max(jnp.where(st["sat"], jnp.abs(mu_t), 0.0), initial=0.0))
+                j_rm = jnp.argmax(wrong)
+                remove = check & (wrong[j_rm] > mu_tol)
+                sat_rm = st["sat"].at[j_rm].set(False)
+
+                def rebuilt():
+                    rm_terms = scratch(sat_rm, st["sat_d"])[0]
+                    Qs, _, _ = _gs(jnp.where(sat_rm[:, None], Cm, 0.0) @ P_in, sat_rm, C_ref, tol.rank)
+                    Qt, _, _ = _gs(_cgs2_rows(TP0, Qs), keep, T_ref, tol.rank)
+                    return rm_terms, Qs, Qt
+
+                rm_terms, Qs_rm, Qt_rm = jax.lax.cond(remove, rebuilt, lambda: (next_terms, new["Qs"], new["Qt"]))
+                next_terms = _select(remove, rm_terms, next_terms)
+                next_sat = jnp.where(remove, sat_rm, next_sat)
+                next_side = jnp.where(remove, st["side"].at[j_rm].set(0), next_side)
+                new["Qs"] = jnp.where(remove, Qs_rm, new["Qs"])
+                new["Qt"] = jnp.where(remove, Qt_rm, new["Qt"])
+                finish_ok = finish_ok & ~remove
 
             it = st["it"] + 1
             finished = finish_ok | finish_scaled
@@ -551,8 +587,9 @@ def solve(problem: Problem, method: str = "fast", max_iter: int | None = None, w
 
     method: "basic" (Alg. 4.1 + 4.2), "fast" (QR/rank-one Fast-eSNS, same result to rounding) or
     "opt" (Opt-eSNS, Alg. 4.3, optimal when no scaling occurs; accepts `warm=` from a previous
-    solution's `.warm`). max_iter: per-level iteration cap (default: stacked inequality rows + 1,
-    three times that for opt); `Solution.cap_hit` says where it ended a level. A problem with
+    solution's `.warm`); "fast_opt" (Opt-eSNS's multiplier check on Fast-eSNS's whitened iteration:
+    Opt's saturation path and answer, no warm start). max_iter: per-level iteration cap (default:
+    stacked inequality rows + 1, three times that for opt and fast_opt); `Solution.cap_hit` says where it ended a level. A problem with
     leading batch dimensions is solved for every element (vmap); each gets the answer it gets alone.
     Never raises under jit: non-finite inputs or a non-SPD metric give status INVALID and u = NaN.
     """

@@ -33,6 +33,10 @@ EQ_RTOL = 1e-9
 IQ_RTOL = 1e-9
 FAST_BASIC_RTOL = 1e-10
 OPT_QP_RTOL = 1e-8
+FAST_OPT_RTOL = 1e-9  # Fast-Opt against Opt: the same saturation path, whitened arithmetic (max seen 2e-11)
+# the methods the shared fixture solves; Fast-Opt's batched solver compiles for minutes on 2 CPU
+# cores, so its comparison is a slow test with its own solve
+SHARED = ("basic", "fast", "opt")
 
 
 def _draw_specs(n):
@@ -55,16 +59,19 @@ def specs():
 @pytest.fixture(scope="module")
 def solutions(specs):
     P = pr.stacked_problem(specs)
-    return {m: jax.tree.map(np.asarray, esns.solve(P, method=m)) for m in esns.METHODS}
+    return {m: jax.tree.map(np.asarray, esns.solve(P, method=m)) for m in SHARED}
 
 
 def _tol(x, rtol):
     return rtol * (1.0 + np.where(np.isfinite(x), np.abs(x), 0.0))
 
 
-@pytest.mark.parametrize("method", esns.METHODS)
+@pytest.mark.parametrize("method", SHARED)
 def test_invariants_hold_on_2000_random_problems(specs, solutions, method):
-    sol = solutions[method]
+    _check_invariants(specs, solutions[method])
+
+
+def _check_invariants(specs, sol):
     assert len(specs) == N_PROBLEMS
     assert not np.any(np.isnan(sol.u))
     assert np.all((sol.scales >= 0) & (sol.scales <= 1))
@@ -90,6 +97,28 @@ def test_invariants_hold_on_2000_random_problems(specs, solutions, method):
             assert np.all(c >= lv["lower"] - _tol(lv["lower"], IQ_RTOL)), (i, k)
             assert np.all(c <= lv["upper"] + _tol(lv["upper"], IQ_RTOL)), (i, k)
     assert checked_eq > 1000
+
+
+@pytest.mark.slow
+def test_fast_opt_equals_opt_and_quadprog_when_single_level_unscaled(specs, solutions):
+    """Fast-Opt (Opt's multiplier check on Fast's whitened iteration): Opt's statuses, u and
+    saturation path, never a higher cost, quadprog's (4.46) on unscaled single-level problems, and
+    the invariants."""
+    f = jax.tree.map(np.asarray, esns.solve(pr.stacked_problem(specs), method="fast_opt"))
+    o = solutions["opt"]
+    _check_invariants(specs, f)
+    np.testing.assert_array_equal(f.status, o.status)
+    du = np.abs(f.u - o.u).max(axis=1) / (1 + np.abs(o.u).max(axis=1))
+    assert du.max() <= FAST_OPT_RTOL
+    assert np.all(f.cost <= o.cost * (1 + 1e-9) + 1e-12)
+    compared = 0
+    for i, spec in enumerate(specs):
+        if len(spec.levels) == 1 and f.status[i, 0] == esns.OK and not f.cap_hit[i].any() and not spec.levels[0][1]:
+            u_qp, _ = ref.level_qp(pr.problem_of(pr.build(spec)), 0, [], scale=1.0)
+            if u_qp is not None:
+                assert np.abs(f.u[i, : spec.n] - u_qp).max() <= OPT_QP_RTOL * (1 + np.abs(u_qp).max()), i
+                compared += 1
+    assert compared >= 300, compared
 
 
 def test_fast_equals_basic_to_rounding(solutions):
