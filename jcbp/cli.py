@@ -244,7 +244,7 @@ def main(argv=None) -> int:
     p_rep = sub.add_parser("reproduce", help="run a thesis case: figures (PNG) and <case>.json")
     p_rep.add_argument("case", help="a case key (jcbp list) or fig4.24 | tab4.7 | fig4.26 | fig4.29 | theorem1")
     p_rep.add_argument("--out", type=Path, default=Path("reproduce_out"))
-    p_rep.add_argument("--method", default=None, choices=("basic", "fast", "opt"),
+    p_rep.add_argument("--method", default=None, choices=("basic", "fast", "opt", "fast_opt"),
                        help="eSNS method (default: the one the thesis used for the case)")
     p_rep.add_argument("--short", action="store_true", help="short horizons (CI)")
     sub.add_parser("zoo", help="print the zoo's DoF and limits table")
