@@ -174,7 +174,8 @@ def demo(out: Path, short: bool = False) -> int:
 
 def run_files(scene_path: Path, task_path: Path, out: Path, short: bool = False, animate: bool = True,
               check: bool = False) -> int:
-    """`jcbp run`: exit status 0, or 2 with one clear line on stderr (bad file, no target, no path)."""
+    """`jcbp run`: exit status 0, or 2 with one clear line on stderr (bad file, no target, no path);
+    check: the conflict diagnosis only, exit status 1 when it finds anything."""
     import time
 
     from .ksmg import TaskFileError, load_tasks
@@ -192,7 +193,13 @@ def run_files(scene_path: Path, task_path: Path, out: Path, short: bool = False,
         print(f"task {tk.name}: " + "; ".join(f"level {k + 1}: " + ", ".join(c.name for c in lvl)
                                               for k, lvl in enumerate(tk.levels)))
     if check:
-        return 0
+        from .ksmg.check import check_tasks
+
+        found = False
+        for name, diag in check_tasks(loaded, tasks).items():
+            print(f"check {name}: " + diag.report().replace("\n", "\n  "))
+            found = found or bool(diag)
+        return 1 if found else 0
     try:
         phases = run(loaded, tasks, short=short, progress=lambda msg: print("  " + msg, flush=True))
     except PipelineError as err:
@@ -325,7 +332,8 @@ def main(argv=None) -> int:
     p_run.add_argument("--out", type=Path, default=Path("run_out"))
     p_run.add_argument("--short", action="store_true", help="at most 2 s of each process (CI)")
     p_run.add_argument("--no-animation", action="store_true", help="skip the GIF")
-    p_run.add_argument("--check", action="store_true", help="only load and compile the files, print the task")
+    p_run.add_argument("--check", action="store_true", help="load and compile the files, print the task and its conflict diagnosis "
+                       "(exit status 1 when there are findings); no motion")
     p_view = sub.add_parser("view", help="the web viewer (viser): scene, task primitives, a motion on a time slider")
     p_view.add_argument("scene", type=Path, help="scene file (TOML)")
     p_view.add_argument("task", type=Path, nargs="?", default=None, help="task file: its primitives, constraint "
@@ -338,7 +346,7 @@ def main(argv=None) -> int:
     p_rep = sub.add_parser("reproduce", help="run a thesis case: figures (PNG) and <case>.json")
     p_rep.add_argument("case", help="a case key or an analysis key (jcbp list)")
     p_rep.add_argument("--out", type=Path, default=Path("reproduce_out"))
-    p_rep.add_argument("--method", default=None, choices=("basic", "fast", "opt"),
+    p_rep.add_argument("--method", default=None, choices=("basic", "fast", "opt", "fast_opt"),
                        help="eSNS method (default: the one the thesis used for the case)")
     p_rep.add_argument("--short", action="store_true", help="short horizons (CI)")
     sub.add_parser("zoo", help="print the zoo's DoF and limits table")
