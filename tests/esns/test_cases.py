@@ -84,7 +84,8 @@ def test_cpu_chunking_of_large_batches_gives_the_unchunked_answers(few_specs, me
     assert not bool(jax.jit(lambda p: jnp.asarray(esns.solver._chunked(p)))(batch))  # under jit: one vmapped solve
 
 
-@pytest.mark.parametrize("method", esns.METHODS)
+@pytest.mark.parametrize("method", [pytest.param(m, marks=pytest.mark.slow) if m == "fast_opt" else m
+                                    for m in esns.METHODS])  # fast_opt: ~4 min of compiles on 2 cores
 def test_vmap_equals_loop_and_second_call_compiles_nothing(few_specs, method):
     batch = pr.stacked_problem(few_specs)
     sol_b = jax.tree.map(np.asarray, esns.solve(batch, method=method))
