@@ -447,6 +447,20 @@ def _parse(expr: str, src: Src, col_shift: int):
     return tree, s
 
 
+_T0 = jnp.asarray(0.0)  # the time of the load-time probe (Program.env_at answers it from stored values)
+
+
+class _Recording:
+    """A read-only env that records which names a formula reads."""
+
+    def __init__(self, data):
+        self.data, self.read = data, set()
+
+    def __getitem__(self, key):
+        self.read.add(key)
+        return self.data[key]
+
+
 @dataclass
 class Task:
     """One compiled task: its levels of constraints (priority 1 first), the gains per constraint
@@ -473,6 +487,7 @@ class Program:
         self.file = file
         self.consts: dict = {}
         self.motion: dict = {}  # name → Varying, in the order of the Motion Description
+        self._at0: dict = {}  # name → its value at t = 0 (each statement is evaluated once at load time)
 
     # names ---------------------------------------------------------------------------------
     def lookup(self, name, ctx, node):
@@ -499,6 +514,9 @@ class Program:
         raise ctx.src.error(f"unknown name {name!r}; defined here: {', '.join(known) or 'nothing yet'}", node)
 
     def env_at(self, t, upto=None):
+        if t is _T0:  # the load-time probe: the values at t = 0 were computed once, in order
+            names = list(self.motion)[:upto]
+            return {"time": t, **{k: self._at0[k] for k in names}}
         env = {"time": t}
         for k, (name, v) in enumerate(self.motion.items()):
             if upto is not None and k >= upto:
@@ -530,18 +548,23 @@ class Program:
             if isinstance(v, ConstraintSet):
                 raise s_expr.error("a constraint belongs in the Constraints field")
             if isinstance(v, Varying):
-                self._probe(v, s_expr, name)
+                self._at0[name] = self._probe(v, s_expr, name)
                 self.motion[name] = v
             else:
                 self.consts[name] = v
 
     def _probe(self, v, src, name):
         """Evaluate a time-varying value at t = 0 (and trace it under jit) so a bad formula fails
-        at load time with its position, not inside a rollout. Returns the value at t = 0."""
-        n = len(self.motion)
+        at load time with its position, not inside a rollout. Returns the value at t = 0.
+
+        Linear in the number of statements: the earlier Motion Description values enter as their
+        stored values at t = 0 (eagerly) and as abstract inputs (traced), never by re-running the
+        statements that made them."""
+        env = _Recording(self.env_at(_T0, upto=len(self.motion)))
         try:
-            val = np.asarray(v.fn(self.env_at(jnp.asarray(0.0), upto=n)))
-            jax.eval_shape(lambda t: v.fn(self.env_at(t, upto=n)), jnp.asarray(0.0))
+            val = np.asarray(v.fn(env))
+            deps = {k: env.data[k] for k in env.read if k != "time"}
+            jax.eval_shape(lambda t, d: v.fn({**d, "time": t}), jnp.asarray(0.0), deps)
         except TaskFileError:
             raise
         except Exception as err:  # a JAX shape/type error in the user's formula
