@@ -35,7 +35,9 @@ time-varying data is a `jcbp.task` primitive whose `motion(t)` evaluates the Mot
 from __future__ import annotations
 
 import ast
+import difflib
 import re
+import unicodedata
 import tomllib
 import dataclasses
 from dataclasses import dataclass
@@ -84,6 +86,11 @@ def _create(kind):
             return Plane(np.asarray(r.centre), np.asarray(r.normal), poc=r.poc)
         vals = [a if isinstance(a, Varying) else _num(a, f"argument {i + 2} of create{kind}", src, node, shape=(3,))
                 for i, a in enumerate(args[1:])]
+        for i, v in enumerate(vals):
+            if isinstance(v, Varying):  # a time-varying vector: its shape is known once it is evaluated
+                shape = ctx.program._probe(v, src, f"argument {i + 2} of create{kind}", node).shape
+                if shape != (3,):
+                    raise src.error(f"argument {i + 2} of create{kind} must have shape (3,), got {shape}", node)
         cls = {"Point": Point, "Line": Line, "LineSegment": Segment, "Plane": Plane}[kind]
         if not any(isinstance(v, Varying) for v in vals):
             try:
@@ -279,11 +286,17 @@ def _compile(node, ctx, depth=0):
         i = _num(idx, "an index", src, node.slice)
         if i != int(i):
             raise src.error("an index must be a whole number", node.slice)
-        n = np.asarray(base).shape[0] if not isinstance(base, Varying) else None
-        if n is not None:
-            _num(base, "an indexed value", src, node.value, shape=(n,))
-            if not 0 <= int(i) < n:
-                raise src.error(f"index {int(i)} out of range for a vector of {n}", node.slice)
+        if isinstance(base, Varying):  # its shape: from the value at t = 0 (the same at every t)
+            n = ctx.program._probe(base, src, "the indexed value", node.value).shape
+        else:
+            _arith(base, src, node.value)
+            n = np.shape(base)
+        if len(n) != 1:
+            raise src.error(f"only a vector can be indexed, got a {'number' if not n else f'array {n}'}", node.value)
+        if not isinstance(base, Varying):
+            _num(base, "an indexed value", src, node.value, shape=n)
+        if not 0 <= int(i) < n[0]:
+            raise src.error(f"index {int(i)} out of range for a vector of {n[0]}", node.slice)
         return _lift(lambda b: b[int(i)], [base])
     if isinstance(node, ast.UnaryOp):
         v = rec(node.operand)
@@ -329,7 +342,8 @@ def _compile(node, ctx, depth=0):
         if name.startswith("_"):
             raise src.error(f"{name!r}: names starting with '_' are not accessible", node.func)
         if name not in BUILTINS:
-            raise src.error(f"unknown function {name!r}; known: {', '.join(sorted(BUILTINS))}", node.func)
+            raise src.error(f"unknown function {name!r}{_hint(name, BUILTINS)}; known: {', '.join(sorted(BUILTINS))}",
+                            node.func)
         args = [rec(a) for a in node.args]
         kw = {}
         for k in node.keywords:
@@ -338,6 +352,18 @@ def _compile(node, ctx, depth=0):
             kw[k.arg] = (rec(k.value), k.value)
         return BUILTINS[name](ctx, args, kw, node)
     raise src.error(f"{type(node).__name__} is not part of the task language", node)  # pragma: no cover
+
+
+def _hint(name, known):
+    """Why an unknown name may not be the one meant: a non-ASCII look-alike letter (Cyrillic 'е' for
+    'e'), or a close spelling of a known name."""
+    odd = [(k, ch) for k, ch in enumerate(name) if not ch.isascii()]
+    if odd:
+        k, ch = odd[0]
+        return (f" (character {k + 1}, {ch!r}, is {unicodedata.name(ch, 'a non-ASCII character')} U+{ord(ch):04X}, "
+                f"not an ASCII letter)")
+    close = difflib.get_close_matches(name, list(known), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def _arith(v, src, node):
@@ -511,7 +537,8 @@ class Program:
         if name in BUILTINS:
             raise ctx.src.error(f"{name!r} is a function: call it with arguments", node)
         known = sorted(set(self.consts) | set(self.motion) | set(self.scene_names))
-        raise ctx.src.error(f"unknown name {name!r}; defined here: {', '.join(known) or 'nothing yet'}", node)
+        raise ctx.src.error(f"unknown name {name!r}{_hint(name, known)}; defined here: {', '.join(known) or 'nothing yet'}",
+                            node)
 
     def env_at(self, t, upto=None):
         if t is _T0:  # the load-time probe: the values at t = 0 were computed once, in order
@@ -532,6 +559,7 @@ class Program:
 
     # fields (each a list of (statement, Src) from `split_statements`) ---------------------------
     def assignments(self, stmts, time_ok):
+        probed = []
         for s, where in stmts:
             m = _ASSIGN.match(s)
             if not m:
@@ -548,14 +576,22 @@ class Program:
             if isinstance(v, ConstraintSet):
                 raise s_expr.error("a constraint belongs in the Constraints field")
             if isinstance(v, Varying):
-                self._at0[name] = self._probe(v, s_expr, name)
+                self._at0[name] = self._probe(v, s_expr, name, trace=False)
                 self.motion[name] = v
+                probed.append((name, v, s_expr))
             else:
                 self.consts[name] = v
+        if probed:  # one trace of the whole field; only when it fails, one per statement to find where
+            try:
+                jax.eval_shape(lambda t: self.env_at(t), jnp.asarray(0.0))
+            except Exception:
+                for name, v, s_expr in probed:
+                    self._probe(v, s_expr, name)
+                raise
 
-    def _probe(self, v, src, name):
-        """Evaluate a time-varying value at t = 0 (and trace it under jit) so a bad formula fails
-        at load time with its position, not inside a rollout. Returns the value at t = 0.
+    def _probe(self, v, src, name, node=None, trace=True):
+        """Evaluate a time-varying value at t = 0 (and, with `trace`, trace it as under jit) so a bad
+        formula fails at load time with its position, not inside a rollout. Returns the value at t = 0.
 
         Linear in the number of statements: the earlier Motion Description values enter as their
         stored values at t = 0 (eagerly) and as abstract inputs (traced), never by re-running the
@@ -563,14 +599,16 @@ class Program:
         env = _Recording(self.env_at(_T0, upto=len(self.motion)))
         try:
             val = np.asarray(v.fn(env))
-            deps = {k: env.data[k] for k in env.read if k != "time"}
-            jax.eval_shape(lambda t, d: v.fn({**d, "time": t}), jnp.asarray(0.0), deps)
+            if trace:
+                deps = {k: env.data[k] for k in env.read if k != "time"}
+                jax.eval_shape(lambda t, d: v.fn({**d, "time": t}), jnp.asarray(0.0), deps)
         except TaskFileError:
             raise
         except Exception as err:  # a JAX shape/type error in the user's formula
-            raise src.error(f"{name} cannot be evaluated: {type(err).__name__}: {str(err).splitlines()[0][:200]}") from None
+            raise src.error(f"{name} cannot be evaluated: {type(err).__name__}: {str(err).splitlines()[0][:200]}",
+                            node) from None
         if val.dtype.kind == "f" and not np.all(np.isfinite(val)):
-            raise src.error(f"{name} is not finite at time = 0 ({val})")
+            raise src.error(f"{name} is not finite at time = 0 ({val})", node)
         return val
 
     def _expressions(self, stmts, no_assignment, time_ok):
@@ -664,6 +702,8 @@ def _sections_from_toml(text: str, file: str):
     except tomllib.TOMLDecodeError as err:
         m = re.search(r"line (\d+), column (\d+)", str(err))
         raise TaskFileError(f"TOML: {err}", file, *(map(int, m.groups()) if m else (0, 0))) from None
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise TaskFileError("TOML: arrays or tables nested too deeply", file, 1, 1) from None
     items = data.get("task")
     if not isinstance(items, list) or not items or set(data) - {"task"}:
         raise TaskFileError("a TOML task file holds [[task]] tables only (name, context, motion, constraints, stop)",

@@ -87,6 +87,16 @@ def guard_level(scene: kin.Scene, d_safe: float):
     return cons, gains
 
 
+def check_gains(tk, cycle: float):
+    """PipelineError for a task gain the Euler step cannot follow: K · T ≥ 2 makes e ← (1 − K T) e
+    grow each cycle (the process would fail later with no word of why)."""
+    for name, g in tk.gains.items():
+        k = float(np.max(np.asarray(g.K, float)))
+        if k * cycle >= 2.0:
+            raise PipelineError(f"task {tk.name}: {name} has K = {k:g} 1/s; K · cycle = {k * cycle:g} ≥ 2 makes the "
+                                f"Euler step e ← (1 − K T) e diverge: K < {2.0 / cycle:g} 1/s at cycle = {cycle:g} s")
+
+
 def stop_time(tk, cycle: float, max_duration: float):
     """The first cycle time at which the task's Stop Condition holds, or PipelineError."""
     ts = np.arange(0.0, max_duration + cycle / 2, cycle)
@@ -129,6 +139,8 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0, ret
     q = np.asarray(loaded.q_start, float)
     phases = []
     note = progress or (lambda msg: None)
+    for tk in tasks:
+        check_gains(tk, cycle)
     for tk in tasks:
         t_stop = stop_time(tk, cycle, float(cfg["max_duration"]))
         duration = min(t_stop, 2.0) if short else t_stop

@@ -10,6 +10,10 @@ defaults of `jcbp run`. Schema (every key is checked; unknown keys are errors):
     retreat = true                      # back to the start configuration after the last task
     K = 10.0                            # default gain of the task constraints [1/s]
 
+Limits (a SceneFileError otherwise): 1e-4 ≤ cycle ≤ 1 s; max_duration / cycle ≤ MAX_CYCLES;
+0 ≤ d_safe ≤ 1 m; K > 0 with K · cycle < 2 (the Euler step e ← (1 − K T) e diverges beyond, thesis
+4.4); arrays and tables nested at most MAX_TOML_DEPTH deep.
+
     [[robot]]
     model = "iiwa7"                     # a zoo name, or a .xml (MJCF) / .urdf path relative to this file
     name = "iiwa7"                      # optional (default: the zoo name / file stem)
@@ -55,6 +59,10 @@ from ..kin.quat import quat_mul, quat_to_mat
 from ..task.geometry import Cylinder, Frame, Line, Plane, Point, Segment, Sphere
 from .values import Ambiguous, Edge, Namespace, Rectangle
 
+MIN_CYCLE, MAX_CYCLE = 1e-4, 1.0  # [s]
+MAX_CYCLES = 200_000  # max_duration / cycle: the longest process a file may ask for (its log is held in memory)
+MAX_D_SAFE = 1.0  # [m]
+MAX_TOML_DEPTH = 16  # nesting of arrays and tables (the deepest the schema has is 3)
 RUN_DEFAULTS = dict(cycle=0.005, method="fast", max_duration=30.0, d_safe=0.01, starts=64, retreat=True, K=10.0)
 _PRIM_FIELDS = {
     "point": ("pos",), "line": ("origin", "direction"), "plane": ("point", "normal"), "segment": ("start", "end"),
@@ -197,11 +205,21 @@ def load_scene(path) -> LoadedScene:
         raise SceneFileError(f"cannot read: {err.strerror}", file) from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise SceneFileError(f"not a valid TOML file: {err}", file) from None
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise SceneFileError(f"arrays or tables nested deeper than {MAX_TOML_DEPTH}", file) from None
     return scene_from_dict(data, base_dir=path.parent, file=file)
 
 
-def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
-    _keys(data, ("run", "robot", "tool", "object", "allow"), file, "top level", required=("robot",))
+def _depth(x, limit, file, where="top level", d=0):
+    if d > limit:
+        raise SceneFileError(f"arrays or tables nested deeper than {limit}", file, where)
+    items = x.items() if isinstance(x, dict) else enumerate(x) if isinstance(x, list) else ()
+    for k, v in items:
+        _depth(v, limit, file, f"{where}.{k}" if isinstance(k, str) else f"{where}[{k}]", d + 1)
+
+
+def _run_settings(data, file):
+    """[run] with its defaults, every value type- and range-checked."""
     run = dict(RUN_DEFAULTS)
     if "run" in data:
         _keys(data["run"], tuple(RUN_DEFAULTS), file, "[run]")
@@ -218,6 +236,24 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
             else:
                 v = _num(v, file, f"[run].{k}", positive=k != "d_safe")
             run[k] = v
+    cycle = run["cycle"]
+    if not MIN_CYCLE <= cycle <= MAX_CYCLE:
+        raise SceneFileError(f"cycle must be in [{MIN_CYCLE:g}, {MAX_CYCLE:g}] s, got {cycle:g}", file, "[run].cycle")
+    if run["max_duration"] / cycle > MAX_CYCLES:
+        raise SceneFileError(f"max_duration / cycle = {run['max_duration'] / cycle:.3g} cycles; at most {MAX_CYCLES} "
+                             f"(max_duration ≤ {MAX_CYCLES * cycle:g} s at this cycle)", file, "[run].max_duration")
+    if not 0.0 <= run["d_safe"] <= MAX_D_SAFE:
+        raise SceneFileError(f"d_safe must be in [0, {MAX_D_SAFE:g}] m, got {run['d_safe']:g}", file, "[run].d_safe")
+    if run["K"] * cycle >= 2.0:
+        raise SceneFileError(f"K · cycle = {run['K'] * cycle:g} ≥ 2: the Euler step e ← (1 − K T) e diverges; "
+                             f"K < {2.0 / cycle:g} 1/s at this cycle", file, "[run].K")
+    return run
+
+
+def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
+    _keys(data, ("run", "robot", "tool", "object", "allow"), file, "top level", required=("robot",))
+    _depth(data, MAX_TOML_DEPTH, file)
+    run = _run_settings(data, file)
     robots, q_start = [], []
     if not isinstance(data["robot"], list) or not data["robot"]:
         raise SceneFileError("at least one [[robot]] is needed", file, "robot")
