@@ -6,8 +6,9 @@
 The QP route used by tests and benchmarks lives in `jcbp.esns.reference` (needs the test extra).
 """
 
-from .problem import INFEASIBLE, INVALID, OK, SCALED, STATUS_NAMES, TASK_DROPPED, Level, Problem, Solution, WarmStart
+from .problem import (INCONSISTENT, INFEASIBLE, INVALID, OK, SCALED, STATUS_NAMES, TASK_DROPPED, Level, Problem, Solution,
+                      Status, WarmStart)
 from .sns import sns_problem
-from .solver import METHODS, Tolerances, solve, tolerances
+from .solver import MAX_ITER, METHODS, SolveError, Tolerances, solve, tolerances
 
 __all__ = [name for name in dir() if not name.startswith("_")]

@@ -11,32 +11,87 @@ all of them); `esns.solve` maps over them.
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-# Level status codes (Solution.status, one per level).
+# Level status codes (Solution.status, one per level); `Status` names them.
 OK = 0  # all rows of the level met without task scaling
 SCALED = 1  # b' of the level was scaled by s < 1 to meet the inequalities
 INFEASIBLE = 2  # no admissible solution: the level was dropped (scale 0), lower levels still solved
 INVALID = 3  # non-finite input or non-SPD metric in this problem: u is NaN
 TASK_DROPPED = 4  # the equality task was met at no scale (its unscaled drift b'' conflicts with the
 #                   inequalities): the task is dropped (scale 0), the level's inequality rows are kept
+INCONSISTENT = 5  # the level's own equalities contradict each other (0·u = 1, or a·u = 0.5 and
+#                   a·u = −0.5): u meets them in the least-squares sense only; converged is False
+
+
+class Status(enum.IntEnum):
+    """The status of one level of a `Solution` (`Solution.status` holds these as int32 under jit;
+    `Solution.statuses` gives them as `Status` eagerly). Prints by name: `str(Status.SCALED)` is
+    "SCALED"; `Status.SCALED.message` says what it means."""
+
+    OK = OK
+    SCALED = SCALED
+    INFEASIBLE = INFEASIBLE
+    INVALID = INVALID
+    TASK_DROPPED = TASK_DROPPED
+    INCONSISTENT = INCONSISTENT
+
+    def __str__(self):
+        return self.name
+
+    @property
+    def message(self) -> str:
+        return _MESSAGES[self]
+
+    @property
+    def failed(self) -> bool:
+        """What `esns.solve(..., throw=True)` raises for: the level has no answer that meets it."""
+        return self in (Status.INFEASIBLE, Status.INVALID, Status.INCONSISTENT)
+
+
+_MESSAGES = {
+    Status.OK: "every row of the level met, no task scaling",
+    Status.SCALED: "the task b' scaled by s < 1 to meet the inequalities",
+    Status.INFEASIBLE: "no admissible solution: the level was dropped (scale 0), lower levels still solved",
+    Status.INVALID: "non-finite input or a metric that is not SPD: u is NaN",
+    Status.TASK_DROPPED: "the task met at no scale (its drift b'' conflicts with the inequalities): the task "
+                         "dropped, the level's inequalities kept",
+    Status.INCONSISTENT: "the level's equalities contradict each other: met in the least-squares sense only",
+}
 STATUS_NAMES = {OK: "ok", SCALED: "scaled", INFEASIBLE: "infeasible (dropped)", INVALID: "invalid input",
-                TASK_DROPPED: "task dropped, inequalities kept"}
+                TASK_DROPPED: "task dropped, inequalities kept", INCONSISTENT: "inconsistent equalities"}
 
 
 def _is_concrete(x):
     return isinstance(x, (np.ndarray, np.generic)) or (isinstance(x, jax.Array) and not isinstance(x, jax.core.Tracer))
 
 
-def _as_array(x):
+def _as_array(x, what="a field"):
     """Lists and Python numbers become arrays; arrays, tracers and pytree placeholders pass through."""
-    if isinstance(x, (list, tuple, int, float)):
-        return np.asarray(x)
+    if isinstance(x, (list, tuple, int, float, complex)):
+        try:
+            return np.asarray(x)
+        except ValueError:
+            raise ValueError(f"{what} is not a rectangular array of numbers") from None
     return x
+
+
+def _check_dtype(what, x, mask=False):
+    """Numbers only: complex input is refused, not cast (the imaginary part would be dropped), and
+    so are strings, objects and dates."""
+    dt = getattr(x, "dtype", None)
+    if dt is None:
+        return
+    dt = np.dtype(dt)
+    if dt.kind == "c":
+        raise TypeError(f"{what} is complex ({dt}); eSNS solves real problems only")
+    if dt.kind in ("U", "S", "O", "M", "m"):
+        raise TypeError(f"{what} has dtype {dt}; expected {'booleans' if mask else 'real numbers'}")
 
 
 @jax.tree_util.register_dataclass
@@ -60,7 +115,7 @@ class Level:
 
     def __post_init__(self):
         for name in ("A", "b", "drift", "C", "lower", "upper", "eq_mask", "iq_mask"):
-            object.__setattr__(self, name, _as_array(getattr(self, name)))
+            object.__setattr__(self, name, _as_array(getattr(self, name), f"Level {name}"))
 
 
 @jax.tree_util.register_dataclass
@@ -85,17 +140,38 @@ class Problem:
     metric_is_identity: bool = field(default=False, metadata=dict(static=True))
 
     def __post_init__(self):
-        levels = tuple(self.levels)
+        if isinstance(self.levels, Level):
+            raise TypeError("levels must be a tuple of Level, got one Level: write levels=(level,)")
+        try:
+            levels = tuple(self.levels)
+        except TypeError:
+            raise TypeError(f"levels must be a tuple of Level, got {type(self.levels).__name__}") from None
         object.__setattr__(self, "levels", levels)
         if not levels:
             raise ValueError("Problem needs at least one Level")
+        for k, l in enumerate(levels, start=1):
+            if not isinstance(l, Level):
+                raise TypeError(f"levels[{k - 1}] is a {type(l).__name__}, expected an esns.Level")
         leaves = [self.metric, self.u_ref] + [getattr(l, k) for l in levels for k in ("A", "C")]
-        if any(x is not None and not hasattr(x, "shape") for x in leaves):
+        if any(x is not None and not hasattr(x, "shape") and not isinstance(x, (list, tuple, int, float, complex))
+               for x in leaves):
             return  # pytree machinery rebuilding with placeholders: nothing to check
-        metric, u_ref = _as_array(self.metric), _as_array(self.u_ref)
-        n = _infer_n(levels, metric, u_ref)
+        metric, u_ref = _as_array(self.metric, "metric"), _as_array(self.u_ref, "u_ref")
+        _check_dtype("metric", metric)
+        _check_dtype("u_ref", u_ref)
+        for k, l in enumerate(levels, start=1):
+            for name in ("A", "b", "drift", "C", "lower", "upper", "eq_mask", "iq_mask"):
+                _check_dtype(f"Level {k}: {name}", getattr(l, name), mask=name.endswith("mask"))
+            for name in ("A", "C"):
+                x = getattr(l, name)
+                if x is not None and x.ndim < 2:
+                    raise ValueError(f"Level {k}: {name} has shape {tuple(x.shape)}; it must be a matrix (rows, n) "
+                                     f"— one row is {name}=[[…]]")
+        n, n_from = _infer_n(levels, metric, u_ref)
         batch = _batch_shape(levels, metric, u_ref)
         dtype = _dtype(levels, metric, u_ref)
+        if u_ref is not None and (u_ref.ndim == 0 or u_ref.shape[-1] != n):
+            raise ValueError(f"u_ref has shape {tuple(u_ref.shape)}: its length must be n = {n} (from {n_from})")
         if metric is None:
             object.__setattr__(self, "metric_is_identity", True)
             metric = np.broadcast_to(np.eye(n, dtype=dtype), batch + (n, n))
@@ -120,14 +196,18 @@ class Problem:
 
 
 def _infer_n(levels, metric, u_ref):
+    """n and where it was read (for the message when another array disagrees)."""
     if metric is not None:
-        return int(metric.shape[-1])
-    if u_ref is not None:
-        return int(u_ref.shape[-1])
-    for l in levels:
-        for x in (l.A, l.C):
+        if metric.ndim < 2:
+            raise ValueError(f"metric has shape {tuple(metric.shape)}, expected (n, n)")
+        return int(metric.shape[-1]), "the metric"
+    for k, l in enumerate(levels, start=1):
+        for name in ("A", "C"):
+            x = getattr(l, name)
             if x is not None:
-                return int(x.shape[-1])
+                return int(x.shape[-1]), f"Level {k}'s {name}"
+    if u_ref is not None and u_ref.ndim:
+        return int(u_ref.shape[-1]), "u_ref"
     raise ValueError("Problem: cannot infer the number of variables n (give metric, u_ref or a non-empty level)")
 
 
@@ -144,10 +224,15 @@ def _batch_shape(levels, metric, u_ref):
 
 
 def _dtype(levels, metric, u_ref):
-    for x in [metric, u_ref] + [getattr(l, k) for l in levels for k in ("A", "b", "C", "lower")]:
-        if x is not None and jnp.issubdtype(x.dtype, jnp.floating):
-            return x.dtype
-    return jnp.result_type(float)
+    """The problem's dtype: the widest floating dtype of its arrays (integers promote to it; all
+    integers give the default float). Every array is solved in it: a float32 metric in a float64
+    problem is promoted, never the problem demoted."""
+    floats = [x.dtype for x in [metric, u_ref] + [getattr(l, k) for l in levels for k in _FLOAT_FIELDS]
+              if x is not None and jnp.issubdtype(x.dtype, jnp.floating)]
+    return jnp.result_type(*floats) if floats else jnp.result_type(float)
+
+
+_FLOAT_FIELDS = ("A", "b", "drift", "C", "lower", "upper")
 
 
 def _check_shape(what, x, shape):
@@ -229,10 +314,10 @@ class Solution:
     """Result of `esns.solve`.
 
     u: (n,). scales: (N,) task scales s_k ∈ [0, 1] (1 for a level without equality rows that is
-    met). status: (N,) codes OK / SCALED / INFEASIBLE / INVALID / TASK_DROPPED. saturated, side: (N, L) the
+    met). status: (N,) codes OK / SCALED / INFEASIBLE / INVALID / TASK_DROPPED / INCONSISTENT (`Status`). saturated, side: (N, L) the
     saturation set of each level over the stacked inequality rows C_{1→N} (side −1 lower, +1
     upper). iterations: (N,) loop iterations per level; cap_hit: (N,) the iteration cap ended the
-    level. converged: () every level ended by its own rule (no cap, valid input). cost: () ½(u − u_ref)ᵀH(u − u_ref).
+    level. converged: () every level ended by its own rule (no cap, valid input, consistent equalities). cost: () ½(u − u_ref)ᵀH(u − u_ref).
     """
 
     u: jax.Array
@@ -244,6 +329,11 @@ class Solution:
     cap_hit: jax.Array
     converged: jax.Array
     cost: jax.Array
+
+    @property
+    def statuses(self) -> tuple:
+        """The statuses as `Status` (eager, one problem): e.g. (Status.OK, Status.SCALED)."""
+        return tuple(Status(int(x)) for x in np.asarray(self.status).reshape(-1))
 
     @property
     def warm(self) -> WarmStart:

@@ -54,26 +54,32 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .problem import INFEASIBLE, INVALID, OK, SCALED, TASK_DROPPED, Problem, Solution, WarmStart
+from .problem import (INCONSISTENT, INFEASIBLE, INVALID, OK, SCALED, TASK_DROPPED, Problem, Solution, Status, WarmStart,
+                      _dtype)
 
 METHODS = ("basic", "fast", "opt")
 
 
 class Tolerances(NamedTuple):
-    """Named tolerances, all relative. feas: a row is violated when it exceeds its bound by more than
-    feas·(1 + |bound|). rank: singular values (of row-equilibrated matrices) and residual norms
-    below rank (relative to the row norm) count as zero. mu: multipliers (4.47) of the wrong sign
-    smaller than mu·(1 + max|μ̃|) are ignored."""
+    """Named tolerances, all relative; every row is first scaled by a power of two to a largest
+    entry in [1, 2) (exact), so "1" below is the row's own scale, not an absolute floor. feas: a
+    row is violated when it exceeds its bound by more than feas·(1 + |bound|) (in the problem's
+    units: feas·(max_j |C_ij| + |d_i|)). rank: singular values (of row-equilibrated matrices) and
+    residual norms below rank (relative to the row norm) count as zero. mu: multipliers (4.47) of
+    the wrong sign smaller than mu·(1 + max|μ̃|) are ignored. consistent: a level's equalities
+    contradict each other (INCONSISTENT) when a dependent row misses its right-hand side by more
+    than consistent·(max|rhs| + max|u|)."""
 
     feas: float
     rank: float
     mu: float
+    consistent: float = 1e-6
 
 
 def tolerances(dtype) -> Tolerances:
     if jnp.finfo(dtype).bits >= 64:
-        return Tolerances(feas=1e-10, rank=1e-8, mu=1e-9)
-    return Tolerances(feas=2e-5, rank=1e-4, mu=1e-4)
+        return Tolerances(feas=1e-10, rank=1e-8, mu=1e-9, consistent=1e-6)
+    return Tolerances(feas=2e-5, rank=1e-4, mu=1e-4, consistent=1e-2)
 
 
 def _svd_reduce(X, D, rank_tol):
@@ -169,6 +175,30 @@ def _gs_pinv(X, on, ref, rank_tol):
     return Q.T @ G, all_ok
 
 
+def _pow2_rows(X):
+    """Per row of X (r, n): the power of two 2^k that brings its largest |entry| into [1, 2)
+    (1 for zero or non-finite rows, which the validity test handles); scaling by it is exact."""
+    m = jnp.max(jnp.abs(X), axis=-1, initial=0.0)
+    _, ex = jnp.frexp(jnp.where(jnp.isfinite(m) & (m > 0), m, 1.0))
+    lim = jnp.finfo(X.dtype).maxexp - 2
+    return jnp.ldexp(jnp.ones_like(m), jnp.clip(1 - ex, -lim, lim))
+
+
+def _inconsistent(A, rhs, on, rank_tol, rel):
+    """Whether the rows `on` of A u = rhs (A: (m, n), rows already equilibrated) contradict each
+    other: the minimum-norm solution over a maximal independent subset (`_gs`) leaves a residual
+    on a dependent row above rel·(max|rhs| + max|u|) — 0·u = 1, or a·u = 0.5 with a·u = −0.5.
+    Relative to the problem's own scale, with no absolute floor."""
+    if A.shape[0] == 0:
+        return jnp.zeros((), bool)
+    ref = jnp.linalg.norm(A, axis=-1)
+    Xp, _ = _gs_pinv(A, on, ref, rank_tol)
+    u = Xp @ jnp.where(on, rhs, 0.0)
+    r = jnp.where(on, A @ u - rhs, 0.0)
+    scale = jnp.max(jnp.abs(jnp.where(on, rhs, 0.0)), initial=0.0) + jnp.max(jnp.abs(u), initial=0.0)
+    return jnp.any(jnp.abs(r) > rel * scale)
+
+
 def _row_scale(X_whitened, on):
     """1/‖row‖ for active non-zero rows of the whitened matrix, 0 otherwise."""
     nrm = jnp.linalg.norm(X_whitened, axis=-1)
@@ -196,9 +226,7 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     n = problem.n
     levels = problem.levels
     N = len(levels)
-    dtype = jnp.result_type(problem.metric.dtype, jnp.float32)
-    if not jnp.issubdtype(dtype, jnp.floating):
-        dtype = jnp.result_type(float)
+    dtype = jnp.result_type(_dtype(levels, problem.metric, problem.u_ref), jnp.float32)  # the widest (problem.py)
     tol = tolerances(dtype)
     f = lambda x: jnp.asarray(x, dtype)  # noqa: E731
     ident = problem.metric_is_identity  # static: H = I, no Cholesky factor, no whitening products
@@ -220,6 +248,14 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     else:
         iq_on = jnp.zeros((0,), bool)
         C, lo, hi = jnp.zeros((0, n), dtype), jnp.zeros((0,), dtype), jnp.zeros((0,), dtype)
+    # every row scaled by a power of two (exact) to a largest entry in [1, 2): no norm below can
+    # overflow (A × 1e200) or vanish, and the tolerances are relative to each row's own scale
+    # (C × 1e-12 with bounds × 1e-12 is the same problem, not one the feasibility band swallows)
+    eqs = [_pow2_rows(a) for a in A]
+    A, bp, bpp = [a * e[:, None] for a, e in zip(A, eqs)], [b * e for b, e in zip(bp, eqs)], \
+        [d * e for d, e in zip(bpp, eqs)]
+    e_C = _pow2_rows(C)
+    C, lo, hi = C * e_C[:, None], lo * e_C, hi * e_C
 
     eye = jnp.eye(n, dtype=dtype)
     finite = lambda x: jnp.all(jnp.isfinite(x))  # noqa: E731
@@ -529,7 +565,12 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     if whitened and not ident:
         u = LinvT @ u
     stack = lambda key: jnp.stack([o[key] for o in outs])  # noqa: E731
-    status = jnp.where(valid, stack("out_status"), INVALID).astype(jnp.int32)
+    status = stack("out_status")
+    # a level met (OK or SCALED) whose own equalities contradict each other is INCONSISTENT
+    incons = jnp.stack([_inconsistent(A[k], outs[k]["out_s"] * bp[k] - bpp[k], eq_on[k], tol.rank, tol.consistent)
+                        for k in range(N)])
+    incons = incons & ((status == OK) | (status == SCALED))
+    status = jnp.where(valid, jnp.where(incons, INCONSISTENT, status), INVALID).astype(jnp.int32)
     cap_hit = stack("cap_hit")
     u = jnp.where(valid, u, jnp.nan)
     du = u - problem.u_ref.astype(dtype)
@@ -541,35 +582,81 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
         side=jnp.where(valid, stack("out_side"), 0).astype(jnp.int32),
         iterations=stack("it"),
         cap_hit=cap_hit,
-        converged=valid & ~jnp.any(cap_hit),
+        converged=valid & ~jnp.any(cap_hit) & ~jnp.any(incons),
         cost=0.5 * du @ (problem.metric.astype(dtype) @ du),
     )
 
 
-def solve(problem: Problem, method: str = "fast", max_iter: int | None = None, warm: WarmStart | None = None) -> Solution:
+MAX_ITER = 2**31 - 1  # the loop counter is int32
+
+
+class SolveError(ValueError):
+    """`esns.solve(..., throw=True)`: a level failed (INFEASIBLE, INVALID, INCONSISTENT) or an
+    iteration cap ended it; the message names each such level and its status."""
+
+
+def solve(problem: Problem, method: str = "fast", max_iter: int | None = None, warm: WarmStart | None = None,
+          throw: bool = False) -> Solution:
     """Solve the prioritised problem (4.22)-(4.23) with eSNS.
 
     method: "basic" (Alg. 4.1 + 4.2), "fast" (QR/rank-one Fast-eSNS, same result to rounding) or
     "opt" (Opt-eSNS, Alg. 4.3, optimal when no scaling occurs; accepts `warm=` from a previous
-    solution's `.warm`). max_iter: per-level iteration cap (default: stacked inequality rows + 1,
-    three times that for opt); `Solution.cap_hit` says where it ended a level. A problem with
-    leading batch dimensions is solved for every element (vmap); each gets the answer it gets alone.
+    solution's `.warm`, of a problem of the same shape). max_iter: per-level iteration cap, a whole
+    number in 1..2³¹−1 (default: stacked inequality rows + 1, three times that for opt);
+    `Solution.cap_hit` says where it ended a level. A problem with leading batch dimensions is
+    solved for every element (vmap); each gets the answer it gets alone. dtype: the problem's
+    widest floating dtype (`Problem`: every array is promoted to it; complex input is refused).
     Never raises under jit: non-finite inputs or a non-SPD metric give status INVALID and u = NaN.
+    throw=True (eager calls only): raise `SolveError` when a level's status `failed`
+    (INFEASIBLE, INVALID, INCONSISTENT) or a cap ended a level; SCALED and TASK_DROPPED are
+    answers, not failures.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    if max_iter is not None and (int(max_iter) != max_iter or max_iter < 1):
-        raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
+    if max_iter is not None:
+        if isinstance(max_iter, (bool, np.bool_)) or not isinstance(max_iter, (int, np.integer)) \
+                or not 1 <= max_iter <= MAX_ITER:
+            raise ValueError(f"max_iter must be a whole number in 1..{MAX_ITER} (or None), got {max_iter!r}")
+        max_iter = int(max_iter)
     if not isinstance(problem, Problem):
         raise TypeError(f"solve expects an esns.Problem, got {type(problem).__name__}")
     nb = len(problem.batch_shape)
-    if warm is not None and method != "opt":
-        raise ValueError("warm= is only used by method='opt' (Opt-eSNS, Alg. 4.3)")
+    if warm is not None:
+        if method != "opt":
+            raise ValueError("warm= is only used by method='opt' (Opt-eSNS, Alg. 4.3)")
+        if not isinstance(warm, WarmStart):
+            raise TypeError(f"warm= expects an esns.WarmStart (a solution's .warm), got {type(warm).__name__}")
+        shape = problem.batch_shape + (len(problem.levels), problem.n_inequalities)
+        for name in ("saturated", "side"):
+            got = tuple(np.shape(getattr(warm, name)))
+            if got != shape:
+                raise ValueError(f"warm start: {name} has shape {got}, this problem needs {shape} (batch + (levels, "
+                                 f"inequality rows)); it comes from a problem of another shape")
     if nb == 0:
-        return _solve(problem, warm, method=method, max_iter=max_iter)
-    if _chunked(problem):
-        return _solve_in_chunks(problem, warm, method, max_iter)
-    return _batched(nb, method, max_iter, warm is not None)(problem, warm)
+        sol = _solve(problem, warm, method=method, max_iter=max_iter)
+    elif _chunked(problem):
+        sol = _solve_in_chunks(problem, warm, method, max_iter)
+    else:
+        sol = _batched(nb, method, max_iter, warm is not None)(problem, warm)
+    if throw:
+        _throw(sol)
+    return sol
+
+
+def _throw(sol):
+    if isinstance(sol.status, jax.core.Tracer):
+        raise TypeError("throw=True is for eager calls; under jit/vmap read Solution.status and .converged")
+    status, cap = np.asarray(sol.status), np.asarray(sol.cap_hit)
+    bad = []
+    for idx in np.ndindex(status.shape):
+        st = Status(int(status[idx]))
+        where = f"problem {idx[:-1]} " if len(idx) > 1 else ""
+        if st.failed:
+            bad.append(f"{where}level {idx[-1] + 1}: {st.name} ({st.message})")
+        elif cap[idx]:
+            bad.append(f"{where}level {idx[-1] + 1}: the iteration cap ended it ({st.name} so far)")
+    if bad:
+        raise SolveError("; ".join(bad[:5]) + (f"; … {len(bad) - 5} more" if len(bad) > 5 else ""))
 
 
 # On the CPU a batch larger than this is solved chunk by chunk (each chunk one call of the same

@@ -25,7 +25,7 @@ from .fk import (
     jdot_qdot,
     pose_and_jacobian,
 )
-from .model import PRISMATIC, REVOLUTE, ZOO, Robot, compile_model, from_file, home, load
+from .model import PRISMATIC, REVOLUTE, ZOO, ModelFileError, Robot, compile_model, from_file, home, load
 from .quat import (
     T,
     T_double_prime,

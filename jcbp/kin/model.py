@@ -164,6 +164,35 @@ def _spec(path: str):
     return spec
 
 
+class ModelFileError(ValueError):
+    """A robot model file that cannot be used: `path: message` (what, and where in the file)."""
+
+    def __init__(self, path, message):
+        self.path = str(path)
+        super().__init__(f"{path}: {message}")
+
+
+def _refuse_non_finite(path: str):
+    """ModelFileError for a numeric attribute holding NaN or ±inf (MuJoCo's parser would accept it
+    with a warning, written to MUJOCO_LOG.TXT in the working directory, and every pose would be
+    NaN) and for XML that does not parse."""
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as err:
+        raise ModelFileError(path, f"not well-formed XML: {err}") from None
+    for el in root.iter():
+        for key, val in el.attrib.items():
+            if key == "name":
+                continue
+            try:
+                nums = [float(x) for x in val.split()]
+            except ValueError:
+                continue
+            if nums and not all(np.isfinite(nums)):
+                raise ModelFileError(path, f"<{el.tag}{' name=' + repr(el.get('name')) if el.get('name') else ''}> "
+                                           f"{key}={val!r} is not finite")
+
+
 def _urdf_velocity_limits(path: str, joint_names) -> np.ndarray:
     """URDF <limit velocity=...> per joint (MuJoCo's URDF parser keeps effort, not velocity)."""
     root = ET.parse(path).getroot()
@@ -171,7 +200,11 @@ def _urdf_velocity_limits(path: str, joint_names) -> np.ndarray:
     for j in root.iter("joint"):
         lim = j.find("limit")
         if lim is not None and lim.get("velocity") is not None:
-            vel[j.get("name")] = float(lim.get("velocity"))
+            try:
+                vel[j.get("name")] = float(lim.get("velocity"))
+            except ValueError:
+                raise ModelFileError(path, f"joint {j.get('name')!r}: <limit velocity={lim.get('velocity')!r}> is "
+                                           f"not a number") from None
     return np.array([vel.get(n, np.inf) for n in joint_names], dtype=np.float64)
 
 
@@ -194,14 +227,34 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
     Joint position limits come from the joint ranges, torque limits from `actuatorfrcrange` (URDF
     `effort`), velocity/acceleration limits from the MJCF custom numerics `jcbp/qd_max` and
     `jcbp/qdd_max` (URDF `velocity`). Bodies and sites become named frames.
-    Raises ValueError for ball/free joints, inverted limits or malformed limit data.
+    Raises FileNotFoundError for a missing file, and `ModelFileError` (a ValueError) for anything
+    else: not a .xml/.urdf file, MuJoCo's compiler refusing it, ball/free joints, non-finite
+    geometry, inverted limits or malformed limit data. Nothing is written to the working
+    directory (MuJoCo's log file included).
     """
     import mujoco
 
     path = os.fspath(Path(path).resolve())
     if not os.path.exists(path):
         raise FileNotFoundError(path)
-    m = compile_model(path)
+    if not os.path.isfile(path):
+        raise ModelFileError(path, "not a file (from_file reads one .xml (MJCF) or .urdf file)")
+    if not path.lower().endswith((".xml", ".urdf")):
+        raise ModelFileError(path, f"unknown model format {Path(path).suffix!r}: expected .xml (MJCF) or .urdf")
+    _refuse_non_finite(path)
+    try:
+        m = compile_model(path)
+    except ValueError as err:  # mujoco's parser and compiler errors
+        raise ModelFileError(path, f"MuJoCo cannot compile it: {str(err).strip()}") from None
+    for what, arr, names in (("body pos", m.body_pos[1:], lambda i: m.body(i + 1).name),
+                             ("body quat", m.body_quat[1:], lambda i: m.body(i + 1).name),
+                             ("joint axis", m.jnt_axis, lambda i: m.joint(i).name),
+                             ("joint pos", m.jnt_pos, lambda i: m.joint(i).name),
+                             ("site pos", m.site_pos, lambda i: m.site(i).name),
+                             ("site quat", m.site_quat, lambda i: m.site(i).name), ("qpos0", m.qpos0[:, None], str)):
+        bad = np.flatnonzero(~np.all(np.isfinite(np.asarray(arr)), axis=-1))
+        if len(bad):
+            raise ModelFileError(path, f"{what} of {names(int(bad[0]))!r} is not finite: {np.asarray(arr)[bad[0]]}")
     HINGE, SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
     types = [int(t) for t in m.jnt_type]
     bad = [
@@ -289,7 +342,7 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
 def check_limits(name, joint_names, q_min, q_max, qd_max, qdd_max, tau_max):
     """ValueError for inverted position limits or non-positive / NaN rate limits."""
     for j, jn in enumerate(joint_names):
-        if np.isnan(q_min[j]) or np.isnan(q_max[j]) or q_min[j] > q_max[j]:
+        if np.isnan(q_min[j]) or np.isnan(q_max[j]) or q_min[j] > q_max[j] or q_min[j] == np.inf or q_max[j] == -np.inf:
             raise ValueError(f"robot {name!r}, joint {jn!r}: q_min = {q_min[j]} > q_max = {q_max[j]} (inverted limits)")
         for what, arr in (("qd_max", qd_max), ("qdd_max", qdd_max), ("tau_max", tau_max)):
             if not arr[j] > 0:  # also catches NaN

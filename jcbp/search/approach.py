@@ -94,11 +94,22 @@ class Approach:
                  d_safe: float = 0.0, q_current=None, max_iter: int | None = None):
         if method not in esns.METHODS:
             raise ValueError(f"method must be one of {esns.METHODS}, got {method!r}")
-        for name, v, ok in (("iters", iters, int(iters) == iters and iters >= 1), ("gain", gain, 0 < gain <= 1),
-                            ("step", step, np.isfinite(step) and step > 0), ("tol", tol, np.isfinite(tol) and tol > 0),
-                            ("d_safe", d_safe, np.isfinite(d_safe))):
-            if not ok:
-                raise ValueError(f"{name} = {v!r} is out of range (iters ≥ 1, 0 < gain ≤ 1, step > 0, tol > 0, finite d_safe)")
+        if isinstance(iters, (bool, np.bool_)) or not isinstance(iters, (int, np.integer)) or iters < 1:
+            raise ValueError(f"iters must be a whole number ≥ 1, got {iters!r}")
+        for name, v, ok, rng in (("gain", gain, lambda x: 0 < x <= 1, "0 < gain ≤ 1"),
+                                 ("step", step, lambda x: x > 0, "step > 0 [rad]"),
+                                 ("tol", tol, lambda x: x > 0, "tol > 0"),
+                                 ("centring", centring, lambda x: x >= 0, "centring ≥ 0"),
+                                 ("limit_gain", limit_gain, lambda x: x > 0, "limit_gain > 0"),
+                                 ("d_safe", d_safe, lambda x: x >= 0, "d_safe ≥ 0 [m] (a negative one would switch "
+                                                                      "collision avoidance off)")):
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise TypeError(f"{name} must be a number, got {v!r}")
+            if not (np.isfinite(v) and ok(v)):
+                raise ValueError(f"{name} = {v!r} is out of range: {rng}, finite")
+        if max_iter is not None and (isinstance(max_iter, (bool, np.bool_)) or not isinstance(max_iter, (int, np.integer))
+                                     or not 1 <= max_iter <= esns.MAX_ITER):
+            raise ValueError(f"max_iter must be a whole number in 1..{esns.MAX_ITER} (or None), got {max_iter!r}")
         if scene is not None and scene.system.names != system.names:
             raise ValueError(f"scene robots {list(scene.system.names)} differ from the system's {list(system.names)}")
         self.system, self.iters, self.gain, self.step, self.tol = system, int(iters), float(gain), float(step), float(tol)
@@ -116,9 +127,14 @@ class Approach:
         if not callable(levels):
             self._check(levels)
         home = np.concatenate([kin.home(r) for r in system.robots])
-        self.q_current = jnp.asarray(home if q_current is None else q_current, dtype=jnp.result_type(float))
-        if self.q_current.shape != (system.dof,):
-            raise ValueError(f"q_current must have shape ({system.dof},), got {self.q_current.shape}")
+        try:
+            qc = np.asarray(home if q_current is None else q_current, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise TypeError(f"q_current must be {system.dof} numbers, got {q_current!r}") from None
+        if qc.shape != (system.dof,) or not np.all(np.isfinite(qc)):
+            raise ValueError(f"q_current must be {system.dof} finite numbers, shape ({system.dof},), got {qc.shape}"
+                             f"{'' if qc.shape != (system.dof,) else ' with non-finite entries'}")
+        self.q_current = jnp.asarray(qc, dtype=jnp.result_type(float))
         self.box = (system.limits("q_min"), system.limits("q_max"))
         self._run = jax.jit(self._batch)
 

@@ -90,6 +90,9 @@ def damping_reference(k: float, control: str):
     raise ValueError(f"damping_reference is for 'acceleration' or 'torque', got {control!r}")
 
 
+MAX_STEPS = 10_000_000  # cycles per call: the whole log is held in memory
+
+
 class Rollout:
     """A closed loop for a task on a system; build once, call many times (compiled once per horizon).
 
@@ -111,8 +114,13 @@ class Rollout:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
         if method not in esns.METHODS:
             raise ValueError(f"method must be one of {esns.METHODS}, got {method!r}")
-        if not (np.isfinite(T) and T > 0):
-            raise ValueError(f"cycle time T must be finite and > 0, got {T}")
+        if isinstance(T, bool) or not isinstance(T, (int, float, np.integer, np.floating)) or not (np.isfinite(T) and T > 0):
+            raise ValueError(f"cycle time T must be finite and > 0 [s], got {T!r}")
+        if not isinstance(gains, Gains) or not all(isinstance(g, Gains) for g in (overrides or {}).values()):
+            raise TypeError(f"gains must be a task.Gains and overrides a {{constraint name: task.Gains}}, got {gains!r}")
+        if max_iter is not None and (isinstance(max_iter, (bool, np.bool_)) or not isinstance(max_iter, (int, np.integer))
+                                     or not 1 <= max_iter <= esns.MAX_ITER):
+            raise ValueError(f"max_iter must be a whole number in 1..{esns.MAX_ITER} (or None), got {max_iter!r}")
         if plant is not None and (control != "torque" or plant.dof != system.dof):
             raise ValueError("plant= is a torque-level option and needs the same DoF as the system")
         self.levels = [tuple(lvl) for lvl in levels]
@@ -197,15 +205,21 @@ class Rollout:
 
     def __call__(self, q0, qd0=None, *, steps: int, t0: float = 0.0):
         """Run `steps` cycles from (q0, q̇0) at t0. Returns (Log, final (q, q̇, t))."""
-        q0 = jnp.asarray(q0, dtype=jnp.result_type(float))
         n = self.system.dof
+        try:
+            q0 = jnp.asarray(np.asarray(q0, dtype=np.float64), dtype=jnp.result_type(float))
+            qd0 = jnp.zeros_like(q0) if qd0 is None else jnp.asarray(np.asarray(qd0, dtype=np.float64), dtype=q0.dtype)
+        except (TypeError, ValueError):
+            raise TypeError(f"q0 must be {n} numbers and qd0 {n} numbers or None") from None
         if q0.shape != (n,):
             raise ValueError(f"q0 must have shape ({n},), got {q0.shape}")
-        qd0 = jnp.zeros_like(q0) if qd0 is None else jnp.asarray(qd0, dtype=q0.dtype)
         if qd0.shape != (n,):
             raise ValueError(f"qd0 must have shape ({n},), got {qd0.shape}")
         if not (bool(jnp.all(jnp.isfinite(q0))) and bool(jnp.all(jnp.isfinite(qd0)))):
             raise ValueError("q0 and qd0 must be finite")
-        if int(steps) != steps or steps < 1:
-            raise ValueError(f"steps must be a positive integer, got {steps!r}")
+        if isinstance(steps, (bool, np.bool_)) or not isinstance(steps, (int, float, np.integer, np.floating)) \
+                or not (1 <= steps <= MAX_STEPS and float(steps).is_integer()):
+            raise ValueError(f"steps must be a whole number in 1..{MAX_STEPS}, got {steps!r}")
+        if not (isinstance(t0, (int, float, np.integer, np.floating)) and np.isfinite(t0)):
+            raise ValueError(f"t0 must be finite [s], got {t0!r}")
         return self._run(q0, qd0, jnp.asarray(t0, dtype=q0.dtype), steps=int(steps))

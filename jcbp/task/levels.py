@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -49,6 +50,27 @@ class Gains:
     D: float | np.ndarray = 20.0
     v_max: float | np.ndarray = np.inf
     a_max: float | np.ndarray = np.inf
+
+    def __post_init__(self):
+        """ValueError for a gain out of range (concrete values; traced ones, e.g. under a gain
+        tuner's grad, pass): K, D finite and ≥ 0; v_max, a_max > 0 (inf: no limit)."""
+        for name, finite in (("K", True), ("D", True), ("v_max", False), ("a_max", False)):
+            x = getattr(self, name)
+            if isinstance(x, jax.core.Tracer):
+                continue
+            if np.iscomplexobj(x):
+                raise TypeError(f"Gains.{name} must be real, got {x!r}")
+            try:
+                a = np.asarray(x, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise TypeError(f"Gains.{name} must be a number or an array of numbers, got {x!r}") from None
+            if a.ndim > 1:
+                raise TypeError(f"Gains.{name} must be a scalar or a (dim,) vector, got {x!r}")
+            ok = (np.isfinite(a) & (a >= 0)) if finite else (a > 0)  # (NaN fails both)
+            if not np.all(ok):
+                rng = "finite and ≥ 0" if finite else "> 0 (inf for no limit)"
+                raise ValueError(f"Gains.{name} must be {rng} [{'1/s' if name in 'KD' else 'units of ė / ë'}], "
+                                 f"got {x!r}")
 
 
 def _gains(c, gains, overrides):
@@ -127,6 +149,26 @@ def system_dynamics(system: kin.System, q, qd):
     return M, jnp.concatenate(hs)
 
 
+def _state(what, x, n):
+    """q or q̇ as a float array of shape (n,): a TypeError/ValueError naming it for strings, another
+    shape or (eagerly) non-finite entries, before anything is linearised."""
+    if not isinstance(x, jax.core.Tracer):
+        try:
+            a = np.asarray(x)
+        except (TypeError, ValueError):
+            raise TypeError(f"{what} must be an array of {n} numbers, got {x!r}") from None
+        if a.dtype.kind not in "fiu":
+            raise TypeError(f"{what} must hold real numbers, got dtype {a.dtype}")
+        if a.shape != (n,):
+            raise ValueError(f"{what} has shape {a.shape}; the system has {n} DoF, expected ({n},)")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{what} has non-finite entries at {np.flatnonzero(~np.isfinite(a)).tolist()}")
+    elif x.shape != (n,):
+        raise ValueError(f"{what} has shape {x.shape}; the system has {n} DoF, expected ({n},)")
+    x = jnp.asarray(x)
+    return x if jnp.issubdtype(x.dtype, jnp.floating) else x.astype(jnp.result_type(float))
+
+
 def to_problem(system: kin.System, levels, q, qd, t, *, control="velocity", gains: Gains = Gains(), overrides=None,
                metric=None, u_ref=None, torque_limits=True, dynamics=None) -> esns.Problem:
     """Map a task (levels of constraints, highest priority first) at state (q, q̇, t) to an
@@ -140,8 +182,8 @@ def to_problem(system: kin.System, levels, q, qd, t, *, control="velocity", gain
     levels = [tuple(lvl) for lvl in levels]
     if not levels or not all(levels):
         raise ValueError("a task needs at least one level, and every level at least one constraint")
-    q, qd = jnp.asarray(q), jnp.asarray(qd)
     n = system.dof
+    q, qd = _state("q", q, n), _state("qd", qd, n)
     Minv = None
     if control == "torque":
         M, h = dynamics if dynamics is not None else system_dynamics(system, q, qd)

@@ -179,7 +179,8 @@ def test_singular_task_gives_finite_scaled_answer_not_nan():
         sol = esns.solve(esns.Problem(levels=(lvl,)), method=method)
         u = np.asarray(sol.u)
         assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 1 + 1e-9)
-        assert int(sol.status[0]) in (esns.OK, esns.SCALED)
+        # the two targets contradict each other: reported, not OK (issue 17)
+        assert int(sol.status[0]) == esns.INCONSISTENT and not bool(sol.converged)
         np.testing.assert_allclose(u[0], 1.0, atol=1e-9)  # LS target 2, saturated at the bound
 
 
