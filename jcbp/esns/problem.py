@@ -180,9 +180,13 @@ class Problem:
         _check_shape("metric", metric, batch + (n, n))
         _check_shape("u_ref", u_ref, batch + (n,))
         levels = tuple(_complete_level(i + 1, l, n, batch, dtype) for i, l in enumerate(levels))
+        # concrete arrays are promoted here, so a mixed-dtype problem compiles as its promoted one
+        levels = tuple(Level(**{k: _promote(getattr(l, k), dtype) if k in _FLOAT_FIELDS else getattr(l, k)
+                                for k in ("A", "b", "drift", "C", "lower", "upper", "eq_mask", "iq_mask")})
+                       for l in levels)
         object.__setattr__(self, "levels", levels)
-        object.__setattr__(self, "metric", metric)
-        object.__setattr__(self, "u_ref", u_ref)
+        object.__setattr__(self, "metric", _promote(metric, dtype))
+        object.__setattr__(self, "u_ref", _promote(u_ref, dtype))
         object.__setattr__(self, "n", n)
         _check_values(self)
 
@@ -233,6 +237,14 @@ def _dtype(levels, metric, u_ref):
 
 
 _FLOAT_FIELDS = ("A", "b", "drift", "C", "lower", "upper")
+
+
+def _promote(x, dtype):
+    """x in the problem's dtype when it is a concrete array of another (tracers keep theirs; the
+    solver promotes them the same way)."""
+    if _is_concrete(x) and x.dtype != dtype:
+        return x.astype(dtype)
+    return x
 
 
 def _check_shape(what, x, shape):
