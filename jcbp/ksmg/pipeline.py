@@ -34,6 +34,9 @@ import numpy as np
 from .. import kin, search, sim, task
 from ..cases._base import _numpy, limit_violation
 
+TRACK_TOL = 1e-2  # [m | rad]: a process's task error stays below this at every cycle (it starts within EQ_TOL)
+LIMIT_RTOL = 1e-6  # joint limits: position by this fraction of the range, velocity and acceleration of the limit
+DIST_TOL = 1e-3  # [m]: a process keeps d_safe − DIST_TOL; approach and retreat keep a positive distance
 APPROACH_K = 50.0
 LIMIT_K = 10.0
 EQ_TOL = 1e-3  # [m | rad]: the task holds at t = 0 (no approach needed); the process met the task
@@ -52,6 +55,47 @@ class Phase:
     rollout: sim.Rollout
     log: object
     info: dict = field(default_factory=dict)
+    distance: tuple | None = None  # (per-cycle minimum distance (S,) or None, {object: minimum}), from `distances`
+
+
+def check_motion(loaded, ph, d_safe: float):
+    """PipelineError with the first time and quantity that broke, over the whole logged phase:
+    non-finite values, joint position / velocity / acceleration limits (every sample, the first
+    included), the task error of a process (its equality rows ≤ TRACK_TOL), and the collision
+    distances (a process keeps d_safe − DIST_TOL, approach and retreat stay apart)."""
+    log, system = ph.log, loaded.system
+    joints = [f"{r.name}/{j}" for r in system.robots for j in r.joint_names]
+    lim = {k: np.concatenate([getattr(r, k) for r in system.robots]) for k in ("q_min", "q_max", "qd_max", "qdd_max")}
+    rng = np.where(np.isfinite(lim["q_max"] - lim["q_min"]), lim["q_max"] - lim["q_min"], 1.0)
+    what = f"task {ph.task} {ph.label}" if ph.label != "retreat" else "retreat"
+    checks = [("a non-finite value", ~np.isfinite(np.concatenate([log.q, log.qd, log.qdd, log.e], axis=1)), None),
+              ("the position limit", (log.q < lim["q_min"] - LIMIT_RTOL * rng) | (log.q > lim["q_max"] + LIMIT_RTOL * rng),
+               np.maximum(lim["q_min"] - log.q, log.q - lim["q_max"]) / rng),
+              ("the velocity limit", np.abs(log.qd) > lim["qd_max"] * (1 + LIMIT_RTOL), np.abs(log.qd) / lim["qd_max"]),
+              ("the acceleration limit", np.abs(log.qdd) > lim["qdd_max"] * (1 + LIMIT_RTOL),
+               np.abs(log.qdd) / lim["qdd_max"])]
+    for name, bad, amount in checks:
+        if bad.any():
+            k, j = np.argwhere(bad)[0]
+            if amount is None:
+                raise PipelineError(f"{what}: {name} at t = {log.t[k]:.4g} s")
+            how = f"beyond it by {amount[k, j]:.3g} of the range" if "position" in name else f"{amount[k, j]:.3g} × it"
+            raise PipelineError(f"{what}: joint {joints[j]} exceeds {name} at t = {log.t[k]:.4g} s ({how})")
+    if ph.label == "process":
+        eq = _rows(ph, task.EQUALITY)
+        if eq:
+            idx = np.concatenate([np.arange(sl.start, sl.stop) for _, sl in eq])
+            err = np.abs(log.e[:, idx]).max(axis=1)
+            if (err > TRACK_TOL).any():
+                k = int(np.argmax(err > TRACK_TOL))
+                raise PipelineError(f"{what}: the task error reached {err[k]:.3g} (> {TRACK_TOL:g}) at t = {log.t[k]:.4g} s")
+    per_cycle = ph.distance[0] if ph.distance is not None else None
+    if per_cycle is not None:
+        floor = d_safe - DIST_TOL if ph.label == "process" else 0.0
+        if (per_cycle <= floor).any():
+            k = int(np.argmax(per_cycle <= floor))
+            raise PipelineError(f"{what}: a collision pair came {per_cycle[k] * 1e3:.3g} mm apart (≤ {floor * 1e3:.3g} mm) "
+                                f"at t = {log.t[k]:.4g} s")
 
 
 def holds_at(system, levels, q, t=0.0, tol=EQ_TOL):
@@ -106,15 +150,16 @@ def stop_time(tk, cycle: float, max_duration: float):
     return float(ts[int(np.argmax(hit))])
 
 
-def _rollout_phase(name, label, ro, q, steps, info=None):
+def _rollout_phase(loaded, name, label, ro, q, steps, info=None):
     t0 = time.perf_counter()
     log, (qf, _, _) = ro(q, None, steps=steps)
     log = _numpy(log)
     info = dict(info or {})
     info["wall_s"] = round(time.perf_counter() - t0, 2)
-    if np.isnan(log.q).any():
-        raise PipelineError(f"task {name} {label}: the rollout produced NaN")
-    return Phase(name, label, ro, log, info), np.asarray(qf)
+    if not np.isfinite(log.q).all():
+        raise PipelineError(f"task {name} {label}: the rollout produced a non-finite q at t = "
+                            f"{log.t[np.argmax(~np.isfinite(log.q).all(axis=1))]:.4g} s")
+    return Phase(name, label, ro, log, info, distances(loaded, log.q, per_cycle=True)), np.asarray(qf)
 
 
 def _process_ok(ph, tol=EQ_TOL):
@@ -151,11 +196,12 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0, ret
         steps = max(1, int(round(duration / cycle)))
         if holds_at(system, tk.levels, q):
             note(f"{tk.name}: the constraints hold at t = 0, no approach; process {duration:g} s")
-            ph, q = _rollout_phase(tk.name, "process", process, q, steps, dict(stop_time_s=t_stop))
+            ph, q = _rollout_phase(loaded, tk.name, "process", process, q, steps, dict(stop_time_s=t_stop))
             phases.append(ph)
             if not _process_ok(ph):
                 raise PipelineError(f"task {tk.name}: the process did not meet the task from where the previous "
                                     f"task ended (|e| > {EQ_TOL:g} at the end)")
+            check_motion(loaded, ph, d_safe)
             continue
         note(f"{tk.name}: approach search ({cfg['starts']} starts)")
         cands, info = search.approach_targets(scene, tk.levels, q, n=int(cfg["starts"]), d_safe=d_safe, seed=seed)
@@ -184,11 +230,13 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0, ret
                         process_failed_from=[int(ranks[f]) for f in failed])
             ro = sim.Rollout(system, search.tracking_levels(system, traj), T=cycle, method=cfg["method"],
                              gains=task.Gains(K=APPROACH_K))
-            ap, q_target = _rollout_phase(tk.name, "approach", ro, q, int(round((float(traj.t[-1]) + 0.5) / cycle)),
-                                          dict(info))
+            ap, q_target = _rollout_phase(loaded, tk.name, "approach", ro, q,
+                                          int(round((float(traj.t[-1]) + 0.5) / cycle)), dict(info))
+            check_motion(loaded, ap, d_safe)
             note(f"{tk.name}: process {duration:g} s from target {ranks[k]} (stop condition at {t_stop:g} s)")
-            ph, q_end = _rollout_phase(tk.name, "process", process, q_target, steps, dict(stop_time_s=t_stop))
+            ph, q_end = _rollout_phase(loaded, tk.name, "process", process, q_target, steps, dict(stop_time_s=t_stop))
             if _process_ok(ph):
+                check_motion(loaded, ph, d_safe)
                 phases += [ap, ph]
                 q = q_end
                 break
@@ -221,8 +269,9 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0, ret
             _, traj, path = found
             ro = sim.Rollout(system, search.tracking_levels(system, traj), T=cycle, method=cfg["method"],
                              gains=task.Gains(K=APPROACH_K))
-            ph, q = _rollout_phase("retreat", "retreat", ro, q, int(round((float(traj.t[-1]) + 0.5) / cycle)),
+            ph, q = _rollout_phase(loaded, "retreat", "retreat", ro, q, int(round((float(traj.t[-1]) + 0.5) / cycle)),
                                    dict(path_s=round(float(traj.t[-1]), 3)))
+            check_motion(loaded, ph, d_safe)
             phases.append(ph)
     return phases
 
@@ -237,11 +286,12 @@ def _rows(ph, kind):
     return out
 
 
-def distances(loaded, q):
+def distances(loaded, q, per_cycle: bool = False):
     """(the minimum distance [m] over every collision pair of the scene, {object: the minimum
     between the robots and that object's geoms}) over the configurations q (S, dof), one MuJoCo C
     `mj_geomDistance` per pair and configuration (exact for boxes; `allow` pairs left out; reported
-    up to 1 m); (None, {}) for a scene without pairs."""
+    up to 1 m); (None, {}) for a scene without pairs. per_cycle: the first item is the minimum
+    at each configuration (S,) instead."""
     import mujoco
 
     from ..search import planning
@@ -253,16 +303,19 @@ def distances(loaded, q):
     d = mujoco.MjData(m)
     owner = [next((o for o, g in loaded.object_geoms.items() if (a in g) != (b in g)), None) for a, b in names]
     best = np.full(len(pairs), planning._DISTMAX)
-    for x in q:
+    cycle = np.full(len(q), planning._DISTMAX)
+    for k, x in enumerate(q):
         d.qpos[:] = x
         mujoco.mj_kinematics(m, d)
         for i, (a, b) in enumerate(pairs):
-            best[i] = min(best[i], mujoco.mj_geomDistance(m, d, int(a), int(b), planning._DISTMAX, None))
+            dist = mujoco.mj_geomDistance(m, d, int(a), int(b), planning._DISTMAX, None)
+            best[i] = min(best[i], dist)
+            cycle[k] = min(cycle[k], dist)
     per_object = {}
     for o, dist in zip(owner, best):
         if o is not None:
             per_object[o] = round(float(min(dist, per_object.get(o, np.inf))), 5)
-    return round(float(best.min()), 5), per_object
+    return (cycle if per_cycle else round(float(best.min()), 5)), per_object
 
 
 def summary(loaded, phases) -> dict:
@@ -271,7 +324,11 @@ def summary(loaded, phases) -> dict:
     out = []
     for ph in phases:
         log = ph.log
-        closest, per_object = distances(loaded, log.q)
+        if ph.distance is not None:  # computed once, by the run
+            closest = None if ph.distance[0] is None else round(float(ph.distance[0].min()), 5)
+            per_object = ph.distance[1]
+        else:
+            closest, per_object = distances(loaded, log.q)
         d = dict(task=ph.task, phase=ph.label, t0=float(log.t[0]), duration_s=float(log.t[-1] - log.t[0] + ph.rollout.T),
                  **ph.info, limit_violation=limit_violation(loaded.system, log), min_distance_m=closest,
                  min_distance_to=per_object, min_scale=[float(x) for x in log.scales.min(axis=0)])
