@@ -12,7 +12,8 @@ defaults of `jcbp run`. Schema (every key is checked; unknown keys are errors):
 
 Limits (a SceneFileError otherwise): 1e-4 ≤ cycle ≤ 1 s; max_duration / cycle ≤ MAX_CYCLES;
 0 ≤ d_safe ≤ 1 m; K > 0 with K · cycle < 2 (the Euler step e ← (1 − K T) e diverges beyond, thesis
-4.4); arrays and tables nested at most MAX_TOML_DEPTH deep.
+4.4); vectors (positions, quaternions, q_start) of finite entries ≤ MAX_MAGNITUDE; arrays and tables
+nested at most MAX_TOML_DEPTH deep.
 
     [[robot]]
     model = "iiwa7"                     # a zoo name, or a .xml (MJCF) / .urdf path relative to this file
@@ -62,6 +63,7 @@ from .values import Ambiguous, Edge, Namespace, Rectangle
 MIN_CYCLE, MAX_CYCLE = 1e-4, 1.0  # [s]
 MAX_CYCLES = 200_000  # max_duration / cycle: the longest process a file may ask for (its log is held in memory)
 MAX_D_SAFE = 1.0  # [m]
+MAX_MAGNITUDE = 1e6  # |coordinate| [m], |q| [rad | m], |quaternion entry|: larger is a typo, not a cell
 MAX_TOML_DEPTH = 16  # nesting of arrays and tables (the deepest the schema has is 3)
 RUN_DEFAULTS = dict(cycle=0.005, method="fast", max_duration=30.0, d_safe=0.01, starts=64, retreat=True, K=10.0)
 _PRIM_FIELDS = {
@@ -103,17 +105,27 @@ class LoadedScene:
 def _vec(v, n, file, where):
     try:
         a = np.asarray(v, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise SceneFileError(f"expected {n} numbers, got {v!r}", file, where) from None
-    if a.shape != (n,) or not np.all(np.isfinite(a)):
-        raise SceneFileError(f"expected {n} finite numbers, got {v!r}", file, where)
+    if a.shape != (n,) or not np.all(np.abs(a) <= MAX_MAGNITUDE):
+        raise SceneFileError(f"expected {n} finite numbers of magnitude ≤ {MAX_MAGNITUDE:g}, got {str(v)[:60]}", file, where)
     return a
 
 
 def _num(v, file, where, positive=True):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or (positive and not v > 0):
-        raise SceneFileError(f"expected a {'positive ' if positive else ''}finite number, got {v!r}", file, where)
-    return float(v)
+    try:
+        x = float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+    except OverflowError:  # an integer beyond the float range
+        x = None
+    if x is None or not np.isfinite(x) or (positive and not x > 0):
+        raise SceneFileError(f"expected a {'positive ' if positive else ''}finite number, got {str(v)[:40]}", file, where)
+    return x
+
+
+def _list(v, file, where):
+    if not isinstance(v, list):
+        raise SceneFileError(f"expected an array, got {type(v).__name__}", file, where)
+    return v
 
 
 def _keys(d, allowed, file, where, required=()):
@@ -133,7 +145,7 @@ def _primitive(name, spec, pose, poc, file, where):
     if not isinstance(spec, dict) or "type" not in spec:
         raise SceneFileError("a primitive is a table with a type and its fields", file, where)
     kind = spec["type"]
-    if kind not in _PRIM_FIELDS:
+    if not isinstance(kind, str) or kind not in _PRIM_FIELDS:
         raise SceneFileError(f"unknown primitive type {kind!r}; types: {', '.join(_PRIM_FIELDS)}", file, where)
     _keys(spec, ("type",) + _PRIM_FIELDS[kind], file, where, required=("type",) + _PRIM_FIELDS[kind])
     p, R, _ = pose
@@ -145,14 +157,19 @@ def _primitive(name, spec, pose, poc, file, where):
         elif k == "quat":
             vals[k] = np.asarray(quat_mul(pose[2], _vec(v, 4, file, f"{where}.{k}")))
         elif k == "normals":
-            n = np.asarray(v, dtype=np.float64) if isinstance(v, list) else None
-            if n is None or n.shape != (2, 3) or not np.all(np.isfinite(n)):
-                raise SceneFileError("normals must be two 3-vectors", file, f"{where}.{k}")
+            try:
+                n = np.asarray(v, dtype=np.float64) if isinstance(v, list) else None
+            except (TypeError, ValueError, OverflowError):
+                n = None
+            if n is None or n.shape != (2, 3) or not np.all(np.isfinite(n)) or not np.all(np.abs(n).max(axis=1) > 0):
+                raise SceneFileError("normals must be two non-zero 3-vectors", file, f"{where}.{k}")
+            n = n / np.abs(n).max(axis=1, keepdims=True)  # (no overflow in the norm of 1e308s)
             vals[k] = np.stack([R @ (x / np.linalg.norm(x)) for x in n])
         elif k in _POINTS:
             vals[k] = p + R @ _vec(v, 3, file, f"{where}.{k}")
         else:
             d = _vec(v, 3, file, f"{where}.{k}")
+            d = d / max(np.abs(d).max(), 1e-300)  # (no overflow in the norm)
             if np.linalg.norm(d) < 1e-12:
                 raise SceneFileError("a direction must be non-zero", file, f"{where}.{k}")
             vals[k] = R @ (d / np.linalg.norm(d))
@@ -322,13 +339,16 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
                                          f"{list(system.robot(attach[0]).frame_names)}", file, where)
                 poc = attach
             prims = {}
-            for pname, spec in (o.get("primitives") or {}).items():
+            prim_specs = o.get("primitives", {})
+            if not isinstance(prim_specs, dict):
+                raise SceneFileError(f"primitives must be a table, got {type(prim_specs).__name__}", file, where)
+            for pname, spec in prim_specs.items():
                 if not (pname.isidentifier() and not pname.startswith("_")):
                     raise SceneFileError(f"primitive name must be an identifier, got {pname!r}", file, where)
                 prims[pname] = _primitive(pname, spec, (pos, R, quat), poc, file, f"{where}.{pname}")
                 flat[f"{name}.{pname}"] = prims[pname]
             geoms = []
-            for k, g in enumerate(o.get("geoms", [])):
+            for k, g in enumerate(_list(o.get("geoms", []), file, f"{where}.geoms")):
                 gw = f"{where}.geoms[{k}]"
                 _keys(g, ("type", "size", "pos", "quat", "rgba", "name"), file, gw, required=("type", "size"))
                 gpos, gR, gquat = _pose_of(g, file, gw)
@@ -337,7 +357,7 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
                     obstacles.append(kin.Obstacle(gname, g["type"], g["size"], tuple(pos + R @ gpos),
                                                   tuple(np.asarray(quat_mul(quat, gquat))),
                                                   **({"rgba": tuple(g["rgba"])} if "rgba" in g else {})))
-                except (ValueError, TypeError) as err:
+                except (ValueError, TypeError, OverflowError) as err:
                     raise SceneFileError(str(err), file, gw) from None
                 geoms.append(f"obstacle/{gname}")
             object_geoms[name] = geoms
@@ -353,7 +373,7 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
             names[pname] = flat[keys[0]] if len(keys) == 1 else Ambiguous(pname, tuple(keys))
 
     allow = []
-    for i, pair in enumerate(data.get("allow", [])):
+    for i, pair in enumerate(_list(data.get("allow", []), file, "allow")):
         if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(x, str) for x in pair)):
             raise SceneFileError("each allow entry is a pair of names", file, f"allow[{i}]")
         sides = [object_geoms.get(x, [x]) for x in pair]
