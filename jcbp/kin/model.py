@@ -216,7 +216,7 @@ def _custom_numeric(m, key: str, n: int, path: str):
             adr, size = m.numeric_adr[i], m.numeric_size[i]
             data = np.array(m.numeric_data[adr : adr + size], dtype=np.float64)
             if size != n:
-                raise ValueError(f"{path}: custom numeric {key!r} has {size} entries, the model has {n} DoF")
+                raise ModelFileError(path, f"custom numeric {key!r} has {size} entries, the model has {n} DoF")
             return data
     return np.full(n, np.inf)
 
@@ -263,9 +263,8 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
         if t not in (HINGE, SLIDE)
     ]
     if bad:
-        raise ValueError(
-            f"{path}: unsupported joints {bad}; jcbp supports revolute (hinge) and prismatic (slide) joints only"
-        )
+        raise ModelFileError(path, f"unsupported joints {bad}; jcbp supports revolute (hinge) and prismatic (slide) "
+                                   f"joints only")
     n = m.njnt
     nb = m.nbody - 1  # body 0 is MuJoCo's world
     body_names = tuple(m.body(b + 1).name or f"body{b + 1}" for b in range(nb))
@@ -286,7 +285,7 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
         if not sname:
             continue
         if sname in frame_names:
-            raise ValueError(f"{path}: site {sname!r} has the same name as a body")
+            raise ModelFileError(path, f"site {sname!r} has the same name as a body")
         if m.site_bodyid[s] == 0:
             continue  # world sites are scene features, not robot frames
         frame_names.append(sname)
@@ -306,7 +305,10 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
     qdd_max = _custom_numeric(m, "jcbp/qdd_max", n, path)
 
     label = name or Path(path).stem
-    check_limits(label, joint_names, q_min, q_max, qd_max, qdd_max, tau_max)
+    try:
+        check_limits(label, joint_names, q_min, q_max, qd_max, qdd_max, tau_max)
+    except ValueError as err:
+        raise ModelFileError(path, str(err)) from None
     qpos0 = np.array(m.qpos0, dtype=np.float64)
     robot = Robot(
         body_pos=np.array(m.body_pos[1:], dtype=np.float64),

@@ -68,7 +68,8 @@ def test_invariants_hold_on_2000_random_problems(specs, solutions, method):
     assert len(specs) == N_PROBLEMS
     assert not np.any(np.isnan(sol.u))
     assert np.all((sol.scales >= 0) & (sol.scales <= 1))
-    assert set(np.unique(sol.status)) <= {esns.OK, esns.SCALED, esns.INFEASIBLE, esns.TASK_DROPPED}
+    # INCONSISTENT: rank-deficient levels with a random drift b'' (their rows contradict each other)
+    assert set(np.unique(sol.status)) <= {esns.OK, esns.SCALED, esns.INFEASIBLE, esns.TASK_DROPPED, esns.INCONSISTENT}
     checked_eq = 0
     for i, spec in enumerate(specs):
         raw = pr.build(spec)
