@@ -44,6 +44,9 @@ class Status(enum.IntEnum):
     def __str__(self):
         return self.name
 
+    def __repr__(self):
+        return f"Status.{self.name}"
+
     @property
     def message(self) -> str:
         return _MESSAGES[self]
