@@ -50,7 +50,7 @@ def test_status_prints_by_name_and_keeps_the_integer_codes():
     assert str(esns.Status.SCALED) == "SCALED" and esns.Status.SCALED == SCALED == 1 and OK == esns.OK == 0
     assert "scaled" in esns.Status.SCALED.message
     sol = esns.solve(_prob())
-    assert [str(s) for s in sol.statuses] == ["OK", "SCALED"]
+    assert [str(s) for s in sol.statuses] == ["OK", "SCALED"] and repr(sol.statuses) == "(Status.OK, Status.SCALED)"
     with pytest.raises(TypeError, match="eager calls"):
         jax.jit(lambda p: esns.solve(p, throw=True).u)(_prob())
 

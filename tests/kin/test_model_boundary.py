@@ -49,3 +49,4 @@ def test_a_directory_a_txt_file_or_malformed_xml_is_a_model_file_error(in_tmp):
         kin.from_file("odd.xml")
     with pytest.raises(FileNotFoundError):
         kin.from_file("missing.xml")
+
