@@ -584,10 +584,11 @@ class Program:
         if probed:  # one trace of the whole field; only when it fails, one per statement to find where
             try:
                 jax.eval_shape(lambda t: self.env_at(t), jnp.asarray(0.0))
-            except Exception:
+            except Exception as err:  # noqa: BLE001 (a JAX error in the user's formulas, located below)
                 for name, v, s_expr in probed:
                     self._probe(v, s_expr, name)
-                raise
+                raise probed[0][2].error(f"the Motion Description cannot be traced: {type(err).__name__}: "
+                                         f"{str(err).splitlines()[0][:200]}") from None
 
     def _probe(self, v, src, name, node=None, trace=True):
         """Evaluate a time-varying value at t = 0 (and, with `trace`, trace it as under jit) so a bad

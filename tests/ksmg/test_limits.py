@@ -24,9 +24,9 @@ def _chain(n):
 
 def test_a_2000_statement_definition_chain_loads_in_under_5_s():
     n = MAX_STATEMENTS - 3
-    t0 = time.perf_counter()
+    t0 = time.process_time()  # CPU time: a loaded machine does not make it fail (was 260 s: quadratic)
     (tk,) = parse_tasks(_chain(n), NAMES)
-    assert time.perf_counter() - t0 < 5.0
+    assert time.process_time() - t0 < 5.0
     np.testing.assert_allclose(tk.variables["P"].motion(0.5), [0.5 + 0.001 * (n - 1), 0, 0.3])
     assert not bool(tk.stop(0.0)) and bool(tk.stop(1.0))
 
