@@ -61,10 +61,10 @@ METHODS = ("basic", "fast", "opt")
 
 
 class Tolerances(NamedTuple):
-    """Named tolerances, all relative; every row is first scaled by a power of two to a largest
-    entry in [1, 2) (exact), so "1" below is the row's own scale, not an absolute floor. feas: a
-    row is violated when it exceeds its bound by more than feas·(1 + |bound|) (in the problem's
-    units: feas·(max_j |C_ij| + |d_i|)). rank: singular values (of row-equilibrated matrices) and
+    """Named tolerances, all relative; a row whose largest entry is outside [2^-10, 2^10) is first
+    scaled by a power of two into [1, 2) (exact), so "1" below is within 2^±10 of the row's own
+    scale, never an absolute floor that swallows it. feas: a row is violated when it exceeds its
+    bound by more than feas·(1 + |bound|) (of the scaled row). rank: singular values (of row-equilibrated matrices) and
     residual norms below rank (relative to the row norm) count as zero. mu: multipliers (4.47) of
     the wrong sign smaller than mu·(1 + max|μ̃|) are ignored. consistent: a level's equalities
     contradict each other (INCONSISTENT) when a dependent row misses its right-hand side by more
@@ -175,13 +175,18 @@ def _gs_pinv(X, on, ref, rank_tol):
     return Q.T @ G, all_ok
 
 
+ROW_BAND = 10  # rows whose largest |entry| is in [2^-10, 2^10) keep their scale (and the tolerances' meaning)
+
+
 def _pow2_rows(X):
-    """Per row of X (r, n): the power of two 2^k that brings its largest |entry| into [1, 2)
-    (1 for zero or non-finite rows, which the validity test handles); scaling by it is exact."""
+    """Per row of X (r, n): 1 when its largest |entry| is within [2^-ROW_BAND, 2^ROW_BAND), else the
+    power of two 2^k that brings it into [1, 2) (1 for zero or non-finite rows, which the validity
+    test handles); scaling by a power of two is exact."""
     m = jnp.max(jnp.abs(X), axis=-1, initial=0.0)
-    _, ex = jnp.frexp(jnp.where(jnp.isfinite(m) & (m > 0), m, 1.0))
+    _, ex = jnp.frexp(jnp.where(jnp.isfinite(m) & (m > 0), m, 1.0))  # m ∈ [2^(ex−1), 2^ex)
     lim = jnp.finfo(X.dtype).maxexp - 2
-    return jnp.ldexp(jnp.ones_like(m), jnp.clip(1 - ex, -lim, lim))
+    inside = (ex >= 1 - ROW_BAND) & (ex <= ROW_BAND)
+    return jnp.ldexp(jnp.ones_like(m), jnp.where(inside, 0, jnp.clip(1 - ex, -lim, lim)))
 
 
 def _inconsistent(A, rhs, on, rank_tol, rel):
@@ -248,9 +253,10 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     else:
         iq_on = jnp.zeros((0,), bool)
         C, lo, hi = jnp.zeros((0, n), dtype), jnp.zeros((0,), dtype), jnp.zeros((0,), dtype)
-    # every row scaled by a power of two (exact) to a largest entry in [1, 2): no norm below can
-    # overflow (A × 1e200) or vanish, and the tolerances are relative to each row's own scale
-    # (C × 1e-12 with bounds × 1e-12 is the same problem, not one the feasibility band swallows)
+    # a row far from unit scale is scaled by a power of two (exact) to a largest entry in [1, 2): no
+    # norm below can overflow (A × 1e200) or vanish, and the tolerances stay relative to the row's
+    # own scale (C × 1e-12 with bounds × 1e-12 is the same problem, not one the feasibility band
+    # swallows); rows within 2^±ROW_BAND are left as they are
     eqs = [_pow2_rows(a) for a in A]
     A, bp, bpp = [a * e[:, None] for a, e in zip(A, eqs)], [b * e for b, e in zip(bp, eqs)], \
         [d * e for d, e in zip(bpp, eqs)]
