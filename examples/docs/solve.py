@@ -10,7 +10,9 @@ from jcbp.cases import iiwa_star
 lvl = esns.Level(A=np.ones((1, 3)), b=np.array([2.0]),                 # A u = s·b' − b''
                  C=np.eye(3), lower=-0.5 * np.ones(3), upper=np.ones(3))  # d̲ ≤ C u ≤ d̄
 sol = esns.solve(esns.Problem(levels=(lvl,)), method="fast")            # "basic" | "fast" | "opt"
-sol.u, sol.scales, sol.status, sol.saturated, sol.iterations           # u = [2/3, 2/3, 2/3], OK (b = [4.0]: u = [1, 1, 1], SCALED, s = 3/4)
+sol.u, sol.scales, sol.saturated, sol.iterations                       # u = [2/3, 2/3, 2/3] (b = [4.0]: u = [1, 1, 1], s = 3/4)
+print(sol.statuses)                                                     # (Status.OK,) — with b = [4.0]: (Status.SCALED,)
+esns.solve(esns.Problem(levels=(lvl,)), throw=True)                     # eager: SolveError if a level failed
 assert np.allclose(sol.u, 2 / 3)
 
 sys_ = iiwa_star.system()                                              # 4.3.5-A: star path, joint + elbow limits

@@ -191,6 +191,35 @@ def _spec(path: str):
     return spec
 
 
+class ModelFileError(ValueError):
+    """A robot model file that cannot be used: `path: message` (what, and where in the file)."""
+
+    def __init__(self, path, message):
+        self.path = str(path)
+        super().__init__(f"{path}: {message}")
+
+
+def _refuse_non_finite(path: str):
+    """ModelFileError for a numeric attribute holding NaN or ±inf (MuJoCo's parser would accept it
+    with a warning, written to MUJOCO_LOG.TXT in the working directory, and every pose would be
+    NaN) and for XML that does not parse."""
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as err:
+        raise ModelFileError(path, f"not well-formed XML: {err}") from None
+    for el in root.iter():
+        for key, val in el.attrib.items():
+            if key == "name":
+                continue
+            try:
+                nums = [float(x) for x in val.split()]
+            except ValueError:
+                continue
+            if nums and not all(np.isfinite(nums)):
+                raise ModelFileError(path, f"<{el.tag}{' name=' + repr(el.get('name')) if el.get('name') else ''}> "
+                                           f"{key}={val!r} is not finite")
+
+
 def _urdf_velocity_limits(path: str, joint_names) -> np.ndarray:
     """URDF <limit velocity=...> per joint (MuJoCo's URDF parser keeps effort, not velocity)."""
     root = ET.parse(path).getroot()
@@ -198,7 +227,11 @@ def _urdf_velocity_limits(path: str, joint_names) -> np.ndarray:
     for j in root.iter("joint"):
         lim = j.find("limit")
         if lim is not None and lim.get("velocity") is not None:
-            vel[j.get("name")] = float(lim.get("velocity"))
+            try:
+                vel[j.get("name")] = float(lim.get("velocity"))
+            except ValueError:
+                raise ModelFileError(path, f"joint {j.get('name')!r}: <limit velocity={lim.get('velocity')!r}> is "
+                                           f"not a number") from None
     return np.array([vel.get(n, np.inf) for n in joint_names], dtype=np.float64)
 
 
@@ -210,7 +243,7 @@ def _custom_numeric(m, key: str, n: int, path: str):
             adr, size = m.numeric_adr[i], m.numeric_size[i]
             data = np.array(m.numeric_data[adr : adr + size], dtype=np.float64)
             if size != n:
-                raise ValueError(f"{path}: custom numeric {key!r} has {size} entries, the model has {n} DoF")
+                raise ModelFileError(path, f"custom numeric {key!r} has {size} entries, the model has {n} DoF")
             return data
     return np.full(n, np.inf)
 
@@ -221,14 +254,34 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
     Joint position limits come from the joint ranges, torque limits from `actuatorfrcrange` (URDF
     `effort`), velocity/acceleration limits from the MJCF custom numerics `jcbp/qd_max` and
     `jcbp/qdd_max` (URDF `velocity`). Bodies and sites become named frames.
-    Raises ValueError for ball/free joints, inverted limits or malformed limit data.
+    Raises FileNotFoundError for a missing file, and `ModelFileError` (a ValueError) for anything
+    else: not a .xml/.urdf file, MuJoCo's compiler refusing it, ball/free joints, non-finite
+    geometry, inverted limits or malformed limit data. Nothing is written to the working
+    directory (MuJoCo's log file included).
     """
     import mujoco
 
     path = os.fspath(Path(path).resolve())
     if not os.path.exists(path):
         raise FileNotFoundError(path)
-    m = compile_model(path)
+    if not os.path.isfile(path):
+        raise ModelFileError(path, "not a file (from_file reads one .xml (MJCF) or .urdf file)")
+    if not path.lower().endswith((".xml", ".urdf")):
+        raise ModelFileError(path, f"unknown model format {Path(path).suffix!r}: expected .xml (MJCF) or .urdf")
+    _refuse_non_finite(path)
+    try:
+        m = compile_model(path)
+    except ValueError as err:  # mujoco's parser and compiler errors
+        raise ModelFileError(path, f"MuJoCo cannot compile it: {str(err).strip()}") from None
+    for what, arr, names in (("body pos", m.body_pos[1:], lambda i: m.body(i + 1).name),
+                             ("body quat", m.body_quat[1:], lambda i: m.body(i + 1).name),
+                             ("joint axis", m.jnt_axis, lambda i: m.joint(i).name),
+                             ("joint pos", m.jnt_pos, lambda i: m.joint(i).name),
+                             ("site pos", m.site_pos, lambda i: m.site(i).name),
+                             ("site quat", m.site_quat, lambda i: m.site(i).name), ("qpos0", m.qpos0[:, None], str)):
+        bad = np.flatnonzero(~np.all(np.isfinite(np.asarray(arr)), axis=-1))
+        if len(bad):
+            raise ModelFileError(path, f"{what} of {names(int(bad[0]))!r} is not finite: {np.asarray(arr)[bad[0]]}")
     HINGE, SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
     types = [int(t) for t in m.jnt_type]
     bad = [
@@ -237,9 +290,8 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
         if t not in (HINGE, SLIDE)
     ]
     if bad:
-        raise ValueError(
-            f"{path}: unsupported joints {bad}; jcbp supports revolute (hinge) and prismatic (slide) joints only"
-        )
+        raise ModelFileError(path, f"unsupported joints {bad}; jcbp supports revolute (hinge) and prismatic (slide) "
+                                   f"joints only")
     n = m.njnt
     nb = m.nbody - 1  # body 0 is MuJoCo's world
     body_names = tuple(m.body(b + 1).name or f"body{b + 1}" for b in range(nb))
@@ -260,7 +312,7 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
         if not sname:
             continue
         if sname in frame_names:
-            raise ValueError(f"{path}: site {sname!r} has the same name as a body")
+            raise ModelFileError(path, f"site {sname!r} has the same name as a body")
         if m.site_bodyid[s] == 0:
             continue  # world sites are scene features, not robot frames
         frame_names.append(sname)
@@ -280,7 +332,10 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
     qdd_max = _custom_numeric(m, "jcbp/qdd_max", n, path)
 
     label = name or Path(path).stem
-    check_limits(label, joint_names, q_min, q_max, qd_max, qdd_max, tau_max)
+    try:
+        check_limits(label, joint_names, q_min, q_max, qd_max, qdd_max, tau_max)
+    except ValueError as err:
+        raise ModelFileError(path, str(err)) from None
     qpos0 = np.array(m.qpos0, dtype=np.float64)
     robot = Robot(
         body_pos=np.array(m.body_pos[1:], dtype=np.float64),
@@ -316,7 +371,7 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
 def check_limits(name, joint_names, q_min, q_max, qd_max, qdd_max, tau_max):
     """ValueError for inverted position limits or non-positive / NaN rate limits."""
     for j, jn in enumerate(joint_names):
-        if np.isnan(q_min[j]) or np.isnan(q_max[j]) or q_min[j] > q_max[j]:
+        if np.isnan(q_min[j]) or np.isnan(q_max[j]) or q_min[j] > q_max[j] or q_min[j] == np.inf or q_max[j] == -np.inf:
             raise ValueError(f"robot {name!r}, joint {jn!r}: q_min = {q_min[j]} > q_max = {q_max[j]} (inverted limits)")
         for what, arr in (("qd_max", qd_max), ("qdd_max", qdd_max), ("tau_max", tau_max)):
             if not arr[j] > 0:  # also catches NaN
