@@ -73,17 +73,27 @@ def main():
     th = theorem1_constants(a.samples, a.chunk)
     sw = star_sweep(a.sweep, a.sweep_seconds, a.sweep_chunk) if a.sweep > 0 else None
     today = datetime.date.today().isoformat()
-    lines = [f"## analysis_bounds — {today} — {platform.node()} ({os.cpu_count()} cores), devices {devs}, float64, jax {jax.__version__}", "",
-             "| what | size | compile [s] | run [s] | per item |", "|---|---|---|---|---|",
-             f"| Theorem-1 constants, iiwa pose task (sampling, vmapped autodiff J and Hessian) | {a.samples} samples | "
-             f"{th['compile_s']:.1f} | {th['sample_s']:.1f} | {1e6 * th['sample_s'] / a.samples:.1f} µs/sample |",
-             f"| + optax refinement (10 FD-Adam steps from the 8 worst samples of each constant) | 4 × 8 starts | – | {th['refine_s']:.1f} | |"]
+    lines = [
+        f"## analysis_bounds — {today} — {platform.node()} ({os.cpu_count()} cores), devices {devs}, float64, jax {jax.__version__}",
+        "",
+        "| what | size | compile [s] | run [s] | per item |",
+        "|---|---|---|---|---|",
+        f"| Theorem-1 constants, iiwa pose task (sampling, vmapped autodiff J and Hessian) | {a.samples} samples | "
+        f"{th['compile_s']:.1f} | {th['sample_s']:.1f} | {1e6 * th['sample_s'] / a.samples:.1f} µs/sample |",
+        f"| + optax refinement (10 FD-Adam steps from the 8 worst samples of each constant) | 4 × 8 starts | – | {th['refine_s']:.1f} | |",
+    ]
     if sw:
-        lines.append(f"| gain sweep, star path velocity level, {a.sweep_seconds:g} s at 1 ms, fast-eSNS | {sw['rollouts']} rollouts | "
-                     f"{sw['compile_s']:.1f} | {sw['run_s']:.1f} | {sw['run_s'] / sw['rollouts']:.3f} s/rollout |")
+        lines.append(
+            f"| gain sweep, star path velocity level, {a.sweep_seconds:g} s at 1 ms, fast-eSNS | {sw['rollouts']} rollouts | "
+            f"{sw['compile_s']:.1f} | {sw['run_s']:.1f} | {sw['run_s'] / sw['rollouts']:.3f} s/rollout |"
+        )
     c = th["c"]
-    lines += ["", f"constants: σ* = {c.sigma_star:.4g}, δ = {c.delta:.4g}, δ' = {c.delta_prime:.4g}, ω = {c.omega:.3g}, "
-              f"μ = {c.mu:.4g}, ν = {c.nu:.4g} ({c.status})", ""]
+    lines += [
+        "",
+        f"constants: σ* = {c.sigma_star:.4g}, δ = {c.delta:.4g}, δ' = {c.delta_prime:.4g}, ω = {c.omega:.3g}, "
+        f"μ = {c.mu:.4g}, ν = {c.nu:.4g} ({c.status})",
+        "",
+    ]
     txt = "\n".join(lines)
     print(txt)
     if not a.no_append:

@@ -56,18 +56,24 @@ def main():
 
     peer_calls = args.peer_calls or args.calls
     rows = []
-    for name, case, mink_case in (("(a) iiwa7 star, 1 level", iiwa_star, _mink_iiwa),
-                                  ("(b) mobile dual arm, 3 levels", mobile_dual, _mink_mobile)):
+    for name, case, mink_case in (
+        ("(a) iiwa7 star, 1 level", iiwa_star, _mink_iiwa),
+        ("(b) mobile dual arm, 3 levels", mobile_dual, _mink_mobile),
+    ):
         rows += run_case(name, case, mink_case, args.states, args.calls, peer_calls, args.method)
     dev = jax.devices()[0]
     cores = sorted(os.sched_getaffinity(0))
-    head = (f"## esns_latency — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores, pinned to "
-            f"{cores}; load average before {os.getloadavg()[0]:.1f}), {dev.platform}, float64, "
-            f"eSNS method={args.method}, jax {jax.__version__}, mink {_version('mink')}\n\n"
-            "| case | scope | solver | mode | p50 [µs] | p99 [µs] | max [µs] | samples | mink p50 / this | "
-            "quadprog p50 / this |\n|---|---|---|---|---|---|---|---|---|---|\n")
-    body = "".join(f"| {c} | {sc} | {s} | {m} | {p50:.1f} | {p99:.1f} | {mx:.0f} | {k} | {r1:.2f} | {r2:.2f} |\n"
-                   for c, sc, s, m, p50, p99, mx, k, r1, r2 in rows)
+    head = (
+        f"## esns_latency — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores, pinned to "
+        f"{cores}; load average before {os.getloadavg()[0]:.1f}), {dev.platform}, float64, "
+        f"eSNS method={args.method}, jax {jax.__version__}, mink {_version('mink')}\n\n"
+        "| case | scope | solver | mode | p50 [µs] | p99 [µs] | max [µs] | samples | mink p50 / this | "
+        "quadprog p50 / this |\n|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    body = "".join(
+        f"| {c} | {sc} | {s} | {m} | {p50:.1f} | {p99:.1f} | {mx:.0f} | {k} | {r1:.2f} | {r2:.2f} |\n"
+        for c, sc, s, m, p50, p99, mx, k, r1, r2 in rows
+    )
     publish(head + body, "esns_latency.md", append=not args.no_append)
 
 
@@ -138,8 +144,9 @@ def run_case(name, case, mink_case, S, calls, peer_calls, method):
     problems = jax.jit(jax.vmap(build))(jnp.asarray(Q), jnp.asarray(QD), jnp.asarray(ts))
     leaves, treedef = jax.tree.flatten(problems)
     leaves = [np.asarray(x) for x in leaves]
-    solve_only = esns.compile_step(lambda *xs: jax.tree.unflatten(treedef, xs), tuple(x[0] for x in leaves),
-                                   method=method)
+    solve_only = esns.compile_step(
+        lambda *xs: jax.tree.unflatten(treedef, xs), tuple(x[0] for x in leaves), method=method
+    )
     X_solve = np.concatenate([x.reshape(S, -1).astype(float) for x in leaves], axis=1)
 
     res = {}
@@ -147,11 +154,15 @@ def run_case(name, case, mink_case, S, calls, peer_calls, method):
         res[(scope, "scan")] = time_scan(step.fn, jnp.asarray(X), calls)
         res[(scope, "call")] = (time_calls(step.call_packed, list(X), calls), calls)
     # the two compiled steps give the same u (same problems, same solver)
-    gap = max(np.abs(full.call_packed(X_full[i])[:robot.dof] - solve_only.call_packed(X_solve[i])[:robot.dof]).max()
-              for i in range(0, S, max(1, S // 20)))
+    gap = max(
+        np.abs(full.call_packed(X_full[i])[: robot.dof] - solve_only.call_packed(X_solve[i])[: robot.dof]).max()
+        for i in range(0, S, max(1, S // 20))
+    )
 
-    singles = [esns.Problem(levels=p.levels, metric=p.metric, u_ref=p.u_ref)
-               for p in (jax.tree.unflatten(treedef, [x[i] for x in leaves]) for i in range(S))]
+    singles = [
+        esns.Problem(levels=p.levels, metric=p.metric, u_ref=p.u_ref)
+        for p in (jax.tree.unflatten(treedef, [x[i] for x in leaves]) for i in range(S))
+    ]
     qp = time_calls(lambda p: ref.solve_hierarchy(p, big_m=1e6, solver="quadprog"), singles, peer_calls)
     mink_fn, mink_inputs = mink_case(robot, states)
     mk = time_calls(mink_fn, mink_inputs, peer_calls)
@@ -222,8 +233,10 @@ def _mink_iiwa(robot, states):
     pos0, quat0 = kin.system_frame_pose(iiwa_star.system(), np.asarray(kin.home(robot)), *iiwa_star.TCP)
     star = task.star_path(np.asarray(pos0))
     rot = mink.SO3(np.asarray(quat0, float))
-    inputs = [(np.asarray(q, float), mink.SE3.from_rotation_and_translation(rot, np.asarray(star(t)[0], float)))
-              for q, _, t in states]
+    inputs = [
+        (np.asarray(q, float), mink.SE3.from_rotation_and_translation(rot, np.asarray(star(t)[0], float)))
+        for q, _, t in states
+    ]
 
     def step(inp):
         q, target = inp
@@ -261,17 +274,21 @@ def _mink_mobile(robot, states):
     star = task.star_path(np.asarray(left0), ray_time=1.0)
     d = np.asarray(right0) - md.C0
     circle = task.circle_path(md.C0, md.R0, 8.0, start_angle=float(np.arctan2(-d[0], d[1])))
-    tasks = [mink.FrameTask("base_centre", "site", position_cost=[0.0, 1.0, 0.0], orientation_cost=0.0),
-             mink.FrameTask("left_tcp", "site", position_cost=1.0, orientation_cost=0.0),
-             mink.FrameTask("right_tcp", "site", position_cost=1.0, orientation_cost=0.0)]
+    tasks = [
+        mink.FrameTask("base_centre", "site", position_cost=[0.0, 1.0, 0.0], orientation_cost=0.0),
+        mink.FrameTask("left_tcp", "site", position_cost=1.0, orientation_cost=0.0),
+        mink.FrameTask("right_tcp", "site", position_cost=1.0, orientation_cost=0.0),
+    ]
     ident = mink.SO3.identity()
     inputs = []
     for q, _, t in states:
         s, _, _ = task.trapezoidal(t, md.BASE_ACC, md.BASE_VEL, 0.5)
         base = np.asarray(base0, float).copy()
         base[1] = float(s)
-        targets = [mink.SE3.from_rotation_and_translation(ident, np.asarray(p, float))
-                   for p in (base, star(t)[0], circle(t)[0])]
+        targets = [
+            mink.SE3.from_rotation_and_translation(ident, np.asarray(p, float))
+            for p in (base, star(t)[0], circle(t)[0])
+        ]
         inputs.append((np.asarray(q, float), targets))
 
     def step(inp):

@@ -37,8 +37,9 @@ def build(case, S):
     Q = jnp.asarray(np.stack([s[0] for s in states]))
     QD = jnp.asarray(np.stack([s[1] for s in states]))
     T = jnp.asarray(ts)
-    make = jax.jit(jax.vmap(lambda q, qd, t: task.to_problem(sys_, levels, q, qd, t, control="velocity",
-                                                             overrides=overrides)))
+    make = jax.jit(
+        jax.vmap(lambda q, qd, t: task.to_problem(sys_, levels, q, qd, t, control="velocity", overrides=overrides))
+    )
     return make(Q, QD, T)
 
 
@@ -47,6 +48,7 @@ def time_scan(problems, method, repeats):
         def step(carry, p):
             sol = esns.solve(p, method=method)
             return carry + sol.iterations.sum().astype(carry.dtype), (sol.u, sol.scales)
+
         return jax.lax.scan(step, jnp.zeros((), jnp.int32), ps)
 
     f = jax.jit(run)
@@ -99,12 +101,16 @@ def main():
         rows.append((name, "QP quadprog", qp["quadprog"][0], 0.0, 0.0, 1.0, np.nan))
         rows.append((name, "QP proxsuite (proxqp)", qp["proxqp"][0], 0.0, 0.0, np.nan, 1.0))
     dev = jax.devices()[0]
-    head = (f"## esns_solve — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores visible, "
-            f"{dev.platform}: {dev.device_kind}), float64, {args.states} states per scan, jax {jax.__version__}\n\n"
-            "| case | solver | µs / solve | compile [s] | iterations / solve | quadprog / this | proxsuite / this |\n"
-            "|---|---|---|---|---|---|---|\n")
-    body = "".join(f"| {c} | {m} | {us:.2f} | {comp:.1f} | {its:.2f} | {r1:.1f} | {r2:.1f} |\n"
-                   for c, m, us, comp, its, r1, r2 in rows)
+    head = (
+        f"## esns_solve — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores visible, "
+        f"{dev.platform}: {dev.device_kind}), float64, {args.states} states per scan, jax {jax.__version__}\n\n"
+        "| case | solver | µs / solve | compile [s] | iterations / solve | quadprog / this | proxsuite / this |\n"
+        "|---|---|---|---|---|---|---|\n"
+    )
+    body = "".join(
+        f"| {c} | {m} | {us:.2f} | {comp:.1f} | {its:.2f} | {r1:.1f} | {r2:.1f} |\n"
+        for c, m, us, comp, its, r1, r2 in rows
+    )
     publish(head + body, "esns_solve.md", append=not args.no_append)
 
 
@@ -119,6 +125,7 @@ def publish(table: str, name: str, append: bool):
     if out:
         with open(os.path.join(out, name), "w") as fh:
             fh.write(table)
+
 
 if __name__ == "__main__":
     main()

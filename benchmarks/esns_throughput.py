@@ -35,8 +35,12 @@ from esns_solve import build, publish, time_qp  # noqa: E402  (same problems as 
 def tile(problems, B, dtype):
     S = problems.u_ref.shape[0]
     reps = -(-B // S)
-    return jax.tree.map(lambda x: jnp.asarray(jnp.concatenate([x] * reps)[:B],
-                                              dtype if jnp.issubdtype(x.dtype, jnp.floating) else x.dtype), problems)
+    return jax.tree.map(
+        lambda x: jnp.asarray(
+            jnp.concatenate([x] * reps)[:B], dtype if jnp.issubdtype(x.dtype, jnp.floating) else x.dtype
+        ),
+        problems,
+    )
 
 
 def timed(f, *args, repeats):
@@ -54,8 +58,11 @@ def timed(f, *args, repeats):
 def dense_equality(p):
     lv = p.levels[0]
     A, b = lv.A, lv.b
-    H = jnp.broadcast_to(jnp.eye(A.shape[-1], dtype=A.dtype), A.shape[:-2] + (A.shape[-1],) * 2) \
-        if p.metric_is_identity else p.metric
+    H = (
+        jnp.broadcast_to(jnp.eye(A.shape[-1], dtype=A.dtype), A.shape[:-2] + (A.shape[-1],) * 2)
+        if p.metric_is_identity
+        else p.metric
+    )
     HiAt = jnp.linalg.solve(H, jnp.swapaxes(A, -1, -2))
     G = A @ HiAt
     lam = jnp.linalg.solve(G, b[..., None])
@@ -87,14 +94,19 @@ def main():
             print(rows[-1], flush=True)
             del p, sol
     dev = jax.devices()[0]
-    head = (f"## esns_throughput — {datetime.date.today()} — {platform.node()} ({dev.platform}: {dev.device_kind}), "
-            f"jax {jax.__version__}, case (a) iiwa7 star, Fast-eSNS, batch of tiled distinct states\n\n"
-            f"quadprog QP route (4.38) on this host's CPU, one core: {qp_rate:.3g} solves/s\n\n"
-            "| dtype | batch | eSNS solves/s | iterations / solve | NaN rows | dense equality-only solves/s | eSNS / quadprog |\n"
-            "|---|---|---|---|---|---|---|\n")
-    body = "".join(f"| {dt} | {B:,} | {r:.3g} | {its:.2f} | {nan} | {rd:.3g} | {ratio:.3g} |\n"
-                   for dt, B, r, its, nan, rd, ratio in rows)
+    head = (
+        f"## esns_throughput — {datetime.date.today()} — {platform.node()} ({dev.platform}: {dev.device_kind}), "
+        f"jax {jax.__version__}, case (a) iiwa7 star, Fast-eSNS, batch of tiled distinct states\n\n"
+        f"quadprog QP route (4.38) on this host's CPU, one core: {qp_rate:.3g} solves/s\n\n"
+        "| dtype | batch | eSNS solves/s | iterations / solve | NaN rows | dense equality-only solves/s | eSNS / quadprog |\n"
+        "|---|---|---|---|---|---|---|\n"
+    )
+    body = "".join(
+        f"| {dt} | {B:,} | {r:.3g} | {its:.2f} | {nan} | {rd:.3g} | {ratio:.3g} |\n"
+        for dt, B, r, its, nan, rd, ratio in rows
+    )
     publish(head + body, "esns_throughput.md", append=args.append)
+
 
 if __name__ == "__main__":
     main()

@@ -86,8 +86,13 @@ def bench_pk(robot, qs_np, device):
     import pytorch_kinematics as pk
     import mujoco
 
-    pk.mjcf.JOINT_TYPE_MAP = {int(mujoco.mjtJoint.mjJNT_HINGE): "revolute", int(mujoco.mjtJoint.mjJNT_SLIDE): "prismatic"}
-    chain = pk.build_serial_chain_from_mjcf(open(robot.mjcf_path).read(), "flange").to(dtype=torch.float32, device=device)
+    pk.mjcf.JOINT_TYPE_MAP = {
+        int(mujoco.mjtJoint.mjJNT_HINGE): "revolute",
+        int(mujoco.mjtJoint.mjJNT_SLIDE): "prismatic",
+    }
+    chain = pk.build_serial_chain_from_mjcf(open(robot.mjcf_path).read(), "flange").to(
+        dtype=torch.float32, device=device
+    )
     th = torch.tensor(qs_np, dtype=torch.float32, device=device)
     sync = (lambda: torch.cuda.synchronize()) if device != "cpu" else (lambda: None)
 
@@ -103,7 +108,10 @@ def bench_pk(robot, qs_np, device):
         sync()
         compile_s = time.perf_counter() - t0
     except Exception as exc:  # report and fall back to eager
-        print(f"  pytorch-kinematics torch.compile failed ({type(exc).__name__}: {str(exc)[:120]}); eager", file=sys.stderr)
+        print(
+            f"  pytorch-kinematics torch.compile failed ({type(exc).__name__}: {str(exc)[:120]}); eager",
+            file=sys.stderr,
+        )
         fn, mode = eager, "eager"
         t0 = time.perf_counter()
         with torch.no_grad():
@@ -139,7 +147,9 @@ def card_description():
     if dev.platform == "cpu":
         return "none (CPU)"
     try:
-        out = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"], capture_output=True, text=True)
+        out = subprocess.run(
+            ["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"], capture_output=True, text=True
+        )
         return out.stdout.strip().splitlines()[0]
     except Exception:
         return dev.device_kind
@@ -171,8 +181,11 @@ def main(argv=None):
             t_m, c_m = float("nan"), float("nan")
         err = float(np.abs(J_j - J_p).max())
         rows.append((B, t_j, t_v, t_p, t_m, c_j, c_p, c_m, err, mode))
-        print(f"  batch {B:>7}: jcbp {t_j * 1e6:10.1f} µs  vmap {t_v * 1e6:10.1f} µs  pk[{mode}] {t_p * 1e6:10.1f} µs  MJX {t_m * 1e6:10.1f} µs  "
-              f"pk/jcbp {t_p / t_j:6.2f}  MJX/jcbp {t_m / t_j:8.2f}  max|ΔJ| {err:.1e}", flush=True)
+        print(
+            f"  batch {B:>7}: jcbp {t_j * 1e6:10.1f} µs  vmap {t_v * 1e6:10.1f} µs  pk[{mode}] {t_p * 1e6:10.1f} µs  MJX {t_m * 1e6:10.1f} µs  "
+            f"pk/jcbp {t_p / t_j:6.2f}  MJX/jcbp {t_m / t_j:8.2f}  max|ΔJ| {err:.1e}",
+            flush=True,
+        )
 
     mode = rows[0][-1]
     lines = [header.replace("{mode}", mode), "|---|---|---|---|---|---|---|---|---|---|---|---|"]

@@ -73,7 +73,9 @@ def bench_breakdown(name, repeats):
     b = _batch()
     om = optax.adam(cfg.lr_model)
     parts = {
-        "model update (9), Adam": lambda a, k: qlmpvic.model_steps(a.model, a.model_opt, a.norm, b, om, cfg.model_epochs)[0],
+        "model update (9), Adam": lambda a, k: qlmpvic.model_steps(
+            a.model, a.model_opt, a.norm, b, om, cfg.model_epochs
+        )[0],
         "critic, N_h SGD steps (78)-(81)": lambda a, k: qlmpvic.critic_steps(a, b, cfg)[0].critic,
         "CEM from the N_h states (Alg. 2)": lambda a, k: qlmpvic.cem_targets(a, b.z_next, k, cfg),
         "actor, N_h Adam steps (73)-(75)": lambda a, k: qlmpvic.actor_steps(a, b.z_next, b.u, cfg)[0].actor,
@@ -87,8 +89,11 @@ def bench_breakdown(name, repeats):
 
 def _batch():
     z = jnp.array([0.2, 0.5, 6.0], jnp.float32)
-    return qlmpvic.Batch(jnp.tile(z, (5, 1)) * jnp.linspace(0.8, 1.2, 5)[:, None], jnp.tile(jnp.array([0.5, 1.0]), (5, 1)),
-                         jnp.tile(z, (5, 1)) * jnp.linspace(0.9, 1.3, 5)[:, None])
+    return qlmpvic.Batch(
+        jnp.tile(z, (5, 1)) * jnp.linspace(0.8, 1.2, 5)[:, None],
+        jnp.tile(jnp.array([0.5, 1.0]), (5, 1)),
+        jnp.tile(z, (5, 1)) * jnp.linspace(0.9, 1.3, 5)[:, None],
+    )
 
 
 def bench_size(name, batch, repeats):
@@ -103,7 +108,9 @@ def bench_size(name, batch, repeats):
     t, c = timed(act, agent, z, repeats=repeats)
     rows.append((name, "Q-LMPVIC high-level step (actor (67)-(69), Alg. 3 line 6)", 1, t, c, 1 / t / PAPER_HL_HZ))
     t, c = timed(train, agent, b, key, repeats=repeats)
-    rows.append((name, f"Q-LMPVIC training step ({train_flops(cfg) / 1e9:.2f} GFLOP CEM)", 1, t, c, 1 / t / PAPER_TRAIN_HZ))
+    rows.append(
+        (name, f"Q-LMPVIC training step ({train_flops(cfg) / 1e9:.2f} GFLOP CEM)", 1, t, c, 1 / t / PAPER_TRAIN_HZ)
+    )
     agents = jax.vmap(lambda k: qlmpvic.init(k, cfg))(jax.random.split(key, batch))
     zs = jnp.tile(z, (batch, 1))
     bs = jax.tree_util.tree_map(lambda l: jnp.broadcast_to(l, (batch,) + l.shape), b)
@@ -112,7 +119,9 @@ def bench_size(name, batch, repeats):
     t, c = timed(vact, agents, zs, repeats=repeats)
     rows.append((name, "Q-LMPVIC high-level step, vmap over users", batch, t / batch, c, 1 / (t / batch) / PAPER_HL_HZ))
     t, c = timed(vtrain, agents, bs, jax.random.split(key, batch), repeats=max(repeats // 4, 3))
-    rows.append((name, "Q-LMPVIC training step, vmap over users", batch, t / batch, c, 1 / (t / batch) / PAPER_TRAIN_HZ))
+    rows.append(
+        (name, "Q-LMPVIC training step, vmap over users", batch, t / batch, c, 1 / (t / batch) / PAPER_TRAIN_HZ)
+    )
     ma = mbrlc.init(key, mcfg)
     mact, _ = mbrlc.jitted(mcfg)
     t, c = timed(mact, ma, z, key, repeats=repeats)
@@ -132,8 +141,14 @@ def bench_session(size_name, users, motions):
     f = jax.jit(jax.vmap(lambda h, k: session.run(tb, ctrl, agent, h, k, nb, True, motions)[1].z))
     t, c = timed(f, pop, jax.random.split(jax.random.PRNGKey(2), users), repeats=3)
     sim_s = nb * qc.n_h * tb.hl_dt * users
-    return (size_name, f"population session {users} users × {motions} motions (1 kHz, online training)", users,
-            t, c, sim_s / t)
+    return (
+        size_name,
+        f"population session {users} users × {motions} motions (1 kHz, online training)",
+        users,
+        t,
+        c,
+        sim_s / t,
+    )
 
 
 def bench_panda():
@@ -148,7 +163,14 @@ def bench_panda():
     f = jax.jit(lambda s, k: panda.interval(ptb, h, s, 0.4, 500.0, 0.7, k, p0, quat0)[0].q)
     t, c = timed(f, panda.initial_state(q0), jax.random.PRNGKey(0), repeats=5)
     n = ptb.base.substeps
-    return ("panda", f"Panda torque testbed, {n} ticks (eSNS + MJX M, h per tick)", 1, t / n, c, (1.0 / (t / n)) / 1000.0)
+    return (
+        "panda",
+        f"Panda torque testbed, {n} ticks (eSNS + MJX M, h per tick)",
+        1,
+        t / n,
+        c,
+        (1.0 / (t / n)) / 1000.0,
+    )
 
 
 def main():
@@ -173,12 +195,19 @@ def main():
         rows.append(bench_session(args.session, args.users, args.motions))
     if args.panda:
         rows.append(bench_panda())
-    head = (f"## phrc_step — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores visible), "
-            f"devices {[str(d) for d in devs]} ({devs[0].device_kind}), float32, jax {jax.__version__}")
-    lines = [head, "",
-             "peer: the paper's rates (Tab. 1 hardware, 1 GPU + 12 cores): high level 6 Hz, training 1.2 Hz; "
-             "the session row's ratio is simulated seconds per wall second (all users); the panda row's ratio is tick rate / 1 kHz", "",
-             "| size | step | batch | time per item [ms] | rate [Hz] | compile [s] | ratio vs paper |", "|---|---|---|---|---|---|---|"]
+    head = (
+        f"## phrc_step — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores visible), "
+        f"devices {[str(d) for d in devs]} ({devs[0].device_kind}), float32, jax {jax.__version__}"
+    )
+    lines = [
+        head,
+        "",
+        "peer: the paper's rates (Tab. 1 hardware, 1 GPU + 12 cores): high level 6 Hz, training 1.2 Hz; "
+        "the session row's ratio is simulated seconds per wall second (all users); the panda row's ratio is tick rate / 1 kHz",
+        "",
+        "| size | step | batch | time per item [ms] | rate [Hz] | compile [s] | ratio vs paper |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, what, batch, t, c, ratio in rows:
         rate = 1 / t if "session" not in what else float("nan")  # per tick for the panda row; per part for "part:" rows
         lines.append(f"| {name} | {what} | {batch} | {t * 1e3:.3g} | {rate:.4g} | {c:.1f} | {ratio:.3g} |")

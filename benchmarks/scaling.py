@@ -40,8 +40,11 @@ ap.add_argument("--sweep-weak", type=int, default=2048, help="rollouts per devic
 ap.add_argument("--sweep-seconds", type=float, default=8.0)
 ap.add_argument("--chunk", type=int, default=256, help="sweep rollouts per device and call")
 ap.add_argument("--repeats", type=int, default=3)
-ap.add_argument("--parts", default="ik-strong,ik-weak,sweep-strong,sweep-weak",
-                help="which tables to run (split a long GPU run over several commands)")
+ap.add_argument(
+    "--parts",
+    default="ik-strong,ik-weak,sweep-strong,sweep-weak",
+    help="which tables to run (split a long GPU run over several commands)",
+)
 ap.add_argument("--dtype", default="float32", choices=("float32", "float64"))
 ap.add_argument("--cpu-devices", type=int, default=0, help="force this many CPU host devices (smoke run)")
 ap.add_argument("--smoke", action="store_true", help="tiny sizes: 64 IK problems × 16 starts, 16 × 0.05 s rollouts")
@@ -52,7 +55,9 @@ if a.smoke:
     a.sweep_strong, a.sweep_weak, a.sweep_seconds, a.chunk = 16, 4, 0.05, 4
 if a.cpu_devices:
     os.environ["JAX_PLATFORMS"] = "cpu"
-    os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={a.cpu_devices}"
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={a.cpu_devices}"
+    )
 
 import jcbp  # (XLA flags before JAX starts)
 
@@ -120,8 +125,9 @@ def sweep_case(ro, q0, N, n):
 
     mesh = _shard.mesh_of(jax.devices()[:n])
     steps = max(1, int(round(a.sweep_seconds / ro.T)))
-    fn = SW._sweep_fn(ro, ("K", "K1"), float(ro.T), steps, None, jax.numpy.asarray(q0, float),
-                      jax.numpy.zeros(len(q0)), mesh)
+    fn = SW._sweep_fn(
+        ro, ("K", "K1"), float(ro.T), steps, None, jax.numpy.asarray(q0, float), jax.numpy.zeros(len(q0)), mesh
+    )
     k = int(np.ceil(np.sqrt(N)))
     pts = np.array(np.meshgrid(np.geomspace(5, 100, k), np.geomspace(1, 30, k))).reshape(2, -1).T[:N]
     per = a.chunk * n
@@ -129,7 +135,7 @@ def sweep_case(ro, q0, N, n):
     def run_once(stop=N):
         tot = np.zeros(3)
         for s in range(0, stop, per):
-            blk = pts[s:s + per]
+            blk = pts[s : s + per]
             blk = np.concatenate([blk, np.repeat(blk[-1:], per - len(blk), axis=0)]) if len(blk) < per else blk
             tot += stages(fn, mesh, (blk,))
         return tot
@@ -148,7 +154,9 @@ def main():
 
     def add(what, mode, size, n, first, t, t1, share, extra=""):
         eff = t1 / (n * t) if mode == "strong" else t1 / t
-        rows.append(f"| {what} | {mode} | {size} | {n} | {first:.2f} | {t:.3f} | {eff:.2f} | {100 * share:.1f} | {extra} |")
+        rows.append(
+            f"| {what} | {mode} | {size} | {n} | {first:.2f} | {t:.3f} | {eff:.2f} | {100 * share:.1f} | {extra} |"
+        )
         print(rows[-1], flush=True)
 
     parts = set(a.parts.split(","))
@@ -176,16 +184,33 @@ def main():
             first, t, share = sweep_case(ro, scen.q0, size(n), n)
             t1 = t if n == 1 else t1
             label = f"{a.sweep_strong} rollouts" if mode == "strong" else f"{a.sweep_weak} rollouts per device"
-            add(f"star sweep {a.sweep_seconds:g} s at {ro.T * 1e3:g} ms", mode, label, n, first, t, t1, share,
-                f"{a.chunk} per device and call")
+            add(
+                f"star sweep {a.sweep_seconds:g} s at {ro.T * 1e3:g} ms",
+                mode,
+                label,
+                n,
+                first,
+                t,
+                t1,
+                share,
+                f"{a.chunk} per device and call",
+            )
 
     kind = devs[0].device_kind
     smoke = " — CPU SMOKE RUN on forced host devices (not a GPU result)" if devs[0].platform == "cpu" else ""
-    head = (f"## scaling — {datetime.date.today().isoformat()} — {platform.node()} ({os.cpu_count()} cores), "
-            f"{len(devs)} × {kind} ({devs[0].platform}), {jax.process_count()} process(es), {a.dtype}, jax {jax.__version__}{smoke}")
-    lines = [head, "", f"`python benchmarks/scaling.py {' '.join(sys.argv[1:])}`", "",
-             "| what | scaling | size | devices | first call [s] | time [s] | efficiency | transfer [%] | note |",
-             "|---|---|---|---|---|---|---|---|---|", *rows]
+    head = (
+        f"## scaling — {datetime.date.today().isoformat()} — {platform.node()} ({os.cpu_count()} cores), "
+        f"{len(devs)} × {kind} ({devs[0].platform}), {jax.process_count()} process(es), {a.dtype}, jax {jax.__version__}{smoke}"
+    )
+    lines = [
+        head,
+        "",
+        f"`python benchmarks/scaling.py {' '.join(sys.argv[1:])}`",
+        "",
+        "| what | scaling | size | devices | first call [s] | time [s] | efficiency | transfer [%] | note |",
+        "|---|---|---|---|---|---|---|---|---|",
+        *rows,
+    ]
     txt = "\n".join(lines)
     print(txt)
     if jax.process_index() != 0:

@@ -48,10 +48,15 @@ def main():
     ap.add_argument("--append", action="store_true")
     args = ap.parse_args()
     dev = jax.devices()[0]
-    header = (f"### search_geometric — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores), "
-              f"JAX device {getattr(dev, 'device_kind', dev)}, float64, {args.starts} Halton starts, iters ≤ {args.iters}")
-    rows = ["| task | constrained DoF | converged | valid (success) | distinct valid | mean iters | first call [s] | "
-            "second call [s] |", "|---|---|---|---|---|---|---|---|"]
+    header = (
+        f"### search_geometric — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores), "
+        f"JAX device {getattr(dev, 'device_kind', dev)}, float64, {args.starts} Halton starts, iters ≤ {args.iters}"
+    )
+    rows = [
+        "| task | constrained DoF | converged | valid (success) | distinct valid | mean iters | first call [s] | "
+        "second call [s] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     print(header)
     for name, sys_, levels, scene in tasks():
         approach = search.Approach(sys_, levels, iters=args.iters, scene=scene, collision_check="mujoco", d_safe=0.0)
@@ -66,9 +71,11 @@ def main():
         second = time.perf_counter() - t0
         rows_e = sum(c.dim for lv in levels for c in lv if c.bound_on == "value" and c.kind == "equality")
         distinct = len(search.select(r, "distance", tol=1e-2))
-        rows.append(f"| {name} | {rows_e} eq. rows of {sys_.dof} | {np.mean(np.asarray(r.converged)):.3f} | "
-                    f"{np.mean(np.asarray(r.valid)):.3f} | {distinct} | {np.mean(np.asarray(r.iterations)):.1f} | "
-                    f"{first:.1f} | {second:.1f} |")
+        rows.append(
+            f"| {name} | {rows_e} eq. rows of {sys_.dof} | {np.mean(np.asarray(r.converged)):.3f} | "
+            f"{np.mean(np.asarray(r.valid)):.3f} | {distinct} | {np.mean(np.asarray(r.iterations)):.1f} | "
+            f"{first:.1f} | {second:.1f} |"
+        )
         print(rows[-1], flush=True)
     table = "\n".join([header, "", *rows, ""])
     print(table)

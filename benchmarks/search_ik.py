@@ -99,10 +99,14 @@ def score(fk: MujocoFK, q, pos, quat):
     er = np.where(finite, rot_angle(r, quat), np.inf)
     ok = (ep < POS_OK) & (er < ROT_OK)
     viol = np.max(np.maximum(np.maximum(fk.q_min - q, q - fk.q_max), 0.0), axis=1)
-    return dict(success=float(np.mean(ok)), n_ok=int(ok.sum()),
-                p98_pos_mm=float(np.quantile(ep[ok], 0.98) * 1e3) if ok.any() else float("nan"),
-                p98_rot_rad=float(np.quantile(er[ok], 0.98)) if ok.any() else float("nan"),
-                max_limit_violation=float(np.max(viol)), n_violating=int(np.sum(viol > 0)))
+    return dict(
+        success=float(np.mean(ok)),
+        n_ok=int(ok.sum()),
+        p98_pos_mm=float(np.quantile(ep[ok], 0.98) * 1e3) if ok.any() else float("nan"),
+        p98_rot_rad=float(np.quantile(er[ok], 0.98)) if ok.any() else float("nan"),
+        max_limit_violation=float(np.max(viol)),
+        n_violating=int(np.sum(viol > 0)),
+    )
 
 
 def timed(fn, repeats):
@@ -141,8 +145,13 @@ def pyroki_solver(urdf_path, frame):
 
     logger.remove()
     logger.add(sys.stderr, level="WARNING")
-    urdf = yourdfpy.URDF.load(str(urdf_path), load_meshes=False, build_scene_graph=True, load_collision_meshes=False,
-                              build_collision_scene_graph=False)
+    urdf = yourdfpy.URDF.load(
+        str(urdf_path),
+        load_meshes=False,
+        build_scene_graph=True,
+        load_collision_meshes=False,
+        build_collision_scene_graph=False,
+    )
     robot = pyroki.Robot.from_urdf(urdf)
     ee = jnp.array(robot.links.names.index(frame), dtype=jnp.int32)
     lo, hi = robot.joints.lower_limits, robot.joints.upper_limits
@@ -150,12 +159,22 @@ def pyroki_solver(urdf_path, frame):
 
     def lm(q0, lam0, target, iters):
         var = robot.joint_var_cls(0)
-        costs = [pyroki.costs.pose_cost_analytic_jac(robot, var, target, ee, pos_weight=10.0, ori_weight=5.0),
-                 pyroki.costs.limit_cost(robot, var, weight=50.0)]
-        sol, summary = jaxls.LeastSquaresProblem(costs, [var]).analyze().solve(
-            initial_vals=jaxls.VarValues.make([var.with_value(q0)]), verbose=False, linear_solver="dense_cholesky",
-            termination=jaxls.TerminationConfig(max_iterations=iters, early_termination=False),
-            trust_region=jaxls.TrustRegionConfig(lambda_initial=lam0), return_summary=True)
+        costs = [
+            pyroki.costs.pose_cost_analytic_jac(robot, var, target, ee, pos_weight=10.0, ori_weight=5.0),
+            pyroki.costs.limit_cost(robot, var, weight=50.0),
+        ]
+        sol, summary = (
+            jaxls.LeastSquaresProblem(costs, [var])
+            .analyze()
+            .solve(
+                initial_vals=jaxls.VarValues.make([var.with_value(q0)]),
+                verbose=False,
+                linear_solver="dense_cholesky",
+                termination=jaxls.TerminationConfig(max_iterations=iters, early_termination=False),
+                trust_region=jaxls.TrustRegionConfig(lambda_initial=lam0),
+                return_summary=True,
+            )
+        )
         return sol[var], summary.cost_history[-1], summary.lambda_history[-1]
 
     def one(wxyz, xyz):
@@ -190,8 +209,10 @@ def pk_solver(path, frame, limits):
     else:
         import mujoco
 
-        pk.mjcf.JOINT_TYPE_MAP = {int(mujoco.mjtJoint.mjJNT_HINGE): "revolute",
-                                  int(mujoco.mjtJoint.mjJNT_SLIDE): "prismatic"}
+        pk.mjcf.JOINT_TYPE_MAP = {
+            int(mujoco.mjtJoint.mjJNT_HINGE): "revolute",
+            int(mujoco.mjtJoint.mjJNT_SLIDE): "prismatic",
+        }
         chain = pk.build_serial_chain_from_mjcf(text, frame)
     chain = chain.to(dtype=dt, device=dev)
     lim = torch.tensor(np.stack(limits, axis=1), dtype=dt, device=dev)
@@ -200,8 +221,9 @@ def pk_solver(path, frame, limits):
         torch.manual_seed(seed)
         ik = pk.PseudoInverseIK(chain, num_retries=STARTS, joint_limits=lim)
         R = Rotation.from_quat(np.roll(quat, -1, axis=1)).as_matrix()
-        tf = pk.Transform3d(pos=torch.tensor(pos, dtype=dt, device=dev), rot=torch.tensor(R, dtype=dt, device=dev),
-                            dtype=dt, device=dev)
+        tf = pk.Transform3d(
+            pos=torch.tensor(pos, dtype=dt, device=dev), rot=torch.tensor(R, dtype=dt, device=dev), dtype=dt, device=dev
+        )
         sol = ik.solve(tf)
         if dev == "cuda":
             torch.cuda.synchronize()
@@ -220,14 +242,17 @@ def fk_accuracy(robot, frame, fk, pyroki_fk=None, n=4096):
     p_ref, r_ref = fk(q)
     out = {}
     p, r = jax.vmap(lambda x: kin.frame_pose(robot, x, frame))(jnp.asarray(q, jnp.float32))
-    out["jcbp kin.frame_pose"] = (np.max(np.linalg.norm(np.asarray(p, np.float64) - p_ref, axis=1)),
-                                  np.max(rot_angle(np.asarray(r, np.float64), r_ref)))
+    out["jcbp kin.frame_pose"] = (
+        np.max(np.linalg.norm(np.asarray(p, np.float64) - p_ref, axis=1)),
+        np.max(rot_angle(np.asarray(r, np.float64), r_ref)),
+    )
     from jcbp.search import _soa
 
     ch = _soa.chain(robot, frame)
     R, p2, _ = jax.jit(lambda x: _soa.forward(robot, ch, list(x))[:2] + (None,))(jnp.asarray(q.T, jnp.float32))
-    Rm = np.stack([np.stack([np.broadcast_to(np.asarray(R[i][j], np.float64), (n,)) for j in range(3)], -1)
-                   for i in range(3)], -2)
+    Rm = np.stack(
+        [np.stack([np.broadcast_to(np.asarray(R[i][j], np.float64), (n,)) for j in range(3)], -1) for i in range(3)], -2
+    )
     pm = np.stack([np.broadcast_to(np.asarray(x, np.float64), (n,)) for x in p2], -1)
     qm = np.asarray(kin.mat_to_quat(jnp.asarray(np.moveaxis(Rm, 0, -1))).T, np.float64)
     out["jcbp IK kernel FK"] = (np.max(np.linalg.norm(pm - p_ref, axis=1)), np.max(rot_angle(qm, r_ref)))
@@ -259,8 +284,10 @@ def main():
         versions["pytorch_kinematics"] = md.version("pytorch_kinematics")
     except Exception:  # noqa: BLE001 (the peer is optional)
         pass
-    header = (f"### search_ik — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores), device {card}, "
-              f"float32, {STARTS} starts/problem, " + ", ".join(f"{k} {v}" for k, v in versions.items()))
+    header = (
+        f"### search_ik — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores), device {card}, "
+        f"float32, {STARTS} starts/problem, " + ", ".join(f"{k} {v}" for k, v in versions.items())
+    )
     print(header, flush=True)
     tables, records = [header, ""], []
     for name in args.robots.split(","):
@@ -278,11 +305,17 @@ def main():
         if "pk" in peers:
             solvers["pytorch-kinematics"] = pk_solver(path, frame, (fk.q_min, fk.q_max))
         acc = fk_accuracy(robot, frame, fk, pyroki_fk)
-        tables += [f"FK accuracy, {name}, float32 on {card}, vs MuJoCo C (4096 uniform q): "
-                   + "; ".join(f"{k} {v[0]:.2g} m / {v[1]:.2g} rad" for k, v in acc.items()), ""]
+        tables += [
+            f"FK accuracy, {name}, float32 on {card}, vs MuJoCo C (4096 uniform q): "
+            + "; ".join(f"{k} {v[0]:.2g} m / {v[1]:.2g} rad" for k, v in acc.items()),
+            "",
+        ]
         print(tables[-2], flush=True)
-        rows = [f"| {name} | problems | solver | time [ms] | first call [s] | success | p98 pos [mm] | p98 rot [rad] | "
-                "max limit viol. [rad] | violating | time / jcbp |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+        rows = [
+            f"| {name} | problems | solver | time [ms] | first call [s] | success | p98 pos [mm] | p98 rot [rad] | "
+            "max limit viol. [rad] | violating | time / jcbp |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for P in (int(x) for x in args.sizes.split(",")):
             rng = np.random.default_rng(P)
             q_t = rng.uniform(fk.q_min, fk.q_max, size=(P, robot.dof))
@@ -299,9 +332,11 @@ def main():
             ref = min((v["time_ms"] for k, v in res.items() if k.startswith("jcbp")), default=None)
             for sname, r in res.items():
                 ratio = f"{r['time_ms'] / ref:.2f}" if ref else "–"
-                rows.append(f"| {name} | {P} | {sname} | {r['time_ms']:.2f} | {r['first_s']:.1f} | {r['success']:.4f} | "
-                            f"{r['p98_pos_mm']:.3g} | {r['p98_rot_rad']:.3g} | {r['max_limit_violation']:.2g} | "
-                            f"{r['n_violating']} | {ratio} |")
+                rows.append(
+                    f"| {name} | {P} | {sname} | {r['time_ms']:.2f} | {r['first_s']:.1f} | {r['success']:.4f} | "
+                    f"{r['p98_pos_mm']:.3g} | {r['p98_rot_rad']:.3g} | {r['max_limit_violation']:.2g} | "
+                    f"{r['n_violating']} | {ratio} |"
+                )
                 records.append(dict(robot=name, P=P, solver=sname, **r))
                 print(rows[-1], flush=True)
         tables += rows + [""]

@@ -29,7 +29,9 @@ def mesh_of(devices) -> Mesh | None:
     if isinstance(devices, Mesh):
         return devices if devices.size > 1 else None
     if not isinstance(devices, Sequence) or not all(isinstance(d, jax.Device) for d in devices):
-        raise TypeError(f"devices must be a jax.sharding.Mesh or a sequence of jax devices, got {type(devices).__name__}")
+        raise TypeError(
+            f"devices must be a jax.sharding.Mesh or a sequence of jax devices, got {type(devices).__name__}"
+        )
     if len(set(devices)) != len(devices):
         raise ValueError("devices has repeated entries")
     return Mesh(np.asarray(devices), (AXIS,)) if len(devices) > 1 else None
@@ -45,8 +47,9 @@ def sharded(fn, mesh: Mesh, n_batched: int, n_shared: int = 0):
     axis. Build once per (fn, mesh) and keep it: each build compiles anew."""
     b, r = _spec(mesh), PartitionSpec()
     # check_vma off: a pallas_call (and a while loop on per-device values) has no replication rule
-    return jax.jit(jax.shard_map(fn, mesh=mesh, in_specs=(b,) * n_batched + (r,) * n_shared, out_specs=b,
-                                 check_vma=False))
+    return jax.jit(
+        jax.shard_map(fn, mesh=mesh, in_specs=(b,) * n_batched + (r,) * n_shared, out_specs=b, check_vma=False)
+    )
 
 
 def padded_size(n: int, mesh: Mesh) -> int:
@@ -57,6 +60,7 @@ def put(mesh: Mesh, x, n: int, batched: bool = True):
     """x (a host array with leading axis n, or a pytree of them) as a global array on the mesh,
     padded to a multiple of the device count by repeating its last row (padding rows are real
     problems whose answers are dropped). Each process supplies only its own devices' slices."""
+
     def one(a):
         a = np.asarray(a)
         a = a.astype(jax.dtypes.canonicalize_dtype(a.dtype), copy=False)  # float64 → float32 without x64
@@ -90,8 +94,9 @@ def run(fn_sharded, mesh: Mesh, batched: tuple, shared: tuple = ()):
     return fetch(fn_sharded(*args), n)
 
 
-def configure_distributed(coordinator_address: str | None = None, num_processes: int | None = None,
-                          process_id: int | None = None) -> int:
+def configure_distributed(
+    coordinator_address: str | None = None, num_processes: int | None = None, process_id: int | None = None
+) -> int:
     """Start `jax.distributed` for a run over several processes (hosts), from the arguments or the
     environment variables JAX_COORDINATOR_ADDRESS ("host:port" of process 0), JAX_NUM_PROCESSES
     and JAX_PROCESS_ID. Does nothing when none is set (one process) or when already started.
@@ -107,7 +112,9 @@ def configure_distributed(coordinator_address: str | None = None, num_processes:
         return jax.process_count() if jax.distributed.is_initialized() else 1
     if not all(given):
         missing = [k for k, g in zip(ENV, given) if not g]
-        raise ValueError(f"jax.distributed needs a coordinator address, a process count and a process id; missing {missing}")
+        raise ValueError(
+            f"jax.distributed needs a coordinator address, a process count and a process id; missing {missing}"
+        )
     try:
         nproc, pid = int(nproc), int(pid)
     except ValueError:

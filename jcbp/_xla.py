@@ -58,7 +58,12 @@ def configure_gl():
     import ctypes.util
     import sys
 
-    if sys.platform.startswith("linux") and not os.environ.get("MUJOCO_GL") and not os.environ.get("DISPLAY") \
-            and "mujoco" not in sys.modules and ctypes.util.find_library("EGL"):
+    if (
+        sys.platform.startswith("linux")
+        and not os.environ.get("MUJOCO_GL")
+        and not os.environ.get("DISPLAY")
+        and "mujoco" not in sys.modules
+        and ctypes.util.find_library("EGL")
+    ):
         # without libEGL, MUJOCO_GL=egl would make `import mujoco` fail (PyOpenGL finds no EGL)
         os.environ["MUJOCO_GL"] = "egl"

@@ -19,7 +19,10 @@ def _fmt(x):
 
 def zoo_table(robots) -> str:
     """Markdown table: robot, DoF, joints with position, velocity, acceleration, torque limits."""
-    lines = ["| robot | DoF | joint | q_min | q_max | qd_max | qdd_max | tau_max |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| robot | DoF | joint | q_min | q_max | qd_max | qdd_max | tau_max |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in robots:
         for j, jn in enumerate(r.joint_names):
             head = (r.name, str(r.dof)) if j == 0 else ("", "")
@@ -51,8 +54,11 @@ def _figures(res, out: Path, stem: str):
     for ph, log, us in zip(scen.phases, res.logs, res.us_per_cycle):
         tag = f"{stem}_{ph.label}" if len(scen.phases) > 1 else stem
         title = f"{scen.key} {ph.label}: {ph.rollout.control} level, {ph.rollout.method}"
-        figs = [("joints", plot.joints_figure(scen.system, log, title, acceleration=ph.rollout.control != "torque")),
-                ("task", plot.task_figure(ph.rollout, log, title)), ("solver", plot.solver_figure(log, us, title))]
+        figs = [
+            ("joints", plot.joints_figure(scen.system, log, title, acceleration=ph.rollout.control != "torque")),
+            ("task", plot.task_figure(ph.rollout, log, title)),
+            ("solver", plot.solver_figure(log, us, title)),
+        ]
         for name, fig in figs:
             path = out / f"{tag}_{name}.png"
             fig.savefig(path, dpi=100)
@@ -82,11 +88,17 @@ def reproduce(key: str, out: Path, method: str | None = None, short: bool = Fals
 
 
 def approach_line(a: dict) -> str:
-    return (f"  approach search: {a['starts']} Gaussian starts around home → {a['converged']} converged, {a['valid']} "
-            f"valid, {a['distinct']} distinct, {a['seconds']:.1f} s incl. compile; target {a['distance']:.2f} rad from "
-            f"home, {a['min_distance'] * 1e3:.0f} mm clearance; path: {a.get('planner')}"
-            + (f", target #{a['target_rank']}, {a['waypoints']} waypoints, {a['path_s']:.2f} s, "
-               f"{a['path_min_distance'] * 1e3:.0f} mm clearance" if "path_s" in a else ""))
+    return (
+        f"  approach search: {a['starts']} Gaussian starts around home → {a['converged']} converged, {a['valid']} "
+        f"valid, {a['distinct']} distinct, {a['seconds']:.1f} s incl. compile; target {a['distance']:.2f} rad from "
+        f"home, {a['min_distance'] * 1e3:.0f} mm clearance; path: {a.get('planner')}"
+        + (
+            f", target #{a['target_rank']}, {a['waypoints']} waypoints, {a['path_s']:.2f} s, "
+            f"{a['path_min_distance'] * 1e3:.0f} mm clearance"
+            if "path_s" in a
+            else ""
+        )
+    )
 
 
 def demo(out: Path, short: bool = False) -> int:
@@ -140,8 +152,17 @@ def demo(out: Path, short: bool = False) -> int:
     pts = points(whole)
     figs.append(plot.animate(sys_, whole, out / "welding.gif", points=pts, title="3.4.2-B welding"))
     try:  # MuJoCo offscreen rendering of the same motion, where an OpenGL backend (EGL, OSMesa, a display) exists
-        figs.append(plot.render(kin.Scene(sys_), whole.q, out / "welding_mujoco.gif", points=pts, frames=60,
-                                azimuth=150.0, elevation=-20.0))
+        figs.append(
+            plot.render(
+                kin.Scene(sys_),
+                whole.q,
+                out / "welding_mujoco.gif",
+                points=pts,
+                frames=60,
+                azimuth=150.0,
+                elevation=-20.0,
+            )
+        )
         rendered = "welding_mujoco.gif (MuJoCo)"
     except RuntimeError as err:
         rendered = f"no MuJoCo rendering ({err})"
@@ -155,8 +176,10 @@ def demo(out: Path, short: bool = False) -> int:
         f"jcbp demo — {welding.TITLE}",
         f"  system: {' + '.join(f'{r.name} ({r.dof} DoF)' for r in sys_.robots)}, cycle {welding.CYCLE * 1e3:g} ms, "
         f"{rep['control']} level, {rep['method']}-eSNS",
-        "  phases: " + ", ".join(f"{ph.label} {ph.duration:g} s ({us:.0f} µs/cycle)"
-                                 for ph, us in zip(scen.phases, res.us_per_cycle)),
+        "  phases: "
+        + ", ".join(
+            f"{ph.label} {ph.duration:g} s ({us:.0f} µs/cycle)" for ph, us in zip(scen.phases, res.us_per_cycle)
+        ),
         approach_line(scen.extra["approach"]),
         f"  torch angle: {rep['angle_deg_initial']:.1f}° at the process start, ≥ 60° from t = {rep['t_angle_ok']:.2f} s "
         f"on, min {rep['angle_deg_min_after_ok']:.2f}° (the thesis case from a 35° start: `jcbp reproduce 3.4.2-B`)",
@@ -172,8 +195,9 @@ def demo(out: Path, short: bool = False) -> int:
     return 0
 
 
-def run_files(scene_path: Path, task_path: Path, out: Path, short: bool = False, animate: bool = True,
-              check: bool = False) -> int:
+def run_files(
+    scene_path: Path, task_path: Path, out: Path, short: bool = False, animate: bool = True, check: bool = False
+) -> int:
     """`jcbp run`: exit status 0, or 2 with one clear line on stderr (bad file, no target, no path);
     check: the conflict diagnosis only, exit status 1 when it finds anything."""
     import time
@@ -190,8 +214,10 @@ def run_files(scene_path: Path, task_path: Path, out: Path, short: bool = False,
         print(f"jcbp run: {err}", file=sys.stderr)
         return 2
     for tk in tasks:
-        print(f"task {tk.name}: " + "; ".join(f"level {k + 1}: " + ", ".join(c.name for c in lvl)
-                                              for k, lvl in enumerate(tk.levels)))
+        print(
+            f"task {tk.name}: "
+            + "; ".join(f"level {k + 1}: " + ", ".join(c.name for c in lvl) for k, lvl in enumerate(tk.levels))
+        )
     if check:
         from .ksmg.check import check_tasks
 
@@ -214,15 +240,18 @@ def run_files(scene_path: Path, task_path: Path, out: Path, short: bool = False,
             extra += f", inequality violation {ph['e_iq_violation_max_second_half']:.2e}"
         md = ph["min_distance_m"]
         label = ph["phase"] if ph["task"] == ph["phase"] else f"{ph['task']} {ph['phase']}"
-        print(f"  {label}: {ph['duration_s']:.2f} s{extra}, min distance "
-              f"{'n/a' if md is None else f'{md * 1e3:.1f} mm'}, joint limits exceeded by "
-              + ", ".join(f"{k} {v:.2g}" for k, v in ph["limit_violation"].items()))
+        print(
+            f"  {label}: {ph['duration_s']:.2f} s{extra}, min distance "
+            f"{'n/a' if md is None else f'{md * 1e3:.1f} mm'}, joint limits exceeded by "
+            + ", ".join(f"{k} {v:.2g}" for k, v in ph["limit_violation"].items())
+        )
     print(f"  outputs in {out}/: {', '.join(rep['outputs'])}; wall time {time.perf_counter() - t0:.1f} s")
     return 0
 
 
-def search_ik(robot_name: str, targets: Path, out: Path, frame: str | None, devices: int | None, seed: int,
-              **options) -> int:
+def search_ik(
+    robot_name: str, targets: Path, out: Path, frame: str | None, devices: int | None, seed: int, **options
+) -> int:
     """`jcbp search ik`: IK of every target row (x y z [m], then η εx εy εz unless position_only) of a
     .npy or whitespace/comma-separated text file, the problems split over the devices; process 0
     writes out (.npz: q, pos_error, rot_error, converged, iterations) and prints a summary."""
@@ -233,33 +262,48 @@ def search_ik(robot_name: str, targets: Path, out: Path, frame: str | None, devi
     from . import kin, search
 
     try:
-        rows = np.load(targets) if targets.suffix == ".npy" else np.loadtxt(targets, delimiter="," if targets.suffix == ".csv" else None, ndmin=2)
+        rows = (
+            np.load(targets)
+            if targets.suffix == ".npy"
+            else np.loadtxt(targets, delimiter="," if targets.suffix == ".csv" else None, ndmin=2)
+        )
     except (OSError, ValueError) as err:
         print(f"jcbp search ik: cannot read {targets}: {err}", file=sys.stderr)
         return 2
     rows = np.atleast_2d(np.asarray(rows, float))
     width = 3 if options.get("position_only") else 7
     if rows.ndim != 2 or rows.shape[1] != width:
-        print(f"jcbp search ik: {targets} must have {width} columns per target, got shape {rows.shape}", file=sys.stderr)
+        print(
+            f"jcbp search ik: {targets} must have {width} columns per target, got shape {rows.shape}", file=sys.stderr
+        )
         return 2
     robot = kin.load(robot_name)
     frame = frame or ("flange" if "flange" in robot.frame_names else robot.frame_names[-1])
     devs = jax.devices() if devices is None else jax.devices()[:devices]
     t0 = time.perf_counter()
     try:
-        res = search.solve_ik(robot, frame, rows[:, :3], None if width == 3 else rows[:, 3:], key=seed,
-                              devices=devs, **options)
+        res = search.solve_ik(
+            robot, frame, rows[:, :3], None if width == 3 else rows[:, 3:], key=seed, devices=devs, **options
+        )
     except (ValueError, KeyError) as err:
         print(f"jcbp search ik: {err}", file=sys.stderr)
         return 2
     res = jax.tree.map(np.asarray, res)
     wall = time.perf_counter() - t0
     if jax.process_index() == 0:
-        np.savez(out, q=res.q, pos_error=res.pos_error, rot_error=res.rot_error, converged=res.converged,
-                 iterations=res.iterations)
-        print(f"{len(rows)} targets × {search.IKOptions(**options).starts} starts on {len(devs)} device(s), "
-              f"{jax.process_count()} process(es): {int(res.converged.sum())} converged, max position error "
-              f"{res.pos_error.max():.2e} m, {wall:.1f} s incl. compile → {out}")
+        np.savez(
+            out,
+            q=res.q,
+            pos_error=res.pos_error,
+            rot_error=res.rot_error,
+            converged=res.converged,
+            iterations=res.iterations,
+        )
+        print(
+            f"{len(rows)} targets × {search.IKOptions(**options).starts} starts on {len(devs)} device(s), "
+            f"{jax.process_count()} process(es): {int(res.converged.sum())} converged, max position error "
+            f"{res.pos_error.max():.2e} m, {wall:.1f} s incl. compile → {out}"
+        )
     return 0
 
 
@@ -315,8 +359,10 @@ def version() -> str:
         except PackageNotFoundError:
             return "not installed"
 
-    return f"jcbp {__version__} (jax {known('jax')}, jaxlib {known('jaxlib')}, mujoco {known('mujoco')}, python " \
-           f"{sys.version.split()[0]})"
+    return (
+        f"jcbp {__version__} (jax {known('jax')}, jaxlib {known('jaxlib')}, mujoco {known('mujoco')}, python "
+        f"{sys.version.split()[0]})"
+    )
 
 
 def main(argv=None) -> int:
@@ -332,12 +378,21 @@ def main(argv=None) -> int:
     p_run.add_argument("--out", type=Path, default=Path("run_out"))
     p_run.add_argument("--short", action="store_true", help="at most 2 s of each process (CI)")
     p_run.add_argument("--no-animation", action="store_true", help="skip the GIF")
-    p_run.add_argument("--check", action="store_true", help="load and compile the files, print the task and its conflict diagnosis "
-                       "(exit status 1 when there are findings); no motion")
+    p_run.add_argument(
+        "--check",
+        action="store_true",
+        help="load and compile the files, print the task and its conflict diagnosis "
+        "(exit status 1 when there are findings); no motion",
+    )
     p_view = sub.add_parser("view", help="the web viewer (viser): scene, task primitives, a motion on a time slider")
     p_view.add_argument("scene", type=Path, help="scene file (TOML)")
-    p_view.add_argument("task", type=Path, nargs="?", default=None, help="task file: its primitives, constraint "
-                        "values, task scales and approach targets")
+    p_view.add_argument(
+        "task",
+        type=Path,
+        nargs="?",
+        default=None,
+        help="task file: its primitives, constraint values, task scales and approach targets",
+    )
     p_view.add_argument("--motion", type=Path, default=None, help="motion.npz written by jcbp run")
     p_view.add_argument("--host", default="127.0.0.1")
     p_view.add_argument("--port", type=int, default=8080)
@@ -346,12 +401,19 @@ def main(argv=None) -> int:
     p_rep = sub.add_parser("reproduce", help="run a thesis case: figures (PNG) and <case>.json")
     p_rep.add_argument("case", help="a case key or an analysis key (jcbp list)")
     p_rep.add_argument("--out", type=Path, default=Path("reproduce_out"))
-    p_rep.add_argument("--method", default=None, choices=("basic", "fast", "opt", "fast_opt"),
-                       help="eSNS method (default: the one the thesis used for the case)")
+    p_rep.add_argument(
+        "--method",
+        default=None,
+        choices=("basic", "fast", "opt", "fast_opt"),
+        help="eSNS method (default: the one the thesis used for the case)",
+    )
     p_rep.add_argument("--short", action="store_true", help="short horizons (CI)")
     sub.add_parser("zoo", help="print the zoo's DoF and limits table")
-    p_search = sub.add_parser("search", help="batched searches over every device (several hosts: JAX_COORDINATOR_ADDRESS, "
-                              "JAX_NUM_PROCESSES, JAX_PROCESS_ID)")
+    p_search = sub.add_parser(
+        "search",
+        help="batched searches over every device (several hosts: JAX_COORDINATOR_ADDRESS, "
+        "JAX_NUM_PROCESSES, JAX_PROCESS_ID)",
+    )
     p_ik = p_search.add_subparsers(dest="search", required=True).add_parser("ik", help="IK of many pose targets")
     p_ik.add_argument("robot", help="a zoo robot (jcbp zoo)")
     p_ik.add_argument("targets", type=Path, help=".npy / .csv / text: one target per row, x y z [m] η εx εy εz")
@@ -379,8 +441,9 @@ def main(argv=None) -> int:
     if args.cmd == "demo":
         return demo(args.out, short=args.short)
     if args.cmd == "run":
-        return run_files(args.scene, args.task, args.out, short=args.short, animate=not args.no_animation,
-                         check=args.check)
+        return run_files(
+            args.scene, args.task, args.out, short=args.short, animate=not args.no_animation, check=args.check
+        )
     if args.cmd == "view":
         return view_files(args)
     if args.cmd == "list":
@@ -401,8 +464,18 @@ def main(argv=None) -> int:
         reproduce(args.case, args.out, method=args.method, short=args.short)
         return 0
     if args.cmd == "search":
-        return search_ik(args.robot, args.targets, args.out, args.frame, args.devices, args.seed, starts=args.starts,
-                         keep=args.keep, iters=args.iters, position_only=args.position_only)
+        return search_ik(
+            args.robot,
+            args.targets,
+            args.out,
+            args.frame,
+            args.devices,
+            args.seed,
+            starts=args.starts,
+            keep=args.keep,
+            iters=args.iters,
+            position_only=args.position_only,
+        )
     if args.cmd == "zoo":
         from . import kin
 

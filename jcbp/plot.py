@@ -80,6 +80,7 @@ def robot_figure(robot, q, title: str | None = None):
 
 # ---- rollout figures -------------------------------------------------------------------------
 
+
 def _limits(system):
     cat = lambda f: np.concatenate([getattr(r, f) for r in system.robots])  # noqa: E731
     return cat("q_min"), cat("q_max"), cat("qd_max"), cat("qdd_max")
@@ -100,8 +101,9 @@ def joints_figure(system, log, title="", acceleration=True):
     import matplotlib.pyplot as plt
 
     parts = normalised_joints(system, log)
-    names = [("position", "(q − q_mid) / half range"), ("velocity", "q̇ / q̇_max"),
-             ("acceleration", "q̈ / q̈_max")][: 3 if acceleration else 2]
+    names = [("position", "(q − q_mid) / half range"), ("velocity", "q̇ / q̇_max"), ("acceleration", "q̈ / q̈_max")][
+        : 3 if acceleration else 2
+    ]
     fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.2 * len(names) + 0.6), sharex=True, squeeze=False)
     labels = [f"{r.name}:{j}" for r in system.robots for j in r.joint_names]
     for ax, (name, what), y in zip(axes[:, 0], names, parts):
@@ -120,8 +122,13 @@ def joints_figure(system, log, title="", acceleration=True):
 
 
 TOP_PAIRS = 5  # a constraint with more rows (collision pairs) shows the closest ones, the rest as a band
-LIMIT_ROWS = ("joint_position_limits", "joint_velocity_limits", "joint_acceleration_limits", "position_limits_",
-              "velocity_limits_")  # shown by joints_figure
+LIMIT_ROWS = (
+    "joint_position_limits",
+    "joint_velocity_limits",
+    "joint_acceleration_limits",
+    "position_limits_",
+    "velocity_limits_",
+)  # shown by joints_figure
 
 
 def _rate_unit(unit: str, power: int) -> str:
@@ -176,19 +183,30 @@ def task_figure(rollout, log, title="", top=TOP_PAIRS):
             shown = np.sort(np.argsort(slack)[:top])
             rest = np.setdiff1d(np.arange(c.dim), shown)
             what = "pairs" if c.row_names and " – " in c.row_names[0] else "rows"
-            band = ax.fill_between(t, np.nanmin(y[:, rest], axis=1), np.nanmax(y[:, rest], axis=1), color="0.8",
-                                   linewidth=0, label=f"{len(rest)} other {what}")
+            band = ax.fill_between(
+                t,
+                np.nanmin(y[:, rest], axis=1),
+                np.nanmax(y[:, rest], axis=1),
+                color="0.8",
+                linewidth=0,
+                label=f"{len(rest)} other {what}",
+            )
         lines = [ax.plot(t, y[:, i], linewidth=1.0, label=labels[i])[0] for i in shown]
         if c.kind != "equality":
             for b in np.unique(np.concatenate([c.lower, c.upper])):
                 if np.isfinite(b):
                     ax.axhline(b, color="r", linewidth=0.8, linestyle="--")
-        ax.set_title(f"level {lvl + 1}: {name} ({c.kind}, {c.dim} row{'s' if c.dim > 1 else ''})", fontsize=8,
-                     loc="left")
+        ax.set_title(
+            f"level {lvl + 1}: {name} ({c.kind}, {c.dim} row{'s' if c.dim > 1 else ''})", fontsize=8, loc="left"
+        )
         ax.set_ylabel(f"{sym} [{unit}]" if unit else sym, fontsize=8)
         if c.dim > 1 or c.row_names:
-            ax.legend(handles=lines + ([band] if band is not None else []), fontsize=6, loc="upper right",
-                      ncol=min(len(lines) + (band is not None), 4))
+            ax.legend(
+                handles=lines + ([band] if band is not None else []),
+                fontsize=6,
+                loc="upper right",
+                ncol=min(len(lines) + (band is not None), 4),
+            )
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(title)
     fig.tight_layout()
@@ -219,7 +237,9 @@ def _draw_system(ax, system, q, alpha=0.5):
     pts = []
     for r, qr in zip(system.robots, system.split(q)):
         for a, b, rad, rgba in _geom_segments(r, qr):
-            ax.plot(*np.stack([a, b]).T, color=rgba[:3], alpha=alpha, linewidth=max(2.0, 120 * rad), solid_capstyle="round")
+            ax.plot(
+                *np.stack([a, b]).T, color=rgba[:3], alpha=alpha, linewidth=max(2.0, 120 * rad), solid_capstyle="round"
+            )
             pts.append(np.stack([a, b]))
     return np.concatenate(pts) if pts else np.zeros((1, 3))
 
@@ -255,8 +275,21 @@ def animate(system, log, path, points=None, frames=60, title="", fps=12):
     return path
 
 
-def render(scene, q, path=None, points=None, t=None, frames=60, fps=12, size=(480, 360), azimuth=135.0,
-           elevation=-25.0, distance=None, lookat=None, marker=0.012):
+def render(
+    scene,
+    q,
+    path=None,
+    points=None,
+    t=None,
+    frames=60,
+    fps=12,
+    size=(480, 360),
+    azimuth=135.0,
+    elevation=-25.0,
+    distance=None,
+    lookat=None,
+    marker=0.012,
+):
     """MuJoCo offscreen rendering of a `kin.Scene` (robots, tools, obstacles) along joint
     trajectories q (S, dof) (or one configuration (dof,)): GIF at `path` when given, else the RGB
     frames (F, H, W, 3). points: {label: (S, 3)} task geometry drawn as spheres with their trail
@@ -274,8 +307,10 @@ def render(scene, q, path=None, points=None, t=None, frames=60, fps=12, size=(48
     try:
         r = mujoco.Renderer(m, height=size[1], width=size[0])
     except Exception as err:  # no GL context: MUJOCO_GL unset/unsupported, no EGL/OSMesa library
-        raise RuntimeError(f"MuJoCo offscreen rendering is not available here ({type(err).__name__}: {err}); "
-                           "set MUJOCO_GL=egl or osmesa, or use plot.animate") from err
+        raise RuntimeError(
+            f"MuJoCo offscreen rendering is not available here ({type(err).__name__}: {err}); "
+            "set MUJOCO_GL=egl or osmesa, or use plot.animate"
+        ) from err
     floor = not any(o.type == "plane" for o in scene.obstacles)  # a visual floor unless the scene has one
     half = 1.5 * float(m.stat.extent)
     cam = mujoco.MjvCamera()
@@ -292,22 +327,39 @@ def render(scene, q, path=None, points=None, t=None, frames=60, fps=12, size=(48
             r.update_scene(d, camera=cam)
             sc = r.scene
             if floor and sc.ngeom < sc.maxgeom:  # z = 0, where the robots stand; drawn only, no contacts
-                mujoco.mjv_initGeom(sc.geoms[sc.ngeom], mujoco.mjtGeom.mjGEOM_PLANE, np.array([half, half, 0.1]),
-                                    np.array([m.stat.center[0], m.stat.center[1], -1e-3]), np.eye(3).ravel(),
-                                    np.array([0.85, 0.85, 0.82, 1.0], np.float32))
+                mujoco.mjv_initGeom(
+                    sc.geoms[sc.ngeom],
+                    mujoco.mjtGeom.mjGEOM_PLANE,
+                    np.array([half, half, 0.1]),
+                    np.array([m.stat.center[0], m.stat.center[1], -1e-3]),
+                    np.eye(3).ravel(),
+                    np.array([0.85, 0.85, 0.82, 1.0], np.float32),
+                )
                 sc.ngeom += 1
             for (label, P), rgba in zip(points.items(), colours):
                 trail = P[: i + 1][np.all(np.isfinite(P[: i + 1]), axis=1)]
                 for a, b in zip(trail[:-1:2], trail[1::2]):
                     if sc.ngeom < sc.maxgeom and np.linalg.norm(b - a) > 1e-9:
                         g = sc.geoms[sc.ngeom]
-                        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
-                                            np.array(rgba, np.float32) * [1, 1, 1, 0.6])
+                        mujoco.mjv_initGeom(
+                            g,
+                            mujoco.mjtGeom.mjGEOM_CAPSULE,
+                            np.zeros(3),
+                            np.zeros(3),
+                            np.eye(3).ravel(),
+                            np.array(rgba, np.float32) * [1, 1, 1, 0.6],
+                        )
                         mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.003, a, b)
                         sc.ngeom += 1
                 if np.all(np.isfinite(P[i])) and sc.ngeom < sc.maxgeom:
-                    mujoco.mjv_initGeom(sc.geoms[sc.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([marker, 0, 0]), P[i],
-                                        np.eye(3).ravel(), np.array(rgba, np.float32))
+                    mujoco.mjv_initGeom(
+                        sc.geoms[sc.ngeom],
+                        mujoco.mjtGeom.mjGEOM_SPHERE,
+                        np.array([marker, 0, 0]),
+                        P[i],
+                        np.eye(3).ravel(),
+                        np.array(rgba, np.float32),
+                    )
                     sc.ngeom += 1
             out.append(r.render().copy())
     finally:

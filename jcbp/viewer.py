@@ -47,8 +47,13 @@ def load_motion(path, system) -> Motion:
             raise ValueError(f"{path}: the motion's joints {joints} are not the scene's {want}")
         q = np.asarray(f["q"], dtype=np.float64)
         qd = np.asarray(f["qd"], dtype=np.float64) if "qd" in f.files else np.zeros_like(q)
-        return Motion(np.asarray(f["t"], dtype=np.float64), q, qd, np.asarray(f["phase"], dtype=int),
-                      tuple(str(s) for s in f["labels"]))
+        return Motion(
+            np.asarray(f["t"], dtype=np.float64),
+            q,
+            qd,
+            np.asarray(f["phase"], dtype=int),
+            tuple(str(s) for s in f["labels"]),
+        )
 
 
 def _geom_mesh(m, g):
@@ -75,7 +80,9 @@ def _geom_mesh(m, g):
     elif t == G.mjGEOM_MESH:
         k = int(m.geom_dataid[g])
         v0, nv, f0, nf = m.mesh_vertadr[k], m.mesh_vertnum[k], m.mesh_faceadr[k], m.mesh_facenum[k]
-        return np.asarray(m.mesh_vert[v0:v0 + nv], dtype=np.float32), np.asarray(m.mesh_face[f0:f0 + nf], dtype=np.int32)
+        return np.asarray(m.mesh_vert[v0 : v0 + nv], dtype=np.float32), np.asarray(
+            m.mesh_face[f0 : f0 + nf], dtype=np.int32
+        )
     else:
         return None
     return np.asarray(mesh.vertices, dtype=np.float32), np.asarray(mesh.faces, dtype=np.int32)
@@ -88,8 +95,17 @@ class Viewer:
     targets: how many approach-search targets to show as ghosts (0: no search); scales: compile the
     process controller (in the background) for the task scales."""
 
-    def __init__(self, loaded, tasks=(), motion: Motion | None = None, targets: int = 5, host: str = "127.0.0.1",
-                 port: int = 8080, seed: int = 0, scales: bool = True):
+    def __init__(
+        self,
+        loaded,
+        tasks=(),
+        motion: Motion | None = None,
+        targets: int = 5,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        seed: int = 0,
+        scales: bool = True,
+    ):
         import mujoco
         import viser
 
@@ -104,7 +120,9 @@ class Viewer:
         self.server.scene.set_up_direction("+z")
         centre, extent = np.asarray(self.m.stat.center, dtype=np.float64), float(self.m.stat.extent)
         self.server.initial_camera.look_at = tuple(centre)
-        self.server.initial_camera.position = tuple(centre + extent * np.array([1.1, -1.1, 0.8]))  # the cell fills the view
+        self.server.initial_camera.position = tuple(
+            centre + extent * np.array([1.1, -1.1, 0.8])
+        )  # the cell fills the view
         self.server.scene.add_grid("/floor", width=4.0, height=4.0, cell_size=0.1, position=(0.0, 0.0, -1e-3))
         self._geoms = self._add_geoms("/scene", opacity=None)
         self._closest = _Checker(loaded.scene, 0.0)
@@ -121,8 +139,9 @@ class Viewer:
         self.info = gui.add_markdown("")
         self.values = gui.add_markdown("")
         n = 1 if motion is None else len(motion.t)
-        self.slider = gui.add_slider("frame", min=0, max=max(n - 1, 1), step=1, initial_value=0,
-                                     disabled=motion is None or n < 2)
+        self.slider = gui.add_slider(
+            "frame", min=0, max=max(n - 1, 1), step=1, initial_value=0, disabled=motion is None or n < 2
+        )
         self.slider.on_update(lambda _: self.show(int(self.slider.value)))
         self.frame = 0
         self.show(0)
@@ -144,8 +163,13 @@ class Viewer:
             moving = int(self.m.body_weldid[self.m.geom_bodyid[g]]) != 0
             if opacity is not None and not moving:
                 continue  # a ghost is only what moves
-            h = self.server.scene.add_mesh_simple(f"{prefix}/{name}", mesh[0], mesh[1], color=tuple(float(c) for c in rgba[:3]),
-                                                  opacity=opacity if opacity is not None else (None if rgba[3] >= 1 else float(rgba[3])))
+            h = self.server.scene.add_mesh_simple(
+                f"{prefix}/{name}",
+                mesh[0],
+                mesh[1],
+                color=tuple(float(c) for c in rgba[:3]),
+                opacity=opacity if opacity is not None else (None if rgba[3] >= 1 else float(rgba[3])),
+            )
             out.append((g, name, h))
         return out
 
@@ -169,8 +193,14 @@ class Viewer:
         from .search import approach_targets
 
         tk = self.tasks[0]
-        cands, _ = approach_targets(self.loaded.scene, tk.levels, q0, n=int(self.loaded.run["starts"]),
-                                    d_safe=float(self.loaded.run["d_safe"]), seed=seed)
+        cands, _ = approach_targets(
+            self.loaded.scene,
+            tk.levels,
+            q0,
+            n=int(self.loaded.run["starts"]),
+            d_safe=float(self.loaded.run["d_safe"]),
+            seed=seed,
+        )
         for i, q in enumerate(cands[:k]):
             handles = self._add_geoms(f"/targets/{tk.name}_{i}", opacity=GHOST_OPACITY)
             self._pose_geoms(handles, q)
@@ -185,11 +215,17 @@ class Viewer:
         if isinstance(prim, geo.Point):
             sc.add_icosphere(key, radius=POINT_RADIUS, color=(1.0, 0.0, 1.0), position=tuple(np.asarray(val, float)))
         elif isinstance(prim, geo.Sphere):
-            sc.add_icosphere(key, radius=float(val[1]), color=(0.2, 0.6, 1.0), opacity=0.3,
-                             position=tuple(np.asarray(val[0], float)))
+            sc.add_icosphere(
+                key, radius=float(val[1]), color=(0.2, 0.6, 1.0), opacity=0.3, position=tuple(np.asarray(val[0], float))
+            )
         elif isinstance(prim, geo.Frame):
-            sc.add_frame(key, axes_length=0.08, axes_radius=0.004, position=tuple(np.asarray(val[0], float)),
-                         wxyz=tuple(np.asarray(val[1], float)))
+            sc.add_frame(
+                key,
+                axes_length=0.08,
+                axes_radius=0.004,
+                position=tuple(np.asarray(val[0], float)),
+                wxyz=tuple(np.asarray(val[1], float)),
+            )
         elif isinstance(prim, (geo.Line, geo.Segment, geo.Cylinder, geo.Plane)):
             a, b = (np.asarray(v, dtype=np.float64) for v in val)
             if isinstance(prim, geo.Segment):
@@ -201,8 +237,14 @@ class Viewer:
             else:  # a plane: its normal from the point, and a translucent patch
                 pts = np.stack([a, a + 0.1 * b])
                 wxyz = _wxyz_z_to(b)
-                sc.add_box(key + "/patch", dimensions=(2 * PLANE_HALF, 2 * PLANE_HALF, 1e-3), color=(0.3, 0.8, 0.3),
-                           opacity=0.3, position=tuple(a), wxyz=wxyz)
+                sc.add_box(
+                    key + "/patch",
+                    dimensions=(2 * PLANE_HALF, 2 * PLANE_HALF, 1e-3),
+                    color=(0.3, 0.8, 0.3),
+                    opacity=0.3,
+                    position=tuple(a),
+                    wxyz=wxyz,
+                )
             sc.add_line_segments(key, pts[None], colors=(255, 0, 255), thickness=0.004)
 
     def _primitive_sets(self, k):
@@ -264,8 +306,10 @@ class Viewer:
     def _report(self, k, q, t_local):
         lines = []
         if self.motion is not None:
-            lines.append(f"**t = {self.motion.t[k]:.3f} s** ({self.motion.labels[self.motion.phase[k]]}, "
-                         f"frame {k + 1} / {len(self.motion.t)})")
+            lines.append(
+                f"**t = {self.motion.t[k]:.3f} s** ({self.motion.labels[self.motion.phase[k]]}, "
+                f"frame {k + 1} / {len(self.motion.t)})"
+            )
         dist, pair = self._closest.closest(q)  # MuJoCo C, exact for every pair kind
         if pair is not None:
             lines.append(f"closest pair: {pair[0]} – {pair[1]}, {dist * 1e3:.1f} mm")
@@ -279,7 +323,7 @@ class Viewer:
         e = np.asarray(fn(q, t_local))
         rows, r = ["| constraint | e | bounds |", "|---|---|---|"], 0
         for c in cons:
-            x = e[r:r + c.dim]
+            x = e[r : r + c.dim]
             r += c.dim
             bounds = "= 0" if c.kind == "equality" else f"[{np.min(c.lower):.3g}, {np.max(c.upper):.3g}]"
             unit = f" {c.unit}" if c.unit else ""
@@ -333,8 +377,15 @@ def _wxyz_z_to(n):
     return (float(np.cos(half)), float(a[0]), float(a[1]), float(a[2]))
 
 
-def view(scene_path: Path, task_path: Path | None = None, motion_path: Path | None = None, host: str = "127.0.0.1",
-         port: int = 8080, targets: int = 5, scales: bool = True) -> Viewer:
+def view(
+    scene_path: Path,
+    task_path: Path | None = None,
+    motion_path: Path | None = None,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    targets: int = 5,
+    scales: bool = True,
+) -> Viewer:
     """Load the files and start the viewer (returns it serving; `jcbp view` then waits for Ctrl-C)."""
     from .ksmg import load_tasks
     from .ksmg.scenefile import load_scene

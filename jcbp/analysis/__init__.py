@@ -4,8 +4,34 @@ Theorem 1's constants (sampled, and certified by branch-and-bound) and admissibl
 against vmapped rollouts, Theorem 1 for prioritised levels, gain sweeps and gradient-based tuning."""
 
 from . import certify, clik, reproduce, studies, sweep, theorem1
-from .clik import (INTEGRATORS, LAWS, Clik, ClikLog, PoseTarget, PriorityClik, amplification, diverged,
-                   iterations_to_converge, stable_gamma_T)
+from .clik import (
+    INTEGRATORS,
+    LAWS,
+    Clik,
+    ClikLog,
+    PoseTarget,
+    PriorityClik,
+    amplification,
+    diverged,
+    iterations_to_converge,
+    stable_gamma_T,
+)
 
-__all__ = ["INTEGRATORS", "LAWS", "Clik", "ClikLog", "PoseTarget", "PriorityClik", "amplification", "certify", "clik",
-           "diverged", "iterations_to_converge", "stable_gamma_T", "studies", "reproduce", "sweep", "theorem1"]
+__all__ = [
+    "INTEGRATORS",
+    "LAWS",
+    "Clik",
+    "ClikLog",
+    "PoseTarget",
+    "PriorityClik",
+    "amplification",
+    "certify",
+    "clik",
+    "diverged",
+    "iterations_to_converge",
+    "stable_gamma_T",
+    "studies",
+    "reproduce",
+    "sweep",
+    "theorem1",
+]

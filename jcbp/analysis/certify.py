@@ -65,7 +65,6 @@ from .clik import PoseTarget
 from .theorem1 import OK, SINGULAR, SINGULAR_RTOL, Constants, Region
 
 
-
 @dataclass(frozen=True)
 class DerivativeBounds:
     """Global bounds of the task's k-th derivatives (k = 3, 4) over all configurations: K3, K4 (see
@@ -106,8 +105,9 @@ def derivative_bounds(system: kin.System, target: PoseTarget) -> DerivativeBound
 
     P3, P4 = frob(3), frob(4)
     O3, O4 = 2.0**-3 * rr**1.5, 2.0**-4 * rr**2
-    return DerivativeBounds(K3=float(np.hypot(P3, O3)), K4=float(np.hypot(P4, O4)), rho=tuple(rho.tolist()),
-                            P3=P3, P4=P4, O3=O3, O4=O4)
+    return DerivativeBounds(
+        K3=float(np.hypot(P3, O3)), K4=float(np.hypot(P4, O4)), rho=tuple(rho.tolist()), P3=P3, P4=P4, O3=O3, O4=O4
+    )
 
 
 @dataclass
@@ -126,9 +126,16 @@ class Certified:
     hemisphere_margin: float = field(default=0.0)
 
     def as_dict(self):
-        d = dict(constants=self.constants.as_dict(), attained=self.attained, gap=self.gap, cells=self.cells,
-                 converged=self.converged, tol=self.tol, hemisphere_margin=self.hemisphere_margin,
-                 derivatives=dict(vars(self.derivatives)))
+        d = dict(
+            constants=self.constants.as_dict(),
+            attained=self.attained,
+            gap=self.gap,
+            cells=self.cells,
+            converged=self.converged,
+            tol=self.tol,
+            hemisphere_margin=self.hemisphere_margin,
+            derivatives=dict(vars(self.derivatives)),
+        )
         d["derivatives"]["rho"] = list(self.derivatives.rho)
         return d
 
@@ -195,7 +202,7 @@ class Certifier:
         N, k = len(C), self.chunk
         cen, bnd = [], []
         for s in range(0, N, k):
-            c, h = C[s:s + k], Hw[s:s + k]
+            c, h = C[s : s + k], Hw[s : s + k]
             pad = k - len(c)
             if pad:
                 c, h = np.concatenate([c, np.repeat(c[-1:], pad, 0)]), np.concatenate([h, np.repeat(h[-1:], pad, 0)])
@@ -233,8 +240,16 @@ class Certifier:
             bnd = np.concatenate([bnd[keep], b2])
             best = np.maximum(best, (sign * c2).max(axis=0))
 
-    def constants(self, region: Region, *, ref_speed: float = 0.0, ref_accel: float = 0.0, tol: float = 0.01,
-                  max_cells: int = 20000, splits: int = 2) -> Certified:
+    def constants(
+        self,
+        region: Region,
+        *,
+        ref_speed: float = 0.0,
+        ref_accel: float = 0.0,
+        tol: float = 0.01,
+        max_cells: int = 20000,
+        splits: int = 2,
+    ) -> Certified:
         """Certified σ*, δ, δ', ω = ref_speed, μ = max(μ_q, ref_accel), ν = √m μ / 2 over the region.
 
         ref_speed, ref_accel: sup over [t_lo, t_hi] of ‖ṗ_d‖ [m/s] and max_i |p̈_d,i| [m/s²] (the
@@ -254,8 +269,10 @@ class Certifier:
         centre = 0.5 * (lo + hi)
         margin = float(np.asarray(self._quat(jnp.asarray(centre[None])))[0] - 0.5 * np.sum(0.5 * (hi - lo)))
         if margin <= 0:
-            raise ValueError("the box may cross the orientation reference's opposite hemisphere (⟨p_o, p_o,d⟩ = 0): "
-                             "the quaternion error is not smooth there; split the region")
+            raise ValueError(
+                "the box may cross the orientation reference's opposite hemisphere (⟨p_o, p_o,d⟩ = 0): "
+                "the quaternion error is not smooth there; split the region"
+            )
         bnd, best, cells, ok = self._search(C, Hw, tol, max_cells)
         sigma, delta, mu_q = float(bnd[:, 0].min()), float(bnd[:, 1].max()), float(bnd[:, 2].max())
         mu = max(mu_q, float(ref_accel))
@@ -263,8 +280,26 @@ class Certifier:
         attained = dict(sigma_star=float(best[0]), delta=float(best[1]), mu_q=float(best[2]))
         cert = dict(sigma_star=sigma, delta=delta, mu_q=mu_q)
         gap = {k: abs(cert[k] - attained[k]) / abs(attained[k]) for k in cert}
-        c = Constants(sigma_star=max(sigma, 0.0), delta=delta, delta_prime=np.inf if singular else delta / sigma,
-                      omega=float(ref_speed), mu=mu, nu=np.sqrt(self.m) * mu / 2, m=self.m,
-                      status=SINGULAR if singular else OK, samples=cells, sampled={}, argext={})
-        return Certified(constants=c, attained=attained, gap=gap, cells=cells, converged=ok, tol=tol,
-                         derivatives=self.derivs, hemisphere_margin=margin)
+        c = Constants(
+            sigma_star=max(sigma, 0.0),
+            delta=delta,
+            delta_prime=np.inf if singular else delta / sigma,
+            omega=float(ref_speed),
+            mu=mu,
+            nu=np.sqrt(self.m) * mu / 2,
+            m=self.m,
+            status=SINGULAR if singular else OK,
+            samples=cells,
+            sampled={},
+            argext={},
+        )
+        return Certified(
+            constants=c,
+            attained=attained,
+            gap=gap,
+            cells=cells,
+            converged=ok,
+            tol=tol,
+            derivatives=self.derivs,
+            hemisphere_margin=margin,
+        )

@@ -97,7 +97,9 @@ class Clik:
         if law not in LAWS:
             raise ValueError(f"law must be one of {LAWS}, got {law!r}")
         if law == GEOMETRIC and not pose:
-            raise ValueError("law 'geometric' (4.58) needs a PoseTarget (its goal twist v_d); constraints take law 'task'")
+            raise ValueError(
+                "law 'geometric' (4.58) needs a PoseTarget (its goal twist v_d); constraints take law 'task'"
+            )
         self.target, self.law = (target if pose else None), law
         self.constraints = (target.constraint(),) if pose else tuple(target)
         if not self.constraints:
@@ -155,8 +157,9 @@ class Clik:
             bad = ~jnp.all(jnp.isfinite(qd)) | (jnp.linalg.norm(e) > DIVERGED)
             q_next = jnp.where(bad, q, q + T * qd)  # a diverged run stops moving (no inf/NaN in the logs)
             e_norm = jnp.where(jnp.all(jnp.isfinite(e)), jnp.linalg.norm(e), jnp.inf)
-            return (q_next, t + T), ClikLog(t=t, q=q, qd=jnp.where(bad, 0.0, qd), e=e,
-                                            e_norm=jnp.where(bad, jnp.maximum(e_norm, DIVERGED), e_norm))
+            return (q_next, t + T), ClikLog(
+                t=t, q=q, qd=jnp.where(bad, 0.0, qd), e=e, e_norm=jnp.where(bad, jnp.maximum(e_norm, DIVERGED), e_norm)
+            )
 
         _, log = jax.lax.scan(body, (q0, t0), None, length=steps)
         return log
@@ -214,7 +217,7 @@ class PriorityClik(Clik):
         n = Jc.shape[1]
         qd, N, k = jnp.zeros(n, e.dtype), jnp.eye(n, dtype=e.dtype), 0
         for m in self.dims:
-            J, rhs = Jc[k:k + m], f * w[k:k + m] - gamma * e[k:k + m]
+            J, rhs = Jc[k : k + m], f * w[k : k + m] - gamma * e[k : k + m]
             Jt = J @ N
             pinv = (N @ J.T) @ jax.vmap(spd_solve, in_axes=(None, 1), out_axes=1)(Jt @ J.T, jnp.eye(m, dtype=e.dtype))
             qd = qd + pinv @ (rhs - J @ qd)

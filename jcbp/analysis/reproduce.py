@@ -21,8 +21,12 @@ TITLES = {
     "theorem1": "Theorem 1: certified convergence constants and admissible (γ, ‖e₀‖) sets vs rollouts (4.4.2)",
 }
 KEYS = tuple(TITLES)
-CASE3 = {"fig4.29": ("feedforward", "qd"), "fig4.30": ("feedforward", "e"), "fig4.31": ("no_feedforward", "qd"),
-         "fig4.32": ("no_feedforward", "e")}  # Case 3: (feedforward?, joint velocity | tracking error)
+CASE3 = {
+    "fig4.29": ("feedforward", "qd"),
+    "fig4.30": ("feedforward", "e"),
+    "fig4.31": ("no_feedforward", "qd"),
+    "fig4.32": ("no_feedforward", "e"),
+}  # Case 3: (feedforward?, joint velocity | tracking error)
 
 
 def _jsonable(d):
@@ -66,8 +70,11 @@ def run(key: str, out: Path, short: bool = False) -> dict:
         axs[0].legend(fontsize=6, ncol=3)
     elif key == "tab4.7":
         r = studies.tab4_7(steps=150 if short else studies.MAX_ITER)
-        r["spread"] = studies.tab4_7_spread(spreads=(0.2, 1.4) if short else studies.SPREADS, n=9 if short else 32,
-                                            steps=150 if short else studies.MAX_ITER)["spread"]
+        r["spread"] = studies.tab4_7_spread(
+            spreads=(0.2, 1.4) if short else studies.SPREADS,
+            n=9 if short else 32,
+            steps=150 if short else studies.MAX_ITER,
+        )["spread"]
         fig, axs = plt.subplots(1, 2, figsize=(10, 4))
         for integ in ("euler", "rk4"):
             axs[0].plot(r["e_p0"], r["iterations"][integ], "o-", label=integ)
@@ -83,7 +90,9 @@ def run(key: str, out: Path, short: bool = False) -> dict:
         axs[1].set_ylabel(f"starts of {len(r['spread'][sig[0]]['euler'])}")
         axs[1].legend(fontsize=7)
     elif key == "fig4.26":
-        r = studies.fig4_26(Ts=(0.005, 0.01, 0.02, 0.05) if short else studies.T_FIG426, duration=2.0 if short else studies.DURATION)
+        r = studies.fig4_26(
+            Ts=(0.005, 0.01, 0.02, 0.05) if short else studies.T_FIG426, duration=2.0 if short else studies.DURATION
+        )
         fig, ax = plt.subplots(figsize=(6, 4))
         for ff in ("feedforward", "no_feedforward"):
             for integ in ("euler", "rk4"):
@@ -94,7 +103,9 @@ def run(key: str, out: Path, short: bool = False) -> dict:
     elif key in CASE3:
         r = studies.fig4_29()
         ff, what = CASE3[key]
-        fig, axs = plt.subplots(1 if what == "qd" else 2, 2, figsize=(10, 4 if what == "qd" else 6), sharex=True, squeeze=False)
+        fig, axs = plt.subplots(
+            1 if what == "qd" else 2, 2, figsize=(10, 4 if what == "qd" else 6), sharex=True, squeeze=False
+        )
         for j, integ in enumerate(("euler", "rk4")):
             d = r[ff][integ]
             for k, g in enumerate(r["gamma_T"]):
@@ -115,9 +126,11 @@ def run(key: str, out: Path, short: bool = False) -> dict:
     else:
         res = studies.theorem1_study(short=short)
         fig, axs = plt.subplots(1, 3, figsize=(15, 4.5))
-        panels = (("constant", res["constant"]["sampled"], "e0", "‖e₀‖", "constant goal: sampled vs certified constants"),
-                  ("time_varying", res["time_varying"], "e0", "‖e₀‖", "moving goal (ω > 0), certified"),
-                  ("levels", res["levels"], "s0", "s₀ = ‖e_p,0‖ + ‖e_o,0‖", "two levels (position > orientation), certified"))
+        panels = (
+            ("constant", res["constant"]["sampled"], "e0", "‖e₀‖", "constant goal: sampled vs certified constants"),
+            ("time_varying", res["time_varying"], "e0", "‖e₀‖", "moving goal (ω > 0), certified"),
+            ("levels", res["levels"], "s0", "s₀ = ‖e_p,0‖ + ‖e_o,0‖", "two levels (position > orientation), certified"),
+        )
         for ax, (name, r, ekey, elabel, title) in zip(axs, panels):
             boundary_plot(ax, r, ekey, res if name == "constant" else None)
             ax.set_title(title, fontsize=9)
@@ -160,9 +173,18 @@ def boundary_plot(ax, r, ekey, constant=None):
 
 def theorem1_json(res):
     """The JSON part of `studies.theorem1_study`: constants, counts, grids and masks."""
+
     def part(r, ekey="e0"):
-        return dict(constants=r["constants"].as_dict(), counts=r["counts"], gamma_T=r["gamma_T"], T=r["T"], e0=r[ekey],
-                    admissible=r["admissible"], converged=r["converged"], stays_in_Q=r["stays_in_Q"])
+        return dict(
+            constants=r["constants"].as_dict(),
+            counts=r["counts"],
+            gamma_T=r["gamma_T"],
+            T=r["T"],
+            e0=r[ekey],
+            admissible=r["admissible"],
+            converged=r["converged"],
+            stays_in_Q=r["stays_in_Q"],
+        )
 
     out = {name: part(res["constant"][name]) for name in ("sampled", "certified")}
     out["certificate"] = res["certificate"].as_dict()

@@ -87,8 +87,18 @@ def fig4_24(gamma_T=GAMMA_T_FIG424, T=T_CASE1, steps=MAX_ITER, tol=TOL, q0=Q0_CA
     """Case 1: ‖e_k‖ (and e_k, `_e`) and iterations to ‖e‖ < tol for each γ = γT/T, Euler and RK4 (−1:
     none within `steps`). Also the largest γT of the grid that converged, per integrator."""
     gT = np.asarray(gamma_T, float)
-    out = dict(gamma_T=gT.tolist(), T=T, tol=tol, steps=steps, iterations={}, e_norm={}, _e={}, diverged={}, max_stable_gamma_T={},
-               linear_stable_gamma_T={i: stable_gamma_T(i) for i in INTEGRATORS})
+    out = dict(
+        gamma_T=gT.tolist(),
+        T=T,
+        tol=tol,
+        steps=steps,
+        iterations={},
+        e_norm={},
+        _e={},
+        diverged={},
+        max_stable_gamma_T={},
+        linear_stable_gamma_T={i: stable_gamma_T(i) for i in INTEGRATORS},
+    )
     for integ in INTEGRATORS:
         log = _clik("case1", integ).batch(q0, gT / T, T, steps=steps)
         en = np.asarray(log.e_norm)
@@ -155,10 +165,17 @@ def tab4_7_spread(spreads=SPREADS, n=32, seed=0, T=T_CASE1, steps=MAX_ITER, tol=
         eu, rk = its["euler"], its["rk4"]
         both = (eu >= 0) & (rk >= 0)
         ep, eo = np.linalg.norm(e0[:, :3], axis=1), np.linalg.norm(e0[:, 3:], axis=1)
-        out["spread"][float(sig)] = dict(e_p0=ep.tolist(), e_o0=eo.tolist(), euler=eu.tolist(), rk4=rk.tolist(),
-                                         rk4_faster=int((both & (rk < eu)).sum()), tie=int((both & (rk == eu)).sum()),
-                                         euler_never=int((eu < 0).sum()), rk4_never=int((rk < 0).sum()),
-                                         rk4_converges_euler_not=int(((rk >= 0) & (eu < 0)).sum()))
+        out["spread"][float(sig)] = dict(
+            e_p0=ep.tolist(),
+            e_o0=eo.tolist(),
+            euler=eu.tolist(),
+            rk4=rk.tolist(),
+            rk4_faster=int((both & (rk < eu)).sum()),
+            tie=int((both & (rk == eu)).sum()),
+            euler_never=int((eu < 0).sum()),
+            rk4_never=int((rk < 0).sum()),
+            rk4_converges_euler_not=int(((rk >= 0) & (eu < 0)).sum()),
+        )
     return out
 
 
@@ -167,8 +184,12 @@ def _circle(p_start, radius, top: bool, duration=DURATION):
     """Circle in the world x-z plane starting at p_start, its top (towards +x, Case 2) or bottom
     (towards +x, Case 3) point."""
     if top:
-        return task.circle_path(p_start - np.array([0, 0, radius]), radius, duration, normal=(0.0, 1.0, 0.0), start_angle=np.pi)
-    return task.circle_path(p_start + np.array([0, 0, radius]), radius, duration, normal=(0.0, -1.0, 0.0), start_angle=np.pi)
+        return task.circle_path(
+            p_start - np.array([0, 0, radius]), radius, duration, normal=(0.0, 1.0, 0.0), start_angle=np.pi
+        )
+    return task.circle_path(
+        p_start + np.array([0, 0, radius]), radius, duration, normal=(0.0, -1.0, 0.0), start_angle=np.pi
+    )
 
 
 def case2_task(duration=DURATION):
@@ -195,9 +216,13 @@ def fig4_26(Ts=T_FIG426, duration=DURATION) -> dict:
         n = within.sum(axis=1)
         div = diverged(np.asarray(log.e_norm))
         for key, sl in (("feedforward", slice(0, len(Ts))), ("no_feedforward", slice(len(Ts), None))):
-            out[key][integ] = dict(max_e_p=ep.max(axis=1)[sl].tolist(), mean_e_p=(ep.sum(axis=1) / n)[sl].tolist(),
-                                   max_e_o=eo.max(axis=1)[sl].tolist(), mean_e_o=(eo.sum(axis=1) / n)[sl].tolist(),
-                                   diverged=div[sl].tolist())
+            out[key][integ] = dict(
+                max_e_p=ep.max(axis=1)[sl].tolist(),
+                mean_e_p=(ep.sum(axis=1) / n)[sl].tolist(),
+                max_e_o=eo.max(axis=1)[sl].tolist(),
+                mean_e_o=(eo.sum(axis=1) / n)[sl].tolist(),
+                diverged=div[sl].tolist(),
+            )
     return out
 
 
@@ -211,7 +236,9 @@ def singular_radius(q0=Q0_CASE3):
     s = np.asarray(kin.frame_pose(r, q, "link2")[0])
     w0 = np.asarray(kin.frame_pose(r, q, "link6")[0])
     z = jnp.zeros(r.dof)
-    L = float(np.linalg.norm(np.asarray(kin.frame_pose(r, z, "link6")[0]) - np.asarray(kin.frame_pose(r, z, "link2")[0])))
+    L = float(
+        np.linalg.norm(np.asarray(kin.frame_pose(r, z, "link6")[0]) - np.asarray(kin.frame_pose(r, z, "link2")[0]))
+    )
     a, b = w0[0] - s[0], w0[2] - s[2]
     return (L**2 - a**2 - b**2) / (2 * (b + L)), L
 
@@ -233,8 +260,16 @@ def fig4_29(gamma_T=GAMMA_T_FIG429, T=T_CASE3, duration=DURATION) -> dict:
     gT = np.asarray(gamma_T, float)
     steps = int(round(duration / T))
     radius, L = singular_radius()
-    out = dict(gamma_T=gT.tolist(), T=T, duration=duration, radius=radius, stretched_length=L,
-               e_fail=E_FAIL, feedforward={}, no_feedforward={})
+    out = dict(
+        gamma_T=gT.tolist(),
+        T=T,
+        duration=duration,
+        radius=radius,
+        stretched_length=L,
+        e_fail=E_FAIL,
+        feedforward={},
+        no_feedforward={},
+    )
     ff = np.repeat([1.0, 0.0], len(gT))
     gg = np.tile(gT, 2) / T
     for integ in INTEGRATORS:
@@ -245,13 +280,20 @@ def fig4_29(gamma_T=GAMMA_T_FIG429, T=T_CASE3, duration=DURATION) -> dict:
         en = np.asarray(log.e_norm)
         div = diverged(en) | (en.max(axis=1) > E_FAIL)
         for key, sl in (("feedforward", slice(0, len(gT))), ("no_feedforward", slice(len(gT), None))):
-            out[key][integ] = dict(max_dqd=dq.max(axis=1)[sl].tolist(), tv_qd=dq.sum(axis=1)[sl].tolist(),
-                                   max_qd=np.linalg.norm(qd, axis=-1).max(axis=1)[sl].tolist(),
-                                   max_e_p=np.linalg.norm(e[..., :3], axis=-1).max(axis=1)[sl].tolist(),
-                                   max_e_o=np.linalg.norm(e[..., 3:], axis=-1).max(axis=1)[sl].tolist(),
-                                   final_e=en[sl, -1].tolist(), unstable=div[sl].tolist(),
-                                   min_abs_q4=float(np.abs(np.asarray(log.q)[sl, :, 3]).min()), _qd=qd[sl], _t=np.asarray(log.t)[0],
-                                   _e_p=np.linalg.norm(e[sl, :, :3], axis=-1), _e_o=np.linalg.norm(e[sl, :, 3:], axis=-1))
+            out[key][integ] = dict(
+                max_dqd=dq.max(axis=1)[sl].tolist(),
+                tv_qd=dq.sum(axis=1)[sl].tolist(),
+                max_qd=np.linalg.norm(qd, axis=-1).max(axis=1)[sl].tolist(),
+                max_e_p=np.linalg.norm(e[..., :3], axis=-1).max(axis=1)[sl].tolist(),
+                max_e_o=np.linalg.norm(e[..., 3:], axis=-1).max(axis=1)[sl].tolist(),
+                final_e=en[sl, -1].tolist(),
+                unstable=div[sl].tolist(),
+                min_abs_q4=float(np.abs(np.asarray(log.q)[sl, :, 3]).min()),
+                _qd=qd[sl],
+                _t=np.asarray(log.t)[0],
+                _e_p=np.linalg.norm(e[sl, :, :3], axis=-1),
+                _e_o=np.linalg.norm(e[sl, :, 3:], axis=-1),
+            )
     return out
 
 
@@ -273,8 +315,10 @@ def moving_target(amplitude=A_TV, period=P_TV):
     sup‖ṗ_d‖ = A 2π/P, sup max_i |p̈_d,i| = A (2π/P)²)."""
     p_star, quat = pose0(q_star())
     w = 2 * np.pi / period
-    tg = _pose_task(lambda t: jnp.asarray(p_star) + amplitude * jnp.sin(w * t) * jnp.array([0.0, 1.0, 0.0]),
-                    lambda t: jnp.asarray(QUAT_D_CASE1))
+    tg = _pose_task(
+        lambda t: jnp.asarray(p_star) + amplitude * jnp.sin(w * t) * jnp.array([0.0, 1.0, 0.0]),
+        lambda t: jnp.asarray(QUAT_D_CASE1),
+    )
     return tg, amplitude * w, amplitude * w**2
 
 
@@ -318,15 +362,38 @@ def theorem1_study(short=False, direction_seed=1) -> dict:
     cc = cert.constants(reg, tol=0.02, max_cells=cells)
     b = theorem1.Bounds(system(), tg)
     for name, const in (("sampled", None), ("certified", cc.constants)):
-        r = theorem1.study(_clik("case1", "euler", law="task"), b, reg, qs, d, scales, gT, T, steps, samples=samples,
-                           refine_steps=10, constants=const)
+        r = theorem1.study(
+            _clik("case1", "euler", law="task"),
+            b,
+            reg,
+            qs,
+            d,
+            scales,
+            gT,
+            T,
+            steps,
+            samples=samples,
+            refine_steps=10,
+            constants=const,
+        )
         out.setdefault("constant", {})[name] = r
     out["certificate"] = cc
     tv, speed, accel = moving_target()
     reg_tv = theorem1.Region.around(qs, R_T1, 0.0, steps * T)
     cc_tv = cert.constants(reg_tv, ref_speed=speed, ref_accel=accel, tol=0.02, max_cells=cells)
-    out["time_varying"] = theorem1.study(Clik(system(), tv, law="task"), theorem1.Bounds(system(), tv), reg_tv, qs, d,
-                                         scales, gT, T, steps, constants=cc_tv.constants, abs_tol=1e-4)
+    out["time_varying"] = theorem1.study(
+        Clik(system(), tv, law="task"),
+        theorem1.Bounds(system(), tv),
+        reg_tv,
+        qs,
+        d,
+        scales,
+        gT,
+        T,
+        steps,
+        constants=cc_tv.constants,
+        abs_tol=1e-4,
+    )
     out["time_varying"]["reference"] = dict(amplitude=A_TV, period=P_TV, speed=speed, accel=accel)
     pc = PriorityClik(system(), level_constraints(tg))
     out["levels"] = theorem1.study_levels(pc, cc.constants, reg, qs, d, scales, gT, T, steps)

@@ -45,8 +45,11 @@ METRICS = ("max_e", "rms_e", "min_limit_margin", "max_velocity_ratio", "effort",
 
 
 def _equality_rows(ro: sim.Rollout):
-    idx = [np.arange(sl.start, sl.stop) for _, name, sl in ro.rows
-           if next(c for c in ro.constraints if c.name == name).kind == task.EQUALITY]
+    idx = [
+        np.arange(sl.start, sl.stop)
+        for _, name, sl in ro.rows
+        if next(c for c in ro.constraints if c.name == name).kind == task.EQUALITY
+    ]
     return np.concatenate(idx) if idx else np.zeros(0, int)
 
 
@@ -95,10 +98,19 @@ def metrics(ro: sim.Rollout, log, weights=None):
     rng = jnp.where(jnp.isfinite(hi - lo), hi - lo, 1.0)
     margin = jnp.minimum(log.q - lo, hi - log.q) / rng
     margin = jnp.where(jnp.isfinite(margin), margin, 1.0)
-    out = dict(max_e=jnp.max(jnp.abs(e)), rms_e=jnp.sqrt(jnp.mean(e**2)), min_limit_margin=jnp.min(margin),
-               max_velocity_ratio=jnp.max(jnp.abs(log.qd) / vmax), effort=jnp.mean(0.5 * jnp.sum(log.u**2, axis=-1)),
-               min_scale=jnp.min(log.scales))
-    w = dict(rms_e=1.0, margin=0.0, effort=0.0) if weights is None else {**dict(rms_e=0.0, margin=0.0, effort=0.0), **weights}
+    out = dict(
+        max_e=jnp.max(jnp.abs(e)),
+        rms_e=jnp.sqrt(jnp.mean(e**2)),
+        min_limit_margin=jnp.min(margin),
+        max_velocity_ratio=jnp.max(jnp.abs(log.qd) / vmax),
+        effort=jnp.mean(0.5 * jnp.sum(log.u**2, axis=-1)),
+        min_scale=jnp.min(log.scales),
+    )
+    w = (
+        dict(rms_e=1.0, margin=0.0, effort=0.0)
+        if weights is None
+        else {**dict(rms_e=0.0, margin=0.0, effort=0.0), **weights}
+    )
     out["cost"] = w["rms_e"] * out["rms_e"] - w["margin"] * out["min_limit_margin"] + w["effort"] * out["effort"]
     return out
 
@@ -112,8 +124,18 @@ def _runner(ro, names, T, steps, weights, q0, qd0):
     return one
 
 
-def sweep(ro: sim.Rollout, q0, *, duration: float, grid: dict, qd0=None, chunk: int = 64, weights=None,
-          progress: bool = True, devices=None) -> dict:
+def sweep(
+    ro: sim.Rollout,
+    q0,
+    *,
+    duration: float,
+    grid: dict,
+    qd0=None,
+    chunk: int = 64,
+    weights=None,
+    progress: bool = True,
+    devices=None,
+) -> dict:
     """Rollouts of `ro` over the Cartesian product of `grid` ({name: values}); returns
     dict(names, axes, shape, metrics {name: array of the grid's shape}, best (index, params, cost)).
 
@@ -150,11 +172,11 @@ def sweep(ro: sim.Rollout, q0, *, duration: float, grid: dict, qd0=None, chunk: 
         steps = max(1, int(round(duration / T)))
         fn = _sweep_fn(ro, tuple(traced), float(T), steps, weights, q0, qd0, mesh)
         for s in range(0, len(pts), step):
-            blk = pts[s:s + step]
+            blk = pts[s : s + step]
             pad = np.concatenate([blk, np.repeat(blk[-1:], step - len(blk), axis=0)]) if len(blk) < step else blk
             out = jax.device_get(fn(jnp.asarray(pad))) if mesh is None else _shard.run(fn, mesh, (pad,))
             for m in METRICS:
-                res[m][iT, s:s + len(blk)] = np.asarray(out[m])[: len(blk)]
+                res[m][iT, s : s + len(blk)] = np.asarray(out[m])[: len(blk)]
             bar.update(1)
     bar.close()
     # back to the grid's axis order
@@ -169,8 +191,9 @@ def sweep(ro: sim.Rollout, q0, *, duration: float, grid: dict, qd0=None, chunk: 
         out[m] = arr.reshape(shape)
     cost = np.where(np.isfinite(out["cost"]), out["cost"], np.inf)
     ib = np.unravel_index(int(np.argmin(cost)), shape)
-    best = dict(index=[int(i) for i in ib], params={k: float(axes[j][ib[j]]) for j, k in enumerate(names)},
-                cost=float(cost[ib]))
+    best = dict(
+        index=[int(i) for i in ib], params={k: float(axes[j][ib[j]]) for j, k in enumerate(names)}, cost=float(cost[ib])
+    )
     return dict(names=names, axes=[a.tolist() for a in axes], shape=shape, metrics=out, best=best)
 
 
@@ -209,7 +232,14 @@ _COST_CACHE = {}
 
 
 def _cost_fn(ro, names, steps, weights, q0, qd0):
-    key = (id(ro), names, steps, weights, q0.tobytes() if hasattr(q0, "tobytes") else bytes(np.asarray(q0)), bytes(np.asarray(qd0)))
+    key = (
+        id(ro),
+        names,
+        steps,
+        weights,
+        q0.tobytes() if hasattr(q0, "tobytes") else bytes(np.asarray(q0)),
+        bytes(np.asarray(qd0)),
+    )
     if key in _COST_CACHE:
         return _COST_CACHE[key][1]
     w = None if weights is None else dict(weights)
@@ -223,8 +253,18 @@ def _cost_fn(ro, names, steps, weights, q0, qd0):
     return fn
 
 
-def tune(ro: sim.Rollout, q0, params0: dict, *, duration: float, qd0=None, weights=None, iters: int = 20,
-         lr: float = 0.2, progress: bool = False) -> dict:
+def tune(
+    ro: sim.Rollout,
+    q0,
+    params0: dict,
+    *,
+    duration: float,
+    qd0=None,
+    weights=None,
+    iters: int = 20,
+    lr: float = 0.2,
+    progress: bool = False,
+) -> dict:
     """Gradient-based tuning of the gains in `params0` with optax Adam on log-gains. Returns
     dict(params (best evaluated), cost, history [(params, cost)])."""
     names = list(params0)

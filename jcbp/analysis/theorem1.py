@@ -116,11 +116,16 @@ class Constants:
     argext: dict = field(default_factory=dict)
 
     def as_dict(self):
-        d = {k: getattr(self, k) for k in ("sigma_star", "delta", "delta_prime", "omega", "mu", "nu", "m", "status", "samples")}
+        d = {
+            k: getattr(self, k)
+            for k in ("sigma_star", "delta", "delta_prime", "omega", "mu", "nu", "m", "status", "samples")
+        }
         d["sampled"] = self.sampled
         d["argext"] = {k: np.asarray(v).tolist() for k, v in self.argext.items()}
         d["delta_prime"] = None if not np.isfinite(self.delta_prime) else self.delta_prime
-        d["nu_lemma"] = "Lagrange remainder per row, |r_i| <= mu/2 ||theta~||^2, ||r|| <= sqrt(m) mu/2 (Falco & Natale 2011, Lemma 1)"
+        d["nu_lemma"] = (
+            "Lagrange remainder per row, |r_i| <= mu/2 ||theta~||^2, ||r|| <= sqrt(m) mu/2 (Falco & Natale 2011, Lemma 1)"
+        )
         return d
 
 
@@ -166,7 +171,7 @@ class Bounds:
         N, c = len(th), self._chunk
         out = []
         for s in range(0, N, c):
-            blk = th[s:s + c]
+            blk = th[s : s + c]
             pad = np.concatenate([blk, np.repeat(blk[-1:], c - len(blk), axis=0)]) if len(blk) < c else blk
             out.append(np.asarray(self._batch(jnp.asarray(pad)))[: len(blk)])
         return np.concatenate(out)
@@ -190,7 +195,9 @@ class Bounds:
         state = opt.init(jnp.asarray(z))
         best, best_z = np.full((Q, K), -np.inf), z.copy()
         for it in range(steps + 1):
-            pts = np.concatenate([z[:, :, None, :], z[:, :, None, :] + eye, z[:, :, None, :] - eye], axis=2)  # (Q, K, 1+2d, d)
+            pts = np.concatenate(
+                [z[:, :, None, :], z[:, :, None, :] + eye, z[:, :, None, :] - eye], axis=2
+            )  # (Q, K, 1+2d, d)
             v = self._eval(to_theta(pts).reshape(-1, d)).reshape(Q, K, 1 + 2 * d, 4)
             v = sign[:, None, None] * v[np.arange(Q), :, :, np.arange(Q)]  # quantity k at its own points (Q, K, 1+2d)
             val = v[..., 0]
@@ -198,7 +205,7 @@ class Bounds:
             best, best_z = np.where(better, val, best), np.where(better[..., None], z, best_z)
             if it == steps:
                 break
-            g = (v[..., 1:1 + d] - v[..., 1 + d:]) / (2 * h)
+            g = (v[..., 1 : 1 + d] - v[..., 1 + d :]) / (2 * h)
             g = np.where(np.isfinite(g), g, 0.0)
             upd, state = opt.update(jnp.asarray(-g), state, jnp.asarray(z))  # optax minimises: ascend
             z = np.asarray(optax.apply_updates(jnp.asarray(z), upd))
@@ -218,15 +225,26 @@ class Bounds:
         done = 0
         while done < samples:
             key, sub = jax.random.split(key)
-            th = lo + (hi - lo) * jax.random.uniform(sub, (chunk, self.n + 1), dtype=lo.dtype)  # fixed chunk shape: one compile
+            th = lo + (hi - lo) * jax.random.uniform(
+                sub, (chunk, self.n + 1), dtype=lo.dtype
+            )  # fixed chunk shape: one compile
             vals.append(np.asarray(self._batch(th)))
             thetas.append(np.asarray(th))
             done += chunk
         th, v = np.concatenate(thetas)[:samples], np.concatenate(vals)[:samples]
         return th, v
 
-    def constants(self, region: Region, *, samples: int = 4096, key=None, top_k: int = 8, refine_steps: int = 30,
-                  lr: float = 0.05, chunk: int = 4096) -> Constants:
+    def constants(
+        self,
+        region: Region,
+        *,
+        samples: int = 4096,
+        key=None,
+        top_k: int = 8,
+        refine_steps: int = 30,
+        lr: float = 0.05,
+        chunk: int = 4096,
+    ) -> Constants:
         """σ*, δ, δ', ω, μ, ν over the region (sampling + optax refinement)."""
         key = jax.random.PRNGKey(0) if key is None else key
         th, v = self.sample(region, samples, key, chunk=min(chunk, samples))
@@ -252,8 +270,19 @@ class Bounds:
         sigma = max(sigma, 0.0)
         singular = not (sigma > SINGULAR_RTOL * delta**2)
         dp = np.inf if singular else delta / sigma
-        return Constants(sigma_star=sigma, delta=delta, delta_prime=dp, omega=omega, mu=mu, nu=np.sqrt(self.m) * mu / 2,
-                         m=self.m, status=SINGULAR if singular else OK, samples=int(samples), sampled=sampled, argext=arg)
+        return Constants(
+            sigma_star=sigma,
+            delta=delta,
+            delta_prime=dp,
+            omega=omega,
+            mu=mu,
+            nu=np.sqrt(self.m) * mu / 2,
+            m=self.m,
+            status=SINGULAR if singular else OK,
+            samples=int(samples),
+            sampled=sampled,
+            argext=arg,
+        )
 
 
 # Lemma 2 and the admissible sets ----------------------------------------------------------------
@@ -349,35 +378,80 @@ def empirical(clik, q0s, gammas, T, steps, t0=0.0, rel_tol=1e-2, abs_tol=1e-6):
     e0 = en[0, :, 0]
     bad = ~np.isfinite(en).all(axis=-1) | (en.max(axis=-1) >= 1e3)
     conv = ~bad & (en[..., -1] < rel_tol * e0[None] + abs_tol)
-    return dict(e0=e0, e_norm=en, converged=conv, q=np.asarray(log.q).reshape(G, E, steps, -1), t=np.asarray(log.t)[0],
-                e=np.asarray(log.e).reshape(G, E, steps, -1))
+    return dict(
+        e0=e0,
+        e_norm=en,
+        converged=conv,
+        q=np.asarray(log.q).reshape(G, E, steps, -1),
+        t=np.asarray(log.t)[0],
+        e=np.asarray(log.e).reshape(G, E, steps, -1),
+    )
 
 
-def study(clik, bounds: Bounds, region: Region, q_ref, direction, scales, gamma_T, T, steps, *, samples=4096,
-          refine_steps=20, key=None, abs_tol=1e-6, constants: Constants | None = None) -> dict:
+def study(
+    clik,
+    bounds: Bounds,
+    region: Region,
+    q_ref,
+    direction,
+    scales,
+    gamma_T,
+    T,
+    steps,
+    *,
+    samples=4096,
+    refine_steps=20,
+    key=None,
+    abs_tol=1e-6,
+    constants: Constants | None = None,
+) -> dict:
     """The bound and the empirical boundary together: constants over the region (sampled by `bounds`,
     or the given ones, e.g. `certify.Certifier`'s), the admissible sets on the (γ, ‖e₀‖) grid of the
     rollouts, Euler CLIK rollouts (4.62) from q_ref + s d, and the soundness counts: where the theorem
     admits (γ, e₀) and the run stays in Q, the run must converge and stay under the envelope (4.72)."""
-    c = bounds.constants(region, samples=samples, key=key, refine_steps=refine_steps) if constants is None else constants
+    c = (
+        bounds.constants(region, samples=samples, key=key, refine_steps=refine_steps)
+        if constants is None
+        else constants
+    )
     gammas = np.asarray(gamma_T, float) / T
     q0s = grid_start_configurations(q_ref, direction, scales)
     emp = empirical(clik, q0s, gammas, T, steps, t0=region.t_lo, abs_tol=abs_tol)
     G, E = emp["converged"].shape
     adm = admissible(gammas[:, None], emp["e0"][None, :], T, c)
     env = envelope(np.broadcast_to(emp["e0"][None], (G, E)), adm["alpha"], adm["e_s"], steps)
-    in_q = region.contains(emp["q"], emp["t"][None, None, :]).all(axis=-1) if region.t_hi > region.t_lo else \
-        region.contains(emp["q"]).all(axis=-1)
+    in_q = (
+        region.contains(emp["q"], emp["t"][None, None, :]).all(axis=-1)
+        if region.t_hi > region.t_lo
+        else region.contains(emp["q"]).all(axis=-1)
+    )
     under = np.all(emp["e_norm"] <= env * (1 + 1e-9) + 1e-12, axis=-1)
     applies = adm["any"] & in_q
-    return dict(constants=c, gamma=gammas, gamma_T=np.asarray(gamma_T, float), T=T, e0=emp["e0"], converged=emp["converged"],
-                admissible_469=adm["A"], admissible_470=adm["B"], admissible=adm["any"], stays_in_Q=in_q,
-                under_envelope=under, e_norm=emp["e_norm"], e=emp["e"], envelope=env,
-                counts=dict(grid=int(G * E), admissible=int(adm["any"].sum()), admissible_in_Q=int(applies.sum()),
-                            converged=int(emp["converged"].sum()),
-                            admitted_but_diverged=int((applies & ~emp["converged"]).sum()),
-                            admitted_above_envelope=int((applies & ~under).sum())),
-                gamma_max_469=gamma_max_469(T, c.nu, c.delta_prime, c.omega) if c.status == OK else 0.0)
+    return dict(
+        constants=c,
+        gamma=gammas,
+        gamma_T=np.asarray(gamma_T, float),
+        T=T,
+        e0=emp["e0"],
+        converged=emp["converged"],
+        admissible_469=adm["A"],
+        admissible_470=adm["B"],
+        admissible=adm["any"],
+        stays_in_Q=in_q,
+        under_envelope=under,
+        e_norm=emp["e_norm"],
+        e=emp["e"],
+        envelope=env,
+        counts=dict(
+            grid=int(G * E),
+            admissible=int(adm["any"].sum()),
+            admissible_in_Q=int(applies.sum()),
+            converged=int(emp["converged"].sum()),
+            admitted_but_diverged=int((applies & ~emp["converged"]).sum()),
+            admitted_above_envelope=int((applies & ~under).sum()),
+        ),
+        gamma_max_469=gamma_max_469(T, c.nu, c.delta_prime, c.omega) if c.status == OK else 0.0,
+    )
 
 
 # Theorem 1 for prioritised levels (jcbp/analysis/README.md, "Theorem 1 for several priority levels") ----------
@@ -392,19 +466,39 @@ def priority_constants(c: Constants, dims) -> Constants:
     if sum(dims) != c.m or any(x < 1 for x in dims):
         raise ValueError(f"level sizes {dims} must be positive and add up to the stacked task's m = {c.m}")
     if c.status != OK:
-        return Constants(sigma_star=c.sigma_star, delta=c.delta, delta_prime=np.inf, omega=c.omega, mu=c.mu, nu=np.inf,
-                         m=c.m, status=c.status, samples=c.samples)
+        return Constants(
+            sigma_star=c.sigma_star,
+            delta=c.delta,
+            delta_prime=np.inf,
+            omega=c.omega,
+            mu=c.mu,
+            nu=np.inf,
+            m=c.m,
+            status=c.status,
+            samples=c.samples,
+        )
     eta = 1 / np.sqrt(c.sigma_star)
     L = len(dims)
     a = np.array([eta * (1 + c.delta * eta) ** (L - 1 - j) for j in range(L)])
     A = float(a.max())
     nu = float(sum(np.sqrt(x) for x in dims) * c.mu / 2)
-    return Constants(sigma_star=c.sigma_star, delta=c.delta, delta_prime=A, omega=float(c.omega * a.sum() / A), mu=c.mu,
-                     nu=nu, m=c.m, status=OK, samples=c.samples, sampled=dict(levels=list(dims), a=a.tolist()))
+    return Constants(
+        sigma_star=c.sigma_star,
+        delta=c.delta,
+        delta_prime=A,
+        omega=float(c.omega * a.sum() / A),
+        mu=c.mu,
+        nu=nu,
+        m=c.m,
+        status=OK,
+        samples=c.samples,
+        sampled=dict(levels=list(dims), a=a.tolist()),
+    )
 
 
-def study_levels(pclik, constants: Constants, region: Region, q_ref, direction, scales, gamma_T, T, steps, *,
-                 abs_tol=1e-6) -> dict:
+def study_levels(
+    pclik, constants: Constants, region: Region, q_ref, direction, scales, gamma_T, T, steps, *, abs_tol=1e-6
+) -> dict:
     """The L-level condition against `PriorityClik` rollouts (Euler) from q_ref + s d over γ = γT/T:
     s_0 = Σ_l ‖e_l,0‖ per start, the sets of `admissible` with `priority_constants`, the envelope
     (4.72) against s_k, and the counts (as `study`: where it admits and the run stays in Q, the run
@@ -422,13 +516,29 @@ def study_levels(pclik, constants: Constants, region: Region, q_ref, direction, 
     in_q = region.contains(emp["q"]).all(axis=-1)
     under = np.all(s <= env * (1 + 1e-9) + 1e-12, axis=-1)
     applies = adm["any"] & in_q
-    return dict(constants=ce, stacked=constants, gamma=gammas, gamma_T=np.asarray(gamma_T, float), T=T, s0=s0,
-                converged=emp["converged"], admissible=adm["any"], stays_in_Q=in_q, under_envelope=under, s=s,
-                e=emp["e"], envelope=env,
-                counts=dict(grid=int(G * E), admissible=int(adm["any"].sum()), admissible_in_Q=int(applies.sum()),
-                            converged=int(emp["converged"].sum()),
-                            admitted_but_diverged=int((applies & ~emp["converged"]).sum()),
-                            admitted_above_envelope=int((applies & ~under).sum())))
+    return dict(
+        constants=ce,
+        stacked=constants,
+        gamma=gammas,
+        gamma_T=np.asarray(gamma_T, float),
+        T=T,
+        s0=s0,
+        converged=emp["converged"],
+        admissible=adm["any"],
+        stays_in_Q=in_q,
+        under_envelope=under,
+        s=s,
+        e=emp["e"],
+        envelope=env,
+        counts=dict(
+            grid=int(G * E),
+            admissible=int(adm["any"].sum()),
+            admissible_in_Q=int(applies.sum()),
+            converged=int(emp["converged"].sum()),
+            admitted_but_diverged=int((applies & ~emp["converged"]).sum()),
+            admitted_above_envelope=int((applies & ~under).sum()),
+        ),
+    )
 
 
 def boundary(gamma, T, c: Constants, e_grid):

@@ -75,8 +75,9 @@ def variant(key: str, title: str, build_variant, *args, method: str = "fast"):
     (`build_variant(*args, short=, method=)`), so `cases.get` treats every variant alike."""
     from types import SimpleNamespace
 
-    return SimpleNamespace(KEY=key, TITLE=title,
-                           build=lambda short=False, method=method: build_variant(*args, short=short, method=method))
+    return SimpleNamespace(
+        KEY=key, TITLE=title, build=lambda short=False, method=method: build_variant(*args, short=short, method=method)
+    )
 
 
 def _numpy(log):
@@ -158,8 +159,11 @@ def report(res: Result) -> dict:
         min_scale=[float(x) for x in log.scales.min(axis=0)],
         max_limit_violation={k: max(v[k] for v in viol) for k in viol[0]},
         mean_iterations=float(log.iterations.sum(axis=1).mean()),
-        cycles_by_status={esns.STATUS_NAMES[c]: [int(x) for x in (log.status == c).sum(axis=0)]
-                          for c in sorted(esns.STATUS_NAMES) if (log.status == c).any()},
+        cycles_by_status={
+            esns.STATUS_NAMES[c]: [int(x) for x in (log.status == c).sum(axis=0)]
+            for c in sorted(esns.STATUS_NAMES)
+            if (log.status == c).any()
+        },
         solve_us_median=float(res.us_per_cycle[scen.phases.index(ph)]),
         compile_s=[round(c, 2) for c in res.compile_s],
         any_nan=bool(any(np.isnan(lg.q).any() for lg in res.logs)),

@@ -35,7 +35,9 @@ def system():
 
 
 def constraints(sys_):
-    tool = task.Cylinder([0.0, 0.0, BASE_OFFSET], [0.0, 0.0, 1.0], radius=RADIUS, height=HEIGHT, poc=("iiwa7", "flange"))
+    tool = task.Cylinder(
+        [0.0, 0.0, BASE_OFFSET], [0.0, 0.0, 1.0], radius=RADIUS, height=HEIGHT, poc=("iiwa7", "flange")
+    )
     eq, iq = task.tangent(tool, task.Plane(EDGE.mean(axis=0), SURFACE_NORMAL), task.Segment(*EDGE))
     return [eq, iq, task.joint_position_limits(sys_, "iiwa7")]
 
@@ -47,17 +49,36 @@ def _claims(res):
     iq = log.e[:, row_slice(ro, "tangent_iq")][:, 0]
     lo, hi = float(np.linalg.norm(EDGE[1] - EDGE[0])) / 2, HEIGHT - float(np.linalg.norm(EDGE[1] - EDGE[0])) / 2
     iq_viol = np.maximum(np.maximum(lo - iq, iq - hi), 0.0)
-    return dict(e_eq_initial=float(eq[0]), e_eq_final=float(eq[-1]), e_iq_violation_initial_m=float(iq_viol[0]),
-                e_iq_violation_final_m=float(iq_viol[-1]),
-                t_eq_within_1mm=float(log.t[np.nonzero(eq < 1e-3)[0][0]]) if (eq < 1e-3).any() else None)
+    return dict(
+        e_eq_initial=float(eq[0]),
+        e_eq_final=float(eq[-1]),
+        e_iq_violation_initial_m=float(iq_viol[0]),
+        e_iq_violation_final_m=float(iq_viol[-1]),
+        t_eq_within_1mm=float(log.t[np.nonzero(eq < 1e-3)[0][0]]) if (eq < 1e-3).any() else None,
+    )
 
 
 def build(short: bool = False, method: str = "fast") -> Scenario:
     sys_ = system()
     r = sys_.robots[0]
-    ro = sim.Rollout(sys_, [constraints(sys_)], T=CYCLE, method=method, gains=task.Gains(K=K),
-                     overrides={"joint_position_limits": task.Gains(K=10.0, v_max=r.qd_max)})
-    return Scenario(KEY, TITLE, sys_, [Phase("process", ro, 3.0 if short else DURATION)], kin.home(r), claims=_claims,
-                    assumptions=("tool r = 5 mm, h = 40 mm, base 20 mm out of the flange",
-                                 "edge: 20 mm at (0.5, 0, 0.3) m, 45° down from +y, surface normal +x; start at home",
-                                 "joint position limits (4.9) with K = 10 on the same level"))
+    ro = sim.Rollout(
+        sys_,
+        [constraints(sys_)],
+        T=CYCLE,
+        method=method,
+        gains=task.Gains(K=K),
+        overrides={"joint_position_limits": task.Gains(K=10.0, v_max=r.qd_max)},
+    )
+    return Scenario(
+        KEY,
+        TITLE,
+        sys_,
+        [Phase("process", ro, 3.0 if short else DURATION)],
+        kin.home(r),
+        claims=_claims,
+        assumptions=(
+            "tool r = 5 mm, h = 40 mm, base 20 mm out of the flange",
+            "edge: 20 mm at (0.5, 0, 0.3) m, 45° down from +y, surface normal +x; start at home",
+            "joint position limits (4.9) with K = 10 on the same level",
+        ),
+    )

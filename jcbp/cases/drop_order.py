@@ -30,8 +30,9 @@ CYCLE = 0.001
 BASE_Y_MAX = 1.4  # [m]
 BASE_VEL = 0.1  # [m/s]
 DURATION = 16.0  # [s]
-Q0 = np.array([0, 0, 0, 2.3562, 0.7854, 0, -1.5708, -0.5847, 0.5236, -0.4363,
-               0.7854, -0.7854, 0, 1.5708, 0.5847, -0.5236, 0.4363])
+Q0 = np.array(
+    [0, 0, 0, 2.3562, 0.7854, 0, -1.5708, -0.5847, 0.5236, -0.4363, 0.7854, -0.7854, 0, 1.5708, 0.5847, -0.5236, 0.4363]
+)
 
 
 def system():
@@ -44,13 +45,17 @@ def system():
 def task_levels(sys_):
     q0 = jnp.asarray(Q0)
     base0 = q0[:3]
-    base = task.Constraint(lambda poses, q, t: q[:3] - (base0 + jnp.array([0.0, BASE_VEL, 0.0]) * t), 3, (),
-                           name="base_sideways", robots=(ROBOT,))
+    base = task.Constraint(
+        lambda poses, q, t: q[:3] - (base0 + jnp.array([0.0, BASE_VEL, 0.0]) * t),
+        3,
+        (),
+        name="base_sideways",
+        robots=(ROBOT,),
+    )
     holds = []
     for side in ("left", "right"):
         p0, _ = kin.system_frame_pose(sys_, q0, ROBOT, f"{side}_tcp")
-        holds.append(task.coincident(task.Point(np.zeros(3), poc=(ROBOT, f"{side}_tcp")),
-                                     task.Point(np.asarray(p0))))
+        holds.append(task.coincident(task.Point(np.zeros(3), poc=(ROBOT, f"{side}_tcp")), task.Point(np.asarray(p0))))
     r = sys_.robots[0]
     joints = task.joint_position_limits(sys_, ROBOT)
     overrides = {joints.name: task.Gains(K=10.0, v_max=r.qd_max)}
@@ -64,13 +69,24 @@ def _claims(res):
         idx = np.nonzero(log.scales[:, k] <= 1e-9)[0]
         dropped_at[k + 1] = float(log.t[idx[0]]) if idx.size else None
     order = [k for k, t in sorted(dropped_at.items(), key=lambda kv: (kv[1] is None, kv[1])) if t is not None]
-    return dict(drop_order=order, t_dropped={str(k): v for k, v in dropped_at.items()},
-                base_y_final_m=float(log.q[-1, 1]), thesis=dict(drop_order=[3, 2]))
+    return dict(
+        drop_order=order,
+        t_dropped={str(k): v for k, v in dropped_at.items()},
+        base_y_final_m=float(log.q[-1, 1]),
+        thesis=dict(drop_order=[3, 2]),
+    )
 
 
 def build(short: bool = False, method: str = "fast") -> Scenario:
     sys_ = system()
     levels, overrides = task_levels(sys_)
     ro = sim.Rollout(sys_, levels, T=CYCLE, method=method, gains=task.Gains(K=100.0), overrides=overrides)
-    return Scenario(KEY, TITLE, sys_, [Phase("process", ro, 4.0 if short else DURATION)], Q0, claims=_claims,
-                    assumptions=(f"base y_d(t) = {BASE_VEL} m/s · t for {DURATION:g} s",))
+    return Scenario(
+        KEY,
+        TITLE,
+        sys_,
+        [Phase("process", ro, 4.0 if short else DURATION)],
+        Q0,
+        claims=_claims,
+        assumptions=(f"base y_d(t) = {BASE_VEL} m/s · t for {DURATION:g} s",),
+    )

@@ -33,11 +33,19 @@ IIWA_BEAMS = np.array([[0.0, 0.0, 1.0], [np.sin(TILT), 0.0, np.cos(TILT)], [0.0,
 
 
 VARIANTS = {  # key, title, assumptions
-    "agilus": ("3.4.2-A", "laser tracing: AGILUS beam through a target tracing AB and back",
-               ("AB from (0.55, −0.25, 0) to (0.55, 0.25, 0) m, AGILUS at the origin, start at home",)),
-    "iiwa": ("3.4.2-A-iiwa", "laser tracing: iiwa with three beams tracing three segments",
-             ("three beams on the flange: tool axis, tilted 20° about flange y and x",
-              "segments: the beams' floor hits while the flange translates 0.3 m along y; start at home")),
+    "agilus": (
+        "3.4.2-A",
+        "laser tracing: AGILUS beam through a target tracing AB and back",
+        ("AB from (0.55, −0.25, 0) to (0.55, 0.25, 0) m, AGILUS at the origin, start at home",),
+    ),
+    "iiwa": (
+        "3.4.2-A-iiwa",
+        "laser tracing: iiwa with three beams tracing three segments",
+        (
+            "three beams on the flange: tool axis, tilted 20° about flange y and x",
+            "segments: the beams' floor hits while the flange translates 0.3 m along y; start at home",
+        ),
+    ),
 }
 
 
@@ -80,8 +88,11 @@ def _claims(res):
     rows = np.concatenate([np.arange(sl.start, sl.stop) for _, name, sl in ro.rows if name.startswith("laser_")])
     err = np.abs(log.e[:, rows]).max(axis=1)
     after = log.t >= 1.0
-    return dict(e_initial=float(err[0]), max_abs_e_after_1s=float(err[after].max()),
-                t_within_1mm=float(log.t[np.nonzero(err < 1e-3)[0][0]]) if (err < 1e-3).any() else None)
+    return dict(
+        e_initial=float(err[0]),
+        max_abs_e_after_1s=float(err[after].max()),
+        t_within_1mm=float(log.t[np.nonzero(err < 1e-3)[0][0]]) if (err < 1e-3).any() else None,
+    )
 
 
 def build_variant(which: str, short: bool = False, method: str = "fast") -> Scenario:
@@ -94,10 +105,23 @@ def build_variant(which: str, short: bool = False, method: str = "fast") -> Scen
         cons = _beam_task("iiwa7", "flange", IIWA_BEAMS, iiwa_segments())
     cons += [task.joint_position_limits(sys_, sys_.names[0])]
     r = sys_.robots[0]
-    ro = sim.Rollout(sys_, [cons], T=CYCLE, method=method, gains=task.Gains(K=K),
-                     overrides={"joint_position_limits": task.Gains(K=10.0, v_max=r.qd_max)})
-    return Scenario(key, title, sys_, [Phase("process", ro, 2.0 if short else DURATION)], kin.home(r),
-                    claims=_claims, assumptions=notes + ("joint position limits (4.9) with K = 10 on the same level",))
+    ro = sim.Rollout(
+        sys_,
+        [cons],
+        T=CYCLE,
+        method=method,
+        gains=task.Gains(K=K),
+        overrides={"joint_position_limits": task.Gains(K=10.0, v_max=r.qd_max)},
+    )
+    return Scenario(
+        key,
+        title,
+        sys_,
+        [Phase("process", ro, 2.0 if short else DURATION)],
+        kin.home(r),
+        claims=_claims,
+        assumptions=notes + ("joint position limits (4.9) with K = 10 on the same level",),
+    )
 
 
 agilus = variant(*VARIANTS["agilus"][:2], build_variant, "agilus")

@@ -48,15 +48,20 @@ def task_levels(sys_: kin.System, q0):
         return jnp.atleast_1d(poses[poc_base][0][1] - s)
 
     base = Constraint(base_y, 1, (poc_base,), name="base_y")
-    left = task.coincident(task.Point(np.zeros(3), poc=(ROBOT, "left_tcp")), task.Point(np.zeros(3), motion=lambda t: star(t)[0]))
-    right = task.coincident(task.Point(np.zeros(3), poc=(ROBOT, "right_tcp")),
-                            task.Point(np.zeros(3), motion=lambda t: circle(t)[0]))
+    left = task.coincident(
+        task.Point(np.zeros(3), poc=(ROBOT, "left_tcp")), task.Point(np.zeros(3), motion=lambda t: star(t)[0])
+    )
+    right = task.coincident(
+        task.Point(np.zeros(3), poc=(ROBOT, "right_tcp")), task.Point(np.zeros(3), motion=lambda t: circle(t)[0])
+    )
     joints = task.joint_position_limits(sys_, ROBOT)
     r = sys_.robot(ROBOT)
     left_elbow = task.link_position((ROBOT, "left_elbow"), [0, 1, 0], *LEFT_ELBOW_Y)
     right_elbow = task.link_position((ROBOT, "right_elbow"), [0, 1, 0], *RIGHT_ELBOW_Y)
-    overrides = {joints.name: task.Gains(K=10.0, D=20.0, v_max=np.asarray(r.qd_max), a_max=np.asarray(r.qdd_max)),
-                 "link_position": task.Gains(K=10.0, D=20.0, v_max=0.5, a_max=5.0)}
+    overrides = {
+        joints.name: task.Gains(K=10.0, D=20.0, v_max=np.asarray(r.qd_max), a_max=np.asarray(r.qdd_max)),
+        "link_position": task.Gains(K=10.0, D=20.0, v_max=0.5, a_max=5.0),
+    }
     return [(joints, base), (left_elbow, left), (right_elbow, right)], overrides
 
 
@@ -72,7 +77,9 @@ def _claims(res):
     for k in range(log.scales.shape[1]):
         idx = np.nonzero(log.scales[:, k] < 1 - 1e-9)[0]
         below[f"level_{k + 1}"] = float(log.t[idx[0]]) if idx.size else None
-    return dict(t_scale_below_1=below, thesis=dict(t_scale_below_1={"level_1": None, "level_2": 5.86, "level_3": 5.634}))
+    return dict(
+        t_scale_below_1=below, thesis=dict(t_scale_below_1={"level_1": None, "level_2": 5.86, "level_3": 5.634})
+    )
 
 
 def build(short: bool = False, method: str = "basic"):
@@ -83,7 +90,16 @@ def build(short: bool = False, method: str = "basic"):
     q0 = np.asarray(kin.home(sys_.robot(ROBOT)))
     levels, overrides = task_levels(sys_, q0)
     ro = sim.Rollout(sys_, levels, T=CYCLE, method=method, gains=task.Gains(K=100.0), overrides=overrides)
-    return Scenario(KEY, TITLE, sys_, [Phase("process", ro, 1.0 if short else 8.0)], q0, claims=_claims,
-                    assumptions=("base y: trapezoidal 0 → 0.5 m in 8 s, cruise 0.08 m/s",
-                                 "circle c0: starts at the right TCP's q0 position (1.6 mm off the circle), trapezoidal in arc length with 2 s acceleration phases",
-                                 "elbow rows shaped with K = 10, v̄ = 0.5 m/s"))
+    return Scenario(
+        KEY,
+        TITLE,
+        sys_,
+        [Phase("process", ro, 1.0 if short else 8.0)],
+        q0,
+        claims=_claims,
+        assumptions=(
+            "base y: trapezoidal 0 → 0.5 m in 8 s, cruise 0.08 m/s",
+            "circle c0: starts at the right TCP's q0 position (1.6 mm off the circle), trapezoidal in arc length with 2 s acceleration phases",
+            "elbow rows shaped with K = 10, v̄ = 0.5 m/s",
+        ),
+    )

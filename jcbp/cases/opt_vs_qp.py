@@ -48,14 +48,20 @@ SHORT = 2.0  # [s]
 Q0 = np.array([-0.9, 2.0, 2.1721, -1.8055, -2.0893, 1.9834, 0.0])  # [rad], 4.3.5-B
 Q0_435A = np.array([-0.7854, 2.0502, 2.0721, -1.6563, -2.0893, 2.0342, 0.0])  # [rad], Tab. 4.3
 CENTRES = ("4.3.5-A", "q0")  # the star centre: the TCP at Tab. 4.3's q0 (the 4.3.5-A path) or at this q0
-CENTRE_TEXT = {"4.3.5-A": "the TCP at Tab. 4.3's q0, i.e. the path of 4.3.5-A (8.9 cm from the TCP at this q0)",
-               "q0": "the TCP at this case's q0"}
+CENTRE_TEXT = {
+    "4.3.5-A": "the TCP at Tab. 4.3's q0, i.e. the path of 4.3.5-A (8.9 cm from the TCP at this q0)",
+    "q0": "the TCP at this case's q0",
+}
 TASK_GAIN = task.Gains(K=50.0)  # (4.5)
 JOINT_K = 10.0  # [1/s], (4.9)
 BIG_M = (1e3, 1e8)
 QP_SOLVER = "quadprog"
-THESIS = {"basic": dict(mean_scale=0.9939, mean_cost=1.0533), "opt": dict(mean_scale=0.9944, mean_cost=1.0459),
-          "qp_M1e3": dict(mean_scale=0.9917, mean_cost=1.0443), "qp_M1e8": dict(mean_scale=0.9944, mean_cost=1.0459)}
+THESIS = {
+    "basic": dict(mean_scale=0.9939, mean_cost=1.0533),
+    "opt": dict(mean_scale=0.9944, mean_cost=1.0459),
+    "qp_M1e3": dict(mean_scale=0.9917, mean_cost=1.0443),
+    "qp_M1e8": dict(mean_scale=0.9944, mean_cost=1.0459),
+}
 
 
 def system():
@@ -75,8 +81,9 @@ def task_levels(sys_: kin.System, centre: str = "4.3.5-A"):
     """One level: TCP position on the star (1 s per ray, centre by `star_centre`), joint position
     limits (4.9), elbow y-velocity within ±0.35 m/s. Returns (levels, overrides)."""
     star = task.star_path(star_centre(sys_, centre), ray_time=1.0)
-    tcp = task.coincident(task.Point(np.zeros(3), poc=iiwa_star.TCP),
-                          task.Point(np.zeros(3), motion=lambda t: star(t)[0]))
+    tcp = task.coincident(
+        task.Point(np.zeros(3), poc=iiwa_star.TCP), task.Point(np.zeros(3), motion=lambda t: star(t)[0])
+    )
     joints = task.joint_position_limits(sys_, "iiwa7")
     elbow = task.link_velocity(("iiwa7", "elbow"), [0.0, 1.0, 0.0], iiwa_star.ELBOW_VY_MAX, -iiwa_star.ELBOW_VY_MAX)
     r = sys_.robot("iiwa7")
@@ -90,8 +97,11 @@ def rollout(sys_, levels, overrides, method):
 
 def problem_fn(sys_, levels, overrides):
     """Jitted (q, q̇, t) → esns.Problem of the task (Tab. 4.1, velocity level), compiled once."""
-    return jax.jit(lambda q, qd, t: task.to_problem(sys_, levels, q, qd, t, control="velocity", gains=TASK_GAIN,
-                                                    overrides=overrides))
+    return jax.jit(
+        lambda q, qd, t: task.to_problem(
+            sys_, levels, q, qd, t, control="velocity", gains=TASK_GAIN, overrides=overrides
+        )
+    )
 
 
 def qp_loop(sys_, levels, overrides, q0, steps, big_m, solver=QP_SOLVER, make_problem=None):
@@ -102,8 +112,14 @@ def qp_loop(sys_, levels, overrides, q0, steps, big_m, solver=QP_SOLVER, make_pr
     make_problem = make_problem or problem_fn(sys_, levels, overrides)
     n = sys_.dof
     q, qd, t = np.asarray(q0, float).copy(), np.zeros(n), 0.0
-    out = dict(t=np.zeros(steps), q=np.zeros((steps, n)), u=np.zeros((steps, n)), scale=np.zeros(steps),
-               cost=np.zeros(steps), failed=np.zeros(steps, bool))
+    out = dict(
+        t=np.zeros(steps),
+        q=np.zeros((steps, n)),
+        u=np.zeros((steps, n)),
+        scale=np.zeros(steps),
+        cost=np.zeros(steps),
+        failed=np.zeros(steps, bool),
+    )
     jax.block_until_ready(make_problem(q, qd, t))  # compile outside the timing
     t0 = time.perf_counter()
     for k in range(steps):
@@ -154,21 +170,39 @@ def _claims(res):
         run = qp_loop(sys_, levels, overrides, scen.q0, steps, M, make_problem=make_problem)
         ok = ~run["failed"]
         row = _row(run["scale"], run["cost"])
-        row.update(failures=int(run["failed"].sum()),
-                   t_first_failure=float(run["t"][run["failed"]][0]) if run["failed"].any() else None,
-                   mean_scale_solved=float(run["scale"][ok].mean()) if ok.any() else None,
-                   mean_cost_solved=float(run["cost"][ok].mean()) if ok.any() else None,
-                   max_limit_violation=limit_violation(sys_, _qp_log(run)), wall_s=round(run["wall_s"], 2))
+        row.update(
+            failures=int(run["failed"].sum()),
+            t_first_failure=float(run["t"][run["failed"]][0]) if run["failed"].any() else None,
+            mean_scale_solved=float(run["scale"][ok].mean()) if ok.any() else None,
+            mean_cost_solved=float(run["cost"][ok].mean()) if ok.any() else None,
+            max_limit_violation=limit_violation(sys_, _qp_log(run)),
+            wall_s=round(run["wall_s"], 2),
+        )
         tab[name] = row
         elbow[name] = max_abs_elbow_vy(sys_, run["q"], run["u"])
-    return dict(tab_4_4=tab, eSNS_limit_violation=viol, max_abs_elbow_vy=elbow, elbow_vy_limit=iiwa_star.ELBOW_VY_MAX,
-                min_scale_by_method={m: float(logs[m].scales.min()) for m in ("basic", "opt")},
-                cycles_by_status_by_method={m: {esns.STATUS_NAMES[c]: int((logs[m].status[:, 0] == c).sum())
-                                                for c in sorted(esns.STATUS_NAMES) if (logs[m].status[:, 0] == c).any()}
-                                            for m in ("basic", "opt")},
-                t_task_dropped={m: [round(float(x), 4) for x in logs[m].t[logs[m].status[:, 0] == esns.TASK_DROPPED]]
-                                for m in ("basic", "opt")},
-                qp_solver=QP_SOLVER, star_centre=scen.extra["centre"], **extra, thesis=dict(tab_4_4=THESIS))
+    return dict(
+        tab_4_4=tab,
+        eSNS_limit_violation=viol,
+        max_abs_elbow_vy=elbow,
+        elbow_vy_limit=iiwa_star.ELBOW_VY_MAX,
+        min_scale_by_method={m: float(logs[m].scales.min()) for m in ("basic", "opt")},
+        cycles_by_status_by_method={
+            m: {
+                esns.STATUS_NAMES[c]: int((logs[m].status[:, 0] == c).sum())
+                for c in sorted(esns.STATUS_NAMES)
+                if (logs[m].status[:, 0] == c).any()
+            }
+            for m in ("basic", "opt")
+        },
+        t_task_dropped={
+            m: [round(float(x), 4) for x in logs[m].t[logs[m].status[:, 0] == esns.TASK_DROPPED]]
+            for m in ("basic", "opt")
+        },
+        qp_solver=QP_SOLVER,
+        star_centre=scen.extra["centre"],
+        **extra,
+        thesis=dict(tab_4_4=THESIS),
+    )
 
 
 def _qp_log(run):
@@ -183,13 +217,22 @@ def build(short: bool = False, method: str = "basic", centre: str = "4.3.5-A") -
     duration = SHORT if short else DURATION
     ro = rollout(sys_, levels, overrides, method)
     steps = int(round(duration / CYCLE))
-    return Scenario(KEY, TITLE, sys_, [Phase("process", ro, duration)], Q0, claims=_claims,
-                    assumptions=(f"star centre: {CENTRE_TEXT[centre]}; star in the world y-z plane, rays "
-                                 "counter-clockwise from +y, out and back in 0.5 s each (our reading of Fig. 4.2)",
-                                 f"joint position limits: (4.9) with K = {JOINT_K:g}, v̄ = q̇_max of Tab. 4.3; at "
-                                 "velocity level no acceleration cap enters the bounds",
-                                 "elbow y-velocity rows bound ė directly (no shaping gain)",
-                                 f"QP route: qpsolvers' {QP_SOLVER} on (4.38) (the thesis used qpOASES); a failed "
-                                 "cycle applies u = 0 and counts with scale 0 and cost 0 in the means",
-                                 "each method runs its own closed loop from q0; the means are over every cycle"),
-                    extra=dict(system=sys_, levels=levels, overrides=overrides, steps=steps, centre=centre))
+    return Scenario(
+        KEY,
+        TITLE,
+        sys_,
+        [Phase("process", ro, duration)],
+        Q0,
+        claims=_claims,
+        assumptions=(
+            f"star centre: {CENTRE_TEXT[centre]}; star in the world y-z plane, rays "
+            "counter-clockwise from +y, out and back in 0.5 s each (our reading of Fig. 4.2)",
+            f"joint position limits: (4.9) with K = {JOINT_K:g}, v̄ = q̇_max of Tab. 4.3; at "
+            "velocity level no acceleration cap enters the bounds",
+            "elbow y-velocity rows bound ė directly (no shaping gain)",
+            f"QP route: qpsolvers' {QP_SOLVER} on (4.38) (the thesis used qpOASES); a failed "
+            "cycle applies u = 0 and counts with scale 0 and cost 0 in the means",
+            "each method runs its own closed loop from q0; the means are over every cycle",
+        ),
+        extra=dict(system=sys_, levels=levels, overrides=overrides, steps=steps, centre=centre),
+    )

@@ -56,8 +56,12 @@ def start_configuration(offset: float = START_OFFSET):
     """q0 with the tip at P_d,0 + offset·(1, 1, 1)/√3: 3 s of point coincidence from home (k = 5)."""
     sys_ = system()
     goal = task.Point(P_D0 + offset * np.ones(3) / np.sqrt(3))
-    reach = sim.Rollout(sys_, [[task.coincident(task.Point(np.zeros(3), poc=(ROBOT, "tcp")), goal),
-                                task.joint_position_limits(sys_, ROBOT)]], T=CYCLE, gains=task.Gains(K=5.0))
+    reach = sim.Rollout(
+        sys_,
+        [[task.coincident(task.Point(np.zeros(3), poc=(ROBOT, "tcp")), goal), task.joint_position_limits(sys_, ROBOT)]],
+        T=CYCLE,
+        gains=task.Gains(K=5.0),
+    )
     _, (q, _, _) = reach(kin.home(sys_.robots[0]), steps=600)
     return np.asarray(q)
 
@@ -67,13 +71,25 @@ def _claims(res):
     e = log.e[:, 0]
     inside = np.nonzero(e < 0)[0]
     t_rec = float(log.t[inside[0]]) if inside.size else None
-    stays = bool(inside.size and np.all(e[inside[0]:] < 1e-6))
-    return dict(t_recover=t_rec, stays_inside=stays, e_initial_m=float(e[0]), e_max_after_recover_m=
-                float(e[inside[0]:].max()) if inside.size else None, thesis=dict(t_recover=0.8))
+    stays = bool(inside.size and np.all(e[inside[0] :] < 1e-6))
+    return dict(
+        t_recover=t_rec,
+        stays_inside=stays,
+        e_initial_m=float(e[0]),
+        e_max_after_recover_m=float(e[inside[0] :].max()) if inside.size else None,
+        thesis=dict(t_recover=0.8),
+    )
 
 
 def build(short: bool = False, method: str = "fast") -> Scenario:
     sys_ = system()
     ro = sim.Rollout(sys_, [[constraint()]], T=CYCLE, method=method, gains=task.Gains(K=K))
-    return Scenario(KEY, TITLE, sys_, [Phase("process", ro, 2.0 if short else 7.0)], start_configuration(), claims=_claims,
-                    assumptions=(f"q0: tip {START_OFFSET} m from P_d,0 along (1,1,1)/√3, reached from home",))
+    return Scenario(
+        KEY,
+        TITLE,
+        sys_,
+        [Phase("process", ro, 2.0 if short else 7.0)],
+        start_configuration(),
+        claims=_claims,
+        assumptions=(f"q0: tip {START_OFFSET} m from P_d,0 along (1,1,1)/√3, reached from home",),
+    )

@@ -38,8 +38,12 @@ def _claims(res):
     v = limit_violation(sys_, log)
     J = np.asarray(jax.vmap(lambda q: kin.jacobian(sys_.robots[0], q, "elbow"))(log.q))
     elbow_vy = np.einsum("sj,sj->s", J[:, 1, :], log.qd)  # (world y row of the linear part)
-    return dict(scale_min=float(log.scales.min()), max_abs_elbow_vy=float(np.abs(elbow_vy).max()),
-                elbow_vy_limit=iiwa_star.ELBOW_VY_MAX, acceleration_limit_violated=bool(v["acceleration"] > 1e-6))
+    return dict(
+        scale_min=float(log.scales.min()),
+        max_abs_elbow_vy=float(np.abs(elbow_vy).max()),
+        elbow_vy_limit=iiwa_star.ELBOW_VY_MAX,
+        acceleration_limit_violated=bool(v["acceleration"] > 1e-6),
+    )
 
 
 def build_variant(control: str, short: bool = False, method: str = "basic") -> Scenario:
@@ -58,11 +62,19 @@ def build_variant(control: str, short: bool = False, method: str = "basic") -> S
         plant = kin.System((r.with_mass_scale(PLANT_MASS_SCALE),))
         kw = dict(metric="inverse_mass", u_ref=sim.damping_reference(K_DAMP, "torque"), plant=plant)
     ro = sim.Rollout(sys_, levels, T=CYCLE, control=control, method=method, gains=task_gain, overrides=overrides, **kw)
-    return Scenario(f"4.3.5-A-{control}", f"iiwa star path (Fig. 4.2) at {control} level", sys_,
-                    [Phase("process", ro, 2.0 if short else 12.0)], q0, claims=_claims,
-                    assumptions=("elbow y-velocity row: D = 40 at second order",) +
-                    ((f"plant masses and inertias ×{PLANT_MASS_SCALE}",) if control == "torque" else ()))
+    return Scenario(
+        f"4.3.5-A-{control}",
+        f"iiwa star path (Fig. 4.2) at {control} level",
+        sys_,
+        [Phase("process", ro, 2.0 if short else 12.0)],
+        q0,
+        claims=_claims,
+        assumptions=("elbow y-velocity row: D = 40 at second order",)
+        + ((f"plant masses and inertias ×{PLANT_MASS_SCALE}",) if control == "torque" else ()),
+    )
 
 
-velocity, acceleration, torque = (variant(f"4.3.5-A-{c}", f"iiwa star path (Fig. 4.2) at {c} level", build_variant, c,
-                                           method="basic") for c in VARIANTS)
+velocity, acceleration, torque = (
+    variant(f"4.3.5-A-{c}", f"iiwa star path (Fig. 4.2) at {c} level", build_variant, c, method="basic")
+    for c in VARIANTS
+)

@@ -66,9 +66,16 @@ def process_task(sys_):
 def _joint_motion(sys_, qa, qb, duration):
     """A joint-space move qa → qb with a sinusoidal profile, for every robot (approach / retreat)."""
     qa, qb = np.asarray(qa, float), np.asarray(qb, float)
-    cons = [task.joint_target(sys_, r.name, (lambda sl: lambda t: jnp.asarray(qa[sl]) + task.sinusoidal(t, duration)[0]
-                                             * jnp.asarray(qb[sl] - qa[sl]))(sys_.slice(r.name)))
-            for r in sys_.robots]
+    cons = [
+        task.joint_target(
+            sys_,
+            r.name,
+            (lambda sl: lambda t: jnp.asarray(qa[sl]) + task.sinusoidal(t, duration)[0] * jnp.asarray(qb[sl] - qa[sl]))(
+                sys_.slice(r.name)
+            ),
+        )
+        for r in sys_.robots
+    ]
     return [cons]
 
 
@@ -99,8 +106,13 @@ def approach_path(scene, q_home, candidates, info):
     if found is None:
         raise RuntimeError("approach: no collision-free path to any of the 10 best targets")
     k, traj, path = found
-    info.update(planner="OMPL RRT-Connect", target_rank=k, waypoints=len(path.q), path_s=float(traj.t[-1]),
-                path_min_distance=float(search.check_path(scene, path.q)))
+    info.update(
+        planner="OMPL RRT-Connect",
+        target_rank=k,
+        waypoints=len(path.q),
+        path_s=float(traj.t[-1]),
+        path_min_distance=float(search.check_path(scene, path.q)),
+    )
     return traj, candidates[k]
 
 
@@ -109,7 +121,9 @@ def _claims(res):
     ang = log.e[:, row_slice(ph.rollout, "angle_line_plane")][:, 0]
     pos = np.linalg.norm(log.e[:, row_slice(ph.rollout, "coincident")], axis=1)
     bad = np.nonzero(ang < -1e-6)[0]
-    t_ok = float(log.t[bad[-1] + 1] - log.t[0]) if bad.size and bad[-1] + 1 < len(ang) else (0.0 if not bad.size else None)
+    t_ok = (
+        float(log.t[bad[-1] + 1] - log.t[0]) if bad.size and bad[-1] + 1 < len(ang) else (0.0 if not bad.size else None)
+    )
     after = log.t - log.t[0] >= (t_ok if t_ok is not None else np.inf)
     return dict(
         t_angle_ok=t_ok,
@@ -141,18 +155,34 @@ def build(short: bool = False, method: str = "fast", pipeline: bool = False) -> 
             motion = _joint_motion(sys_, q_home, target, move)
         else:
             move, motion = float(traj.t[-1]), search.tracking_levels(sys_, traj)
-        phases.insert(0, Phase("approach", sim.Rollout(sys_, motion, T=CYCLE, method=method, gains=task.Gains(K=50.0)),
-                               move + 0.5))
+        phases.insert(
+            0,
+            Phase("approach", sim.Rollout(sys_, motion, T=CYCLE, method=method, gains=task.Gains(K=50.0)), move + 0.5),
+        )
         q0 = q_home
         if not short:  # back home at the rate K = 2 /s, within the joint velocity limits
-            back = [task.joint_target(sys_, r.name, (lambda sl: lambda t: jnp.asarray(q_home[sl]))(sys_.slice(r.name)))
-                    for r in sys_.robots]
+            back = [
+                task.joint_target(sys_, r.name, (lambda sl: lambda t: jnp.asarray(q_home[sl]))(sys_.slice(r.name)))
+                for r in sys_.robots
+            ]
             back += [task.joint_velocity_limits(sys_, r.name) for r in sys_.robots]
-            phases.append(Phase("retreat", sim.Rollout(sys_, [back], T=CYCLE, method=method, gains=task.Gains(K=2.0)),
-                                RETREAT_S))
-    return Scenario(KEY, TITLE, sys_, phases, q0, claims=_claims, extra=extra,
-                    assumptions=("placement: table 0.75 m in front of the AGILUS (base 0.4 m high)",
-                                 "seam: a U of three 20 cm segments on the table top, trapezoidal, 3 s each",
-                                 "q0: the approach search's target (pipeline)" if pipeline else
-                                 "q0: tip on the seam start, torch 35° from the plane",
-                                 "joint position and velocity limits on the task's level (K = 10)"))
+            phases.append(
+                Phase("retreat", sim.Rollout(sys_, [back], T=CYCLE, method=method, gains=task.Gains(K=2.0)), RETREAT_S)
+            )
+    return Scenario(
+        KEY,
+        TITLE,
+        sys_,
+        phases,
+        q0,
+        claims=_claims,
+        extra=extra,
+        assumptions=(
+            "placement: table 0.75 m in front of the AGILUS (base 0.4 m high)",
+            "seam: a U of three 20 cm segments on the table top, trapezoidal, 3 s each",
+            "q0: the approach search's target (pipeline)"
+            if pipeline
+            else "q0: tip on the seam start, torch 35° from the plane",
+            "joint position and velocity limits on the task's level (K = 10)",
+        ),
+    )

@@ -8,8 +8,20 @@ of time, NumPy in and out, and exports it with `jax.export` (`load_step` reloads
 The QP route used by tests and benchmarks lives in `jcbp.esns.reference` (needs the test extra).
 """
 
-from .problem import (INCONSISTENT, INFEASIBLE, INVALID, OK, SCALED, STATUS_NAMES, TASK_DROPPED, Level, Problem, Solution,
-                      Status, WarmStart)
+from .problem import (
+    INCONSISTENT,
+    INFEASIBLE,
+    INVALID,
+    OK,
+    SCALED,
+    STATUS_NAMES,
+    TASK_DROPPED,
+    Level,
+    Problem,
+    Solution,
+    Status,
+    WarmStart,
+)
 from .sns import sns_problem
 from .solver import MAX_ITER, METHODS, SolveError, Tolerances, solve, tolerances
 from .step import ControlStep, Layout, LoadedStep, StepResult, compile_step, load_step

@@ -63,11 +63,17 @@ _MESSAGES = {
     Status.INFEASIBLE: "no admissible solution: the level was dropped (scale 0), lower levels still solved",
     Status.INVALID: "non-finite input or a metric that is not SPD: u is NaN",
     Status.TASK_DROPPED: "the task met at no scale (its drift b'' conflicts with the inequalities): the task "
-                         "dropped, the level's inequalities kept",
+    "dropped, the level's inequalities kept",
     Status.INCONSISTENT: "the level's equalities contradict each other: met in the least-squares sense only",
 }
-STATUS_NAMES = {OK: "ok", SCALED: "scaled", INFEASIBLE: "infeasible (dropped)", INVALID: "invalid input",
-                TASK_DROPPED: "task dropped, inequalities kept", INCONSISTENT: "inconsistent equalities"}
+STATUS_NAMES = {
+    OK: "ok",
+    SCALED: "scaled",
+    INFEASIBLE: "infeasible (dropped)",
+    INVALID: "invalid input",
+    TASK_DROPPED: "task dropped, inequalities kept",
+    INCONSISTENT: "inconsistent equalities",
+}
 
 
 def _is_concrete(x):
@@ -156,8 +162,10 @@ class Problem:
             if not isinstance(l, Level):
                 raise TypeError(f"levels[{k - 1}] is a {type(l).__name__}, expected an esns.Level")
         leaves = [self.metric, self.u_ref] + [getattr(l, k) for l in levels for k in ("A", "C")]
-        if any(x is not None and not hasattr(x, "shape") and not isinstance(x, (list, tuple, int, float, complex))
-               for x in leaves):
+        if any(
+            x is not None and not hasattr(x, "shape") and not isinstance(x, (list, tuple, int, float, complex))
+            for x in leaves
+        ):
             return  # pytree machinery rebuilding with placeholders: nothing to check
         metric, u_ref = _as_array(self.metric, "metric"), _as_array(self.u_ref, "u_ref")
         _check_dtype("metric", metric)
@@ -168,8 +176,10 @@ class Problem:
             for name in ("A", "C"):
                 x = getattr(l, name)
                 if x is not None and x.ndim < 2:
-                    raise ValueError(f"Level {k}: {name} has shape {tuple(x.shape)}; it must be a matrix (rows, n) "
-                                     f"— one row is {name}=[[…]]")
+                    raise ValueError(
+                        f"Level {k}: {name} has shape {tuple(x.shape)}; it must be a matrix (rows, n) "
+                        f"— one row is {name}=[[…]]"
+                    )
         n, n_from = _infer_n(levels, metric, u_ref)
         batch = _batch_shape(levels, metric, u_ref)
         dtype = _dtype(levels, metric, u_ref)
@@ -184,9 +194,15 @@ class Problem:
         _check_shape("u_ref", u_ref, batch + (n,))
         levels = tuple(_complete_level(i + 1, l, n, batch, dtype) for i, l in enumerate(levels))
         # concrete arrays are promoted here, so a mixed-dtype problem compiles as its promoted one
-        levels = tuple(Level(**{k: _promote(getattr(l, k), dtype) if k in _FLOAT_FIELDS else getattr(l, k)
-                                for k in ("A", "b", "drift", "C", "lower", "upper", "eq_mask", "iq_mask")})
-                       for l in levels)
+        levels = tuple(
+            Level(
+                **{
+                    k: _promote(getattr(l, k), dtype) if k in _FLOAT_FIELDS else getattr(l, k)
+                    for k in ("A", "b", "drift", "C", "lower", "upper", "eq_mask", "iq_mask")
+                }
+            )
+            for l in levels
+        )
         object.__setattr__(self, "levels", levels)
         object.__setattr__(self, "metric", _promote(metric, dtype))
         object.__setattr__(self, "u_ref", _promote(u_ref, dtype))
@@ -234,8 +250,11 @@ def _dtype(levels, metric, u_ref):
     """The problem's dtype: the widest floating dtype of its arrays (integers promote to it; all
     integers give the default float). Every array is solved in it: a float32 metric in a float64
     problem is promoted, never the problem demoted."""
-    floats = [x.dtype for x in [metric, u_ref] + [getattr(l, k) for l in levels for k in _FLOAT_FIELDS]
-              if x is not None and jnp.issubdtype(x.dtype, jnp.floating)]
+    floats = [
+        x.dtype
+        for x in [metric, u_ref] + [getattr(l, k) for l in levels for k in _FLOAT_FIELDS]
+        if x is not None and jnp.issubdtype(x.dtype, jnp.floating)
+    ]
     return jnp.result_type(*floats) if floats else jnp.result_type(float)
 
 
@@ -267,17 +286,26 @@ def _complete_level(k, lvl, n, batch, dtype):
     if A.ndim != len(batch) + 2 or A.shape[-1] != n:
         raise ValueError(f"Level {k}: A has shape {tuple(A.shape)}, expected {batch + (m, n)} (n = {n} variables)")
     if C.ndim != len(batch) + 2 or C.shape[-1] != n:
-        raise ValueError(f"Level {k}: C has {C.shape[-1] if C.ndim else '?'} columns (shape {tuple(C.shape)}), "
-                         f"the problem has n = {n} variables")
+        raise ValueError(
+            f"Level {k}: C has {C.shape[-1] if C.ndim else '?'} columns (shape {tuple(C.shape)}), "
+            f"the problem has n = {n} variables"
+        )
     b = np.zeros(batch + (m,), dtype) if lvl.b is None else lvl.b
     drift = np.zeros(batch + (m,), dtype) if lvl.drift is None else lvl.drift
     lower = np.full(batch + (l,), -np.inf, dtype) if lvl.lower is None else lvl.lower
     upper = np.full(batch + (l,), np.inf, dtype) if lvl.upper is None else lvl.upper
     eq_mask = np.ones(batch + (m,), bool) if lvl.eq_mask is None else lvl.eq_mask
     iq_mask = np.ones(batch + (l,), bool) if lvl.iq_mask is None else lvl.iq_mask
-    for name, x, shape in (("A", A, batch + (m, n)), ("b", b, batch + (m,)), ("drift", drift, batch + (m,)),
-                           ("C", C, batch + (l, n)), ("lower", lower, batch + (l,)), ("upper", upper, batch + (l,)),
-                           ("eq_mask", eq_mask, batch + (m,)), ("iq_mask", iq_mask, batch + (l,))):
+    for name, x, shape in (
+        ("A", A, batch + (m, n)),
+        ("b", b, batch + (m,)),
+        ("drift", drift, batch + (m,)),
+        ("C", C, batch + (l, n)),
+        ("lower", lower, batch + (l,)),
+        ("upper", upper, batch + (l,)),
+        ("eq_mask", eq_mask, batch + (m,)),
+        ("iq_mask", iq_mask, batch + (l,)),
+    ):
         if tuple(x.shape) != shape:
             raise ValueError(f"Level {k}: {name} has shape {tuple(x.shape)}, expected {shape}")
     return Level(A=A, b=b, drift=drift, C=C, lower=lower, upper=upper, eq_mask=eq_mask, iq_mask=iq_mask)
@@ -303,8 +331,10 @@ def _check_values(p: Problem):
             bad = on & (np.isnan(lo) | np.isnan(hi) | (lo > hi) | (lo == np.inf) | (hi == -np.inf))
             if np.any(bad):
                 i = np.argwhere(bad)[0]
-                raise ValueError(f"Level {k}: inequality row {tuple(int(x) for x in i)} has lower {lo[tuple(i)]} "
-                                 f"> upper {hi[tuple(i)]} (or NaN / an infinite bound on the wrong side)")
+                raise ValueError(
+                    f"Level {k}: inequality row {tuple(int(x) for x in i)} has lower {lo[tuple(i)]} "
+                    f"> upper {hi[tuple(i)]} (or NaN / an infinite bound on the wrong side)"
+                )
         for name in ("A", "b", "drift", "C"):
             x = getattr(lvl, name)
             if _is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):

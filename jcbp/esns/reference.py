@@ -37,8 +37,16 @@ def level_data(problem: Problem):
     for lvl in problem.levels:
         e = np.asarray(lvl.eq_mask, bool)
         i = np.asarray(lvl.iq_mask, bool)
-        out.append(LevelData(np.asarray(lvl.A, float)[e], np.asarray(lvl.b, float)[e], np.asarray(lvl.drift, float)[e],
-                             np.asarray(lvl.C, float)[i], np.asarray(lvl.lower, float)[i], np.asarray(lvl.upper, float)[i]))
+        out.append(
+            LevelData(
+                np.asarray(lvl.A, float)[e],
+                np.asarray(lvl.b, float)[e],
+                np.asarray(lvl.drift, float)[e],
+                np.asarray(lvl.C, float)[i],
+                np.asarray(lvl.lower, float)[i],
+                np.asarray(lvl.upper, float)[i],
+            )
+        )
     return out
 
 

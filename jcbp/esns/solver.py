@@ -59,8 +59,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .problem import (INCONSISTENT, INFEASIBLE, INVALID, OK, SCALED, TASK_DROPPED, Problem, Solution, Status, WarmStart,
-                      _dtype)
+from .problem import (
+    INCONSISTENT,
+    INFEASIBLE,
+    INVALID,
+    OK,
+    SCALED,
+    TASK_DROPPED,
+    Problem,
+    Solution,
+    Status,
+    WarmStart,
+    _dtype,
+)
 
 METHODS = ("basic", "fast", "opt", "fast_opt")
 
@@ -151,8 +162,7 @@ def _gs(X, on, ref, rank_tol):
         G = G.at[i].set(jnp.where(ok, (eye_r[i] - coeff @ G) * inv, 0.0))  # rows of L⁻¹, X = L Q
         return Q, G, all_ok & (ok | ~on[i])
 
-    return jax.lax.fori_loop(0, r, step, (jnp.zeros((r, n), X.dtype), jnp.zeros((r, r), X.dtype),
-                                          jnp.ones((), bool)))
+    return jax.lax.fori_loop(0, r, step, (jnp.zeros((r, n), X.dtype), jnp.zeros((r, r), X.dtype), jnp.ones((), bool)))
 
 
 def _cgs2(x, Q):
@@ -263,8 +273,11 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     # own scale (C × 1e-12 with bounds × 1e-12 is the same problem, not one the feasibility band
     # swallows); rows within 2^±ROW_BAND are left as they are
     eqs = [_pow2_rows(a) for a in A]
-    A, bp, bpp = [a * e[:, None] for a, e in zip(A, eqs)], [b * e for b, e in zip(bp, eqs)], \
-        [d * e for d, e in zip(bpp, eqs)]
+    A, bp, bpp = (
+        [a * e[:, None] for a, e in zip(A, eqs)],
+        [b * e for b, e in zip(bp, eqs)],
+        [d * e for d, e in zip(bpp, eqs)],
+    )
     e_C = _pow2_rows(C)
     C, lo, hi = C * e_C[:, None], lo * e_C, hi * e_C
 
@@ -292,7 +305,7 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     if ident:
         H = eye
         LinvT = None
-        whiten = unwhiten = (lambda X: X)  # noqa: E731
+        whiten = unwhiten = lambda X: X  # noqa: E731
         A_w, C_w, ur_w = A, C, u_r
     else:
         Lc = jnp.where(valid, Lc, eye)
@@ -315,7 +328,7 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     whitened = method in ("fast", "fast_opt")
     if whitened:
         Am, Cm, ur_m = A_w, C_w, ur_w
-        to_w = from_w = (lambda X: X)  # noqa: E731
+        to_w = from_w = lambda X: X  # noqa: E731
     else:
         Am, Cm, ur_m = A, C, u_r
         to_w, from_w = whiten, unwhiten
@@ -345,8 +358,15 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
         # the level's task reduced to orthonormal rows (same solutions while rank(A P̂) = rank(A P))
         Tk, bT, dT = W @ Ak, W @ bk, W @ dk
         T_ref = jnp.ones(Tk.shape[:1], dtype)
-        cap = max_iter if max_iter is not None else (
-            int(np.sum(row_level <= k)) + 1 if method not in ("opt", "fast_opt") else 3 * (int(np.sum(row_level <= k)) + 1))
+        cap = (
+            max_iter
+            if max_iter is not None
+            else (
+                int(np.sum(row_level <= k)) + 1
+                if method not in ("opt", "fast_opt")
+                else 3 * (int(np.sum(row_level <= k)) + 1)
+            )
+        )
 
         def scratch(sat, sat_d):
             """Terms (4.31) for a given saturation set, rank test, and the pinvs (4.47) needs."""
@@ -421,23 +441,39 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
             sat0, satd0, side0 = _select(use, (w_sat, w_d, w_side), (sat0, satd0, side0))
 
         if L == 0:  # equalities only: (4.26) in one step
-            st = dict(it=jnp.zeros((), jnp.int32), out_s=jnp.ones((), dtype),
-                      out_status=jnp.asarray(OK, jnp.int32), out_sat=empty, out_side=side0,
-                      cap_hit=jnp.zeros((), bool))
+            st = dict(
+                it=jnp.zeros((), jnp.int32),
+                out_s=jnp.ones((), dtype),
+                out_status=jnp.asarray(OK, jnp.int32),
+                out_sat=empty,
+                out_side=side0,
+                cap_hit=jnp.zeros((), bool),
+            )
             return u_prev + terms0.total(), P_k, enabled, st
 
         state = dict(
-            it=jnp.zeros((), jnp.int32), done=jnp.zeros((), bool), sat=sat0, sat_d=satd0, side=side0,
+            it=jnp.zeros((), jnp.int32),
+            done=jnp.zeros((), bool),
+            sat=sat0,
+            sat_d=satd0,
+            side=side0,
             terms=terms0,
             Qs=jnp.zeros((L, n), dtype) if whitened else jnp.zeros((0,), dtype),
             Qt=TP0 if whitened else jnp.zeros((0,), dtype),  # W A P: orthonormal rows already (_level_reduce)
             Ahp=Ahp0 if method == "opt" else jnp.zeros((0,), dtype),
             Csp=Csp0 if method == "opt" else jnp.zeros((0,), dtype),
-            best_s=jnp.zeros((), dtype), have_best=jnp.zeros((), bool), best_terms=terms0,
-            best_sat=sat0, best_side=side0,
+            best_s=jnp.zeros((), dtype),
+            have_best=jnp.zeros((), bool),
+            best_terms=terms0,
+            best_sat=sat0,
+            best_side=side0,
             # the last iteration's input, and how the level ends: the outputs are formed after the loop
-            u_last=u_prev, sat_last=sat0, side_last=side0,
-            cur_ok=jnp.zeros((), bool), use_best=jnp.zeros((), bool), cap_hit=jnp.zeros((), bool),
+            u_last=u_prev,
+            sat_last=sat0,
+            side_last=side0,
+            cur_ok=jnp.zeros((), bool),
+            use_best=jnp.zeros((), bool),
+            cap_hit=jnp.zeros((), bool),
         )
 
         def body(st):
@@ -548,20 +584,37 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
             # at the cap: keep an admissible current solution, else the best scaled one, else drop
             cur_ok = finish_ok | (at_cap & ~any_v)
             use_best = ~cur_ok & (finish_scaled | at_cap) & have_best
-            new.update(it=it, done=finished | at_cap, sat=next_sat, sat_d=next_satd, side=next_side, terms=next_terms,
-                       best_s=best_s, have_best=have_best, best_terms=best_terms, best_sat=best_sat,
-                       best_side=best_side, u_last=u_k, sat_last=st["sat"], side_last=st["side"],
-                       cur_ok=cur_ok, use_best=use_best, cap_hit=at_cap)
+            new.update(
+                it=it,
+                done=finished | at_cap,
+                sat=next_sat,
+                sat_d=next_satd,
+                side=next_side,
+                terms=next_terms,
+                best_s=best_s,
+                have_best=have_best,
+                best_terms=best_terms,
+                best_sat=best_sat,
+                best_side=best_side,
+                u_last=u_k,
+                sat_last=st["sat"],
+                side_last=st["side"],
+                cur_ok=cur_ok,
+                use_best=use_best,
+                cap_hit=at_cap,
+            )
             return new
 
         st = jax.lax.while_loop(lambda s: ~s["done"], body, state)
         cur_ok, use_best, best_s = st["cur_ok"], st["use_best"], st["best_s"]
         st.update(
             out_s=jnp.where(cur_ok, 1.0, jnp.where(use_best, best_s, 0.0)).astype(dtype),
-            out_status=jnp.where(cur_ok, OK, jnp.where(use_best, jnp.where(best_s < 1, SCALED, OK),
-                                                       INFEASIBLE)).astype(jnp.int32),
+            out_status=jnp.where(cur_ok, OK, jnp.where(use_best, jnp.where(best_s < 1, SCALED, OK), INFEASIBLE)).astype(
+                jnp.int32
+            ),
             out_sat=jnp.where(cur_ok, st["sat_last"], use_best & st["best_sat"]),
-            out_side=jnp.where(cur_ok, st["side_last"], jnp.where(use_best, st["best_side"], 0)).astype(jnp.int32))
+            out_side=jnp.where(cur_ok, st["side_last"], jnp.where(use_best, st["best_side"], 0)).astype(jnp.int32),
+        )
         dropped = ~cur_ok & ~use_best
         u_k = jnp.where(cur_ok, st["u_last"], jnp.where(use_best, u_prev + st["best_terms"].total(best_s), u_prev))
         P_next = jnp.where(dropped, P_in, P_k)
@@ -572,6 +625,7 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     P = None
     enabled = jnp.ones((L,), bool)
     outs = []
+
     def rerun_if_infeasible(k, u, P, enabled, first, **kw):
         """Run level k again with `kw` where `first` (its result) ended INFEASIBLE; lax.cond skips
         the pass otherwise (under vmap both branches run). Returns (tried, second result)."""
@@ -584,8 +638,11 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
             # a warm start whose saturation set admits no scale is retried cold: the previous
             # cycle's set can be wrong for this one (seen on 4.3.5-B: warm → no scale, cold → s = 1)
             tried, cold = rerun_if_infeasible(k, u, P, enabled, first, warm_on=False)
-            st = dict(cold[3], it=first[3]["it"] + jnp.where(tried, cold[3]["it"], 0),
-                      cap_hit=first[3]["cap_hit"] | cold[3]["cap_hit"])
+            st = dict(
+                cold[3],
+                it=first[3]["it"] + jnp.where(tried, cold[3]["it"], 0),
+                cap_hit=first[3]["cap_hit"] | cold[3]["cap_hit"],
+            )
             first = (*cold[:3], st)
         u1, P1, en1, st = first
         if levels[k].A.shape[0] and l_sizes[k]:
@@ -595,12 +652,15 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
             tried, (u2, P2, en2, st2) = rerun_if_infeasible(k, u, P, enabled, first, task_on=False, warm_on=False)
             use2 = tried & (st2["out_status"] != INFEASIBLE)
             u1, P1, en1 = _select(use2, (u2, P2, en2), (u1, P1, en1))
-            st = dict(st, out_sat=jnp.where(use2, st2["out_sat"], st["out_sat"]),
-                      out_side=jnp.where(use2, st2["out_side"], st["out_side"]),
-                      out_s=jnp.where(use2, 0.0, st["out_s"]).astype(dtype),
-                      out_status=jnp.where(use2, TASK_DROPPED, st["out_status"]).astype(jnp.int32),
-                      it=st["it"] + jnp.where(tried, st2["it"], 0),
-                      cap_hit=st["cap_hit"] | (tried & st2["cap_hit"]))
+            st = dict(
+                st,
+                out_sat=jnp.where(use2, st2["out_sat"], st["out_sat"]),
+                out_side=jnp.where(use2, st2["out_side"], st["out_side"]),
+                out_s=jnp.where(use2, 0.0, st["out_s"]).astype(dtype),
+                out_status=jnp.where(use2, TASK_DROPPED, st["out_status"]).astype(jnp.int32),
+                it=st["it"] + jnp.where(tried, st2["it"], 0),
+                cap_hit=st["cap_hit"] | (tried & st2["cap_hit"]),
+            )
         u, P, enabled = u1, P1, en1
         outs.append(st)
 
@@ -609,8 +669,9 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     stack = lambda key: jnp.stack([o[key] for o in outs])  # noqa: E731
     status = stack("out_status")
     # a level met (OK or SCALED) whose own equalities contradict each other is INCONSISTENT
-    incons = jnp.stack([_inconsistent(A[k], outs[k]["out_s"] * bp[k] - bpp[k], eq_on[k], tol.rank, tol.consistent)
-                        for k in range(N)])
+    incons = jnp.stack(
+        [_inconsistent(A[k], outs[k]["out_s"] * bp[k] - bpp[k], eq_on[k], tol.rank, tol.consistent) for k in range(N)]
+    )
     incons = incons & ((status == OK) | (status == SCALED))
     status = jnp.where(valid, jnp.where(incons, INCONSISTENT, status), INVALID).astype(jnp.int32)
     cap_hit = stack("cap_hit")
@@ -637,8 +698,13 @@ class SolveError(ValueError):
     iteration cap ended it; the message names each such level and its status."""
 
 
-def solve(problem: Problem, method: str = "fast", max_iter: int | None = None, warm: WarmStart | None = None,
-          throw: bool = False) -> Solution:
+def solve(
+    problem: Problem,
+    method: str = "fast",
+    max_iter: int | None = None,
+    warm: WarmStart | None = None,
+    throw: bool = False,
+) -> Solution:
     """Solve the prioritised problem (4.22)-(4.23) with eSNS.
 
     method: "basic" (Alg. 4.1 + 4.2), "fast" (QR/rank-one Fast-eSNS, same result to rounding) or
@@ -658,8 +724,11 @@ def solve(problem: Problem, method: str = "fast", max_iter: int | None = None, w
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if max_iter is not None:
-        if isinstance(max_iter, (bool, np.bool_)) or not isinstance(max_iter, (int, np.integer)) \
-                or not 1 <= max_iter <= MAX_ITER:
+        if (
+            isinstance(max_iter, (bool, np.bool_))
+            or not isinstance(max_iter, (int, np.integer))
+            or not 1 <= max_iter <= MAX_ITER
+        ):
             raise ValueError(f"max_iter must be a whole number in 1..{MAX_ITER} (or None), got {max_iter!r}")
         max_iter = int(max_iter)
     if not isinstance(problem, Problem):
@@ -674,8 +743,10 @@ def solve(problem: Problem, method: str = "fast", max_iter: int | None = None, w
         for name in ("saturated", "side"):
             got = tuple(np.shape(getattr(warm, name)))
             if got != shape:
-                raise ValueError(f"warm start: {name} has shape {got}, this problem needs {shape} (batch + (levels, "
-                                 f"inequality rows)); it comes from a problem of another shape")
+                raise ValueError(
+                    f"warm start: {name} has shape {got}, this problem needs {shape} (batch + (levels, "
+                    f"inequality rows)); it comes from a problem of another shape"
+                )
     if nb == 0:
         sol = _solve(problem, warm, method=method, max_iter=max_iter)
     elif _chunked(problem):
@@ -727,14 +798,21 @@ def _solve_in_chunks(problem, warm, method, max_iter):
     pad = nchunks * CPU_CHUNK - size
 
     def prepare(x):
-        x = jnp.reshape(x, (size,) + x.shape[len(shape):])
+        x = jnp.reshape(x, (size,) + x.shape[len(shape) :])
         return jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]) if pad else x
 
     flat_p = jax.tree.map(prepare, problem)
     flat_w = None if warm is None else jax.tree.map(prepare, warm)
     run = _batched(1, method, max_iter, warm is not None)
-    outs = [run(*(jax.tree.map(lambda x, i=i: x[i * CPU_CHUNK:(i + 1) * CPU_CHUNK], t) if t is not None else None
-                  for t in (flat_p, flat_w))) for i in range(nchunks)]
+    outs = [
+        run(
+            *(
+                jax.tree.map(lambda x, i=i: x[i * CPU_CHUNK : (i + 1) * CPU_CHUNK], t) if t is not None else None
+                for t in (flat_p, flat_w)
+            )
+        )
+        for i in range(nchunks)
+    ]
     return jax.tree.map(lambda *xs: jnp.reshape(jnp.concatenate(xs)[:size], shape + xs[0].shape[1:]), *outs)
 
 

@@ -59,10 +59,22 @@ class Layout:
         return self.n + 2 * self.levels + 1
 
     def to_json(self) -> str:
-        outputs = [{"name": "u", "shape": [self.n]}, {"name": "scales", "shape": [self.levels]},
-                   {"name": "status", "shape": [self.levels]}, {"name": "converged", "shape": [1]}]
-        return json.dumps({"inputs": [{"name": k, "shape": list(s)} for k, s in self.inputs], "n": self.n,
-                           "levels": self.levels, "dtype": self.dtype, "outputs": outputs}, indent=1)
+        outputs = [
+            {"name": "u", "shape": [self.n]},
+            {"name": "scales", "shape": [self.levels]},
+            {"name": "status", "shape": [self.levels]},
+            {"name": "converged", "shape": [1]},
+        ]
+        return json.dumps(
+            {
+                "inputs": [{"name": k, "shape": list(s)} for k, s in self.inputs],
+                "n": self.n,
+                "levels": self.levels,
+                "dtype": self.dtype,
+                "outputs": outputs,
+            },
+            indent=1,
+        )
 
     @classmethod
     def from_json(cls, text: str) -> Layout:
@@ -71,7 +83,7 @@ class Layout:
 
     def unpack(self, y) -> StepResult:
         n, N = self.n, self.levels
-        return StepResult(y[:n], y[n:n + N], y[n + N:n + 2 * N].astype(np.int32), bool(y[-1]))
+        return StepResult(y[:n], y[n : n + N], y[n + N : n + 2 * N].astype(np.int32), bool(y[-1]))
 
 
 def _packed(builder: Callable, layout: Layout, method: str, max_iter: int | None):
@@ -84,8 +96,9 @@ def _packed(builder: Callable, layout: Layout, method: str, max_iter: int | None
         problem = builder(*state)
         sol = solve(problem, method=method, max_iter=max_iter)
         dt = x.dtype
-        return jnp.concatenate([sol.u.astype(dt), sol.scales.astype(dt), sol.status.astype(dt),
-                                sol.converged.astype(dt)[None]])
+        return jnp.concatenate(
+            [sol.u.astype(dt), sol.scales.astype(dt), sol.status.astype(dt), sol.converged.astype(dt)[None]]
+        )
 
     return step
 
@@ -110,8 +123,10 @@ class ControlStep:
 
     def __call__(self, *state) -> StepResult:
         if len(state) != len(self._views):
-            raise TypeError(f"the step takes {len(self._views)} state arrays "
-                            f"({', '.join(k for k, _ in self.layout.inputs)}), got {len(state)}")
+            raise TypeError(
+                f"the step takes {len(self._views)} state arrays "
+                f"({', '.join(k for k, _ in self.layout.inputs)}), got {len(state)}"
+            )
         for view, x in zip(self._views, state):
             view[...] = x
         return self.layout.unpack(self.call_packed(self._x))
@@ -125,7 +140,8 @@ class ControlStep:
         and, with mlir=True, its StableHLO text to `path + ".mlir"` (the input of a C++ PJRT
         client). platforms: e.g. ("cpu", "cuda"); default the current backend."""
         exp = jax.export.export(jax.jit(self.fn), platforms=platforms)(
-            jax.ShapeDtypeStruct((self.layout.size,), np.dtype(self.layout.dtype)))
+            jax.ShapeDtypeStruct((self.layout.size,), np.dtype(self.layout.dtype))
+        )
         blob = exp.serialize()
         with open(path, "wb") as fh:
             fh.write(blob)
@@ -137,8 +153,14 @@ class ControlStep:
         return exp
 
 
-def compile_step(problem_builder: Callable[..., Problem], example_state, *, method: str = "fast",
-                 max_iter: int | None = None, names=None) -> ControlStep:
+def compile_step(
+    problem_builder: Callable[..., Problem],
+    example_state,
+    *,
+    method: str = "fast",
+    max_iter: int | None = None,
+    names=None,
+) -> ControlStep:
     """Compile `state ↦ esns.solve(problem_builder(*state), method)` ahead of time for one control cycle.
 
     problem_builder: a JAX-traceable function of the state arrays returning an unbatched

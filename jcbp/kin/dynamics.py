@@ -70,8 +70,9 @@ def mjx_model(robot: Robot, distance: bool = False):
     mx = mx.replace(body_pos=pos, body_quat=quat)
     if robot.mass_scale is not None:
         s = jnp.asarray(robot.mass_scale, dtype=mx.body_mass.dtype)
-        mx = mx.replace(body_mass=mx.body_mass.at[1:].multiply(s),
-                        body_inertia=mx.body_inertia.at[1:].multiply(s[:, None]))
+        mx = mx.replace(
+            body_mass=mx.body_mass.at[1:].multiply(s), body_inertia=mx.body_inertia.at[1:].multiply(s[:, None])
+        )
     return mx
 
 
@@ -116,8 +117,9 @@ def bias_forces(robot: Robot, q: Float[ArrayLike, " dof"], qd: Float[ArrayLike, 
 
 
 @jax.jit
-def mass_matrix_and_bias(robot: Robot, q: Float[ArrayLike, " dof"], qd: Float[ArrayLike, " dof"]
-                         ) -> tuple[Float[Array, "dof dof"], Float[Array, " dof"]]:
+def mass_matrix_and_bias(
+    robot: Robot, q: Float[ArrayLike, " dof"], qd: Float[ArrayLike, " dof"]
+) -> tuple[Float[Array, "dof dof"], Float[Array, " dof"]]:
     """(M(q) (dof, dof), h(q, q̇) (dof,)) from one MJX pass (what a torque-level step needs)."""
     return _smooth_dynamics(robot, q, qd, mass=True, bias=True)
 
@@ -129,8 +131,9 @@ def gravity_forces(robot: Robot, q: Float[ArrayLike, " dof"]) -> Float[Array, " 
 
 
 @jax.jit
-def forward_dynamics(robot: Robot, q: Float[ArrayLike, " dof"], qd: Float[ArrayLike, " dof"],
-                     tau: Float[ArrayLike, " dof"]) -> Float[Array, " dof"]:
+def forward_dynamics(
+    robot: Robot, q: Float[ArrayLike, " dof"], qd: Float[ArrayLike, " dof"], tau: Float[ArrayLike, " dof"]
+) -> Float[Array, " dof"]:
     """q̈ = M(q)⁻¹ (τ − h(q, q̇)) (dof,), rigid-body dynamics without contacts, limits or friction."""
     tau = check_q(robot, tau, "tau")
     M, h = mass_matrix_and_bias(robot, q, qd)
@@ -139,8 +142,9 @@ def forward_dynamics(robot: Robot, q: Float[ArrayLike, " dof"], qd: Float[ArrayL
 
 
 @jax.jit
-def inverse_dynamics(robot: Robot, q: Float[ArrayLike, " dof"], qd: Float[ArrayLike, " dof"],
-                     qdd: Float[ArrayLike, " dof"]) -> Float[Array, " dof"]:
+def inverse_dynamics(
+    robot: Robot, q: Float[ArrayLike, " dof"], qd: Float[ArrayLike, " dof"], qdd: Float[ArrayLike, " dof"]
+) -> Float[Array, " dof"]:
     """τ = M(q) q̈ + h(q, q̇) (dof,)."""
     qdd = check_q(robot, qdd, "qdd")
     M, h = mass_matrix_and_bias(robot, q, qd)

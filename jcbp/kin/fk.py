@@ -25,7 +25,9 @@ def check_q(robot: Robot, q, what: str = "q"):
     q = jnp.asarray(q)
     if q.shape != (robot.dof,):
         hint = " (for a batch, use jax.vmap over the leading axis)" if q.ndim > 1 and q.shape[-1] == robot.dof else ""
-        raise ValueError(f"robot {robot.name!r} has {robot.dof} DoF: {what} must have shape ({robot.dof},), got {q.shape}{hint}")
+        raise ValueError(
+            f"robot {robot.name!r} has {robot.dof} DoF: {what} must have shape ({robot.dof},), got {q.shape}{hint}"
+        )
     if not jnp.issubdtype(q.dtype, jnp.floating):
         q = q.astype(jnp.result_type(float))
     return q
@@ -142,7 +144,9 @@ def frame_pose(robot: Robot, q: Float[ArrayLike, " dof"], frame: str) -> tuple[F
 
 
 @partial(jax.jit, static_argnames=("frame",))
-def frame_transform(robot: Robot, q: Float[ArrayLike, " dof"], frame: str) -> tuple[Float[Array, "3 3"], Float[Array, " 3"]]:
+def frame_transform(
+    robot: Robot, q: Float[ArrayLike, " dof"], frame: str
+) -> tuple[Float[Array, "3 3"], Float[Array, " 3"]]:
     """Rotation R_world_frame (3, 3) and position p_world_frame (3,) of a named frame."""
     q = check_q(robot, q)
     R, p, _ = _frame_world(robot, q, robot.frame_index(frame))
@@ -168,8 +172,13 @@ TRAILING_LAYOUT_BATCH = (512, 50_000)
 
 
 @partial(jax.jit, static_argnames=("frame", "layout"))
-def batch_pose_and_jacobian(robot: Robot, qs: Float[ArrayLike, "B dof"], frame: str, point: Float[ArrayLike, " 3"] | None = None,
-                            layout: str = "auto") -> tuple[Float[Array, "B 3"], Float[Array, "B 4"], Float[Array, "B 6 dof"]]:
+def batch_pose_and_jacobian(
+    robot: Robot,
+    qs: Float[ArrayLike, "B dof"],
+    frame: str,
+    point: Float[ArrayLike, " 3"] | None = None,
+    layout: str = "auto",
+) -> tuple[Float[Array, "B 3"], Float[Array, "B 4"], Float[Array, "B 6 dof"]]:
     """Batched `pose_and_jacobian`: qs (B, dof) → positions (B, 3), quaternions (B, 4), J (B, 6, dof).
 
     Same numbers as `jax.vmap(pose_and_jacobian)` in either layout: "vmap" (batch in the leading
@@ -179,7 +188,9 @@ def batch_pose_and_jacobian(robot: Robot, qs: Float[ArrayLike, "B dof"], frame: 
     """
     qs = jnp.asarray(qs)
     if qs.ndim != 2 or qs.shape[1] != robot.dof:
-        raise ValueError(f"robot {robot.name!r} has {robot.dof} DoF: qs must have shape (B, {robot.dof}), got {qs.shape}")
+        raise ValueError(
+            f"robot {robot.name!r} has {robot.dof} DoF: qs must have shape (B, {robot.dof}), got {qs.shape}"
+        )
     if layout not in ("auto", "vmap", "trailing"):
         raise ValueError(f"layout must be 'auto', 'vmap' or 'trailing', got {layout!r}")
     if not jnp.issubdtype(qs.dtype, jnp.floating):
@@ -189,6 +200,7 @@ def batch_pose_and_jacobian(robot: Robot, qs: Float[ArrayLike, "B dof"], frame: 
         layout = "trailing" if jax.default_backend() == "cpu" and lo <= qs.shape[0] <= hi else "vmap"
     fi = robot.frame_index(frame)
     if layout == "vmap":
+
         def one(q):
             R, p, joints = _frame_world(robot, q, fi, point)
             return p, mat_to_quat(R), _geometric_jacobian(robot, fi, p, joints)
@@ -197,6 +209,7 @@ def batch_pose_and_jacobian(robot: Robot, qs: Float[ArrayLike, "B dof"], frame: 
     R, p, joints = _frame_world(robot, qs.T, fi, point)
     J = _geometric_jacobian(robot, fi, p, joints)
     return p.T, mat_to_quat(R).T, jnp.moveaxis(J, -1, 0)
+
 
 @jax.jit
 def body_transforms(robot: Robot, q: Float[ArrayLike, " dof"]) -> tuple[Float[Array, "nb 3 3"], Float[Array, "nb 3"]]:
@@ -208,8 +221,9 @@ def body_transforms(robot: Robot, q: Float[ArrayLike, " dof"]) -> tuple[Float[Ar
 
 
 @partial(jax.jit, static_argnames=("frame",))
-def jacobian(robot: Robot, q: Float[ArrayLike, " dof"], frame: str,
-             point: Float[ArrayLike, " 3"] | None = None) -> Float[Array, "6 dof"]:
+def jacobian(
+    robot: Robot, q: Float[ArrayLike, " dof"], frame: str, point: Float[ArrayLike, " 3"] | None = None
+) -> Float[Array, "6 dof"]:
     """Geometric Jacobian J (6, dof) in the world frame, rows [v; ω], of a named frame's origin,
     or of `point` (3,) [m] given in that frame's coordinates (a point fixed on the frame)."""
     q = check_q(robot, q)
@@ -231,8 +245,9 @@ def frame_jacobians(robot: Robot, q: Float[ArrayLike, " dof"]) -> Float[Array, "
 
 
 @partial(jax.jit, static_argnames=("frame",))
-def pose_and_jacobian(robot: Robot, q: Float[ArrayLike, " dof"], frame: str, point: Float[ArrayLike, " 3"] | None = None
-                      ) -> tuple[Float[Array, " 3"], Float[Array, " 4"], Float[Array, "6 dof"]]:
+def pose_and_jacobian(
+    robot: Robot, q: Float[ArrayLike, " dof"], frame: str, point: Float[ArrayLike, " 3"] | None = None
+) -> tuple[Float[Array, " 3"], Float[Array, " 4"], Float[Array, "6 dof"]]:
     """(position (3,), quaternion (4,), J (6, dof)) from one tree walk."""
     q = check_q(robot, q)
     fi = robot.frame_index(frame)
@@ -241,16 +256,22 @@ def pose_and_jacobian(robot: Robot, q: Float[ArrayLike, " dof"], frame: str, poi
 
 
 @partial(jax.jit, static_argnames=("frame",))
-def analytic_jacobian(robot: Robot, q: Float[ArrayLike, " dof"], frame: str,
-                      point: Float[ArrayLike, " 3"] | None = None) -> Float[Array, "7 dof"]:
+def analytic_jacobian(
+    robot: Robot, q: Float[ArrayLike, " dof"], frame: str, point: Float[ArrayLike, " 3"] | None = None
+) -> Float[Array, "7 dof"]:
     """Analytic Jacobian J_a = ∂f/∂q (7, dof) of p = [p_p; p_o] (3.5); J_a = T' J by (3.7)."""
     p, quat, J = pose_and_jacobian(robot, q, frame, point)
     return T_prime(quat) @ J
 
 
 @partial(jax.jit, static_argnames=("frame",))
-def jdot_qdot(robot: Robot, q: Float[ArrayLike, " dof"], qd: Float[ArrayLike, " dof"], frame: str,
-              point: Float[ArrayLike, " 3"] | None = None) -> Float[Array, " 6"]:
+def jdot_qdot(
+    robot: Robot,
+    q: Float[ArrayLike, " dof"],
+    qd: Float[ArrayLike, " dof"],
+    frame: str,
+    point: Float[ArrayLike, " 3"] | None = None,
+) -> Float[Array, " 6"]:
     """J̇ q̇ (6,) of a frame (or point on it): the acceleration of the point with q̈ = 0, [a; α].
 
     Computed as the directional derivative of J along q̇ (one JVP), times q̇.
@@ -267,8 +288,10 @@ def check_configuration(robot: Robot, q, tol: float = 0.0):
     q = np.asarray(q, dtype=np.float64)
     check_q(robot, q)
     if not np.all(np.isfinite(q)):
-        raise ValueError(f"robot {robot.name!r}: q has non-finite entries at joints "
-                         f"{[robot.joint_names[i] for i in np.flatnonzero(~np.isfinite(q))]}")
+        raise ValueError(
+            f"robot {robot.name!r}: q has non-finite entries at joints "
+            f"{[robot.joint_names[i] for i in np.flatnonzero(~np.isfinite(q))]}"
+        )
     lo, hi = np.asarray(robot.q_min) - tol, np.asarray(robot.q_max) + tol
     out = np.flatnonzero((q < lo) | (q > hi))
     if out.size:

@@ -184,8 +184,12 @@ def _spec(path: str):
             continue
         if not b.joints and parent in static:
             static.add(b.name)
-        elif b.joints and parent in static and parent != spec.worldbody.name \
-                and frozenset((parent, b.name)) not in excluded:
+        elif (
+            b.joints
+            and parent in static
+            and parent != spec.worldbody.name
+            and frozenset((parent, b.name)) not in excluded
+        ):
             e = spec.add_exclude()
             e.bodyname1, e.bodyname2 = parent, b.name
     return spec
@@ -216,8 +220,11 @@ def _refuse_non_finite(path: str):
             except ValueError:
                 continue
             if nums and not all(np.isfinite(nums)):
-                raise ModelFileError(path, f"<{el.tag}{' name=' + repr(el.get('name')) if el.get('name') else ''}> "
-                                           f"{key}={val!r} is not finite")
+                raise ModelFileError(
+                    path,
+                    f"<{el.tag}{' name=' + repr(el.get('name')) if el.get('name') else ''}> "
+                    f"{key}={val!r} is not finite",
+                )
 
 
 def _urdf_velocity_limits(path: str, joint_names) -> np.ndarray:
@@ -230,8 +237,9 @@ def _urdf_velocity_limits(path: str, joint_names) -> np.ndarray:
             try:
                 vel[j.get("name")] = float(lim.get("velocity"))
             except ValueError:
-                raise ModelFileError(path, f"joint {j.get('name')!r}: <limit velocity={lim.get('velocity')!r}> is "
-                                           f"not a number") from None
+                raise ModelFileError(
+                    path, f"joint {j.get('name')!r}: <limit velocity={lim.get('velocity')!r}> is not a number"
+                ) from None
     return np.array([vel.get(n, np.inf) for n in joint_names], dtype=np.float64)
 
 
@@ -273,12 +281,15 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
         m = compile_model(path)
     except ValueError as err:  # mujoco's parser and compiler errors
         raise ModelFileError(path, f"MuJoCo cannot compile it: {str(err).strip()}") from None
-    for what, arr, names in (("body pos", m.body_pos[1:], lambda i: m.body(i + 1).name),
-                             ("body quat", m.body_quat[1:], lambda i: m.body(i + 1).name),
-                             ("joint axis", m.jnt_axis, lambda i: m.joint(i).name),
-                             ("joint pos", m.jnt_pos, lambda i: m.joint(i).name),
-                             ("site pos", m.site_pos, lambda i: m.site(i).name),
-                             ("site quat", m.site_quat, lambda i: m.site(i).name), ("qpos0", m.qpos0[:, None], str)):
+    for what, arr, names in (
+        ("body pos", m.body_pos[1:], lambda i: m.body(i + 1).name),
+        ("body quat", m.body_quat[1:], lambda i: m.body(i + 1).name),
+        ("joint axis", m.jnt_axis, lambda i: m.joint(i).name),
+        ("joint pos", m.jnt_pos, lambda i: m.joint(i).name),
+        ("site pos", m.site_pos, lambda i: m.site(i).name),
+        ("site quat", m.site_quat, lambda i: m.site(i).name),
+        ("qpos0", m.qpos0[:, None], str),
+    ):
         bad = np.flatnonzero(~np.all(np.isfinite(np.asarray(arr)), axis=-1))
         if len(bad):
             raise ModelFileError(path, f"{what} of {names(int(bad[0]))!r} is not finite: {np.asarray(arr)[bad[0]]}")
@@ -290,8 +301,9 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
         if t not in (HINGE, SLIDE)
     ]
     if bad:
-        raise ModelFileError(path, f"unsupported joints {bad}; jcbp supports revolute (hinge) and prismatic (slide) "
-                                   f"joints only")
+        raise ModelFileError(
+            path, f"unsupported joints {bad}; jcbp supports revolute (hinge) and prismatic (slide) joints only"
+        )
     n = m.njnt
     nb = m.nbody - 1  # body 0 is MuJoCo's world
     body_names = tuple(m.body(b + 1).name or f"body{b + 1}" for b in range(nb))

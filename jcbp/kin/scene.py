@@ -56,8 +56,10 @@ class Obstacle:
             raise ValueError(f"obstacle {self.name!r}: type must be one of {OBSTACLE_TYPES}, got {self.type!r}")
         size = tuple(float(s) for s in np.atleast_1d(np.asarray(self.size, dtype=np.float64)))
         if len(size) != _SIZE_LEN[self.type] or not all(np.isfinite(s) and s > 0 for s in size):
-            raise ValueError(f"obstacle {self.name!r}: a {self.type} needs {_SIZE_LEN[self.type]} positive finite "
-                             f"size values, got {self.size}")
+            raise ValueError(
+                f"obstacle {self.name!r}: a {self.type} needs {_SIZE_LEN[self.type]} positive finite "
+                f"size values, got {self.size}"
+            )
         object.__setattr__(self, "size", size)
         object.__setattr__(self, "pos", tuple(float(x) for x in _vec(self.pos, 3, f"obstacle {self.name!r} pos")))
         object.__setattr__(self, "quat", tuple(float(x) for x in _unit_quat(self.quat, f"obstacle {self.name!r} quat")))
@@ -84,8 +86,15 @@ class Scene:
         if len(set(names)) != len(names):
             raise ValueError(f"obstacle names must be unique, got {names}")
         object.__setattr__(self, "obstacles", obstacles)
-        robots = tuple((r.name, r.mjcf_path, tuple(np.round(np.asarray(r.base_pos), 12)),
-                        tuple(np.round(np.asarray(r.base_quat), 12))) for r in self.system.robots)
+        robots = tuple(
+            (
+                r.name,
+                r.mjcf_path,
+                tuple(np.round(np.asarray(r.base_pos), 12)),
+                tuple(np.round(np.asarray(r.base_quat), 12)),
+            )
+            for r in self.system.robots
+        )
         allow = tuple(tuple(sorted((str(a), str(b)))) for a, b in self.allow)
         object.__setattr__(self, "allow", allow)
         object.__setattr__(self, "_key", (robots, obstacles, bool(jax.config.jax_enable_x64), allow))
@@ -96,8 +105,9 @@ class Scene:
             known = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in range(m.ngeom)}
             bad = sorted({n for pair in allow for n in pair} - known)
             if bad:
-                raise ValueError(f"Scene allow: unknown geoms {bad}; geoms are named '<robot>/<geom>' or "
-                                 f"'obstacle/<name>'")
+                raise ValueError(
+                    f"Scene allow: unknown geoms {bad}; geoms are named '<robot>/<geom>' or 'obstacle/<name>'"
+                )
 
     def __hash__(self):
         return hash(self._key)
@@ -134,18 +144,35 @@ def _compile(key, margin: float | None = None):
         child = _spec(path)
         frame = spec.worldbody.add_frame(pos=list(pos), quat=list(quat))
         spec.attach(child, prefix=f"{name}/", frame=frame)
-    gtype = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
-             "box": mujoco.mjtGeom.mjGEOM_BOX, "plane": mujoco.mjtGeom.mjGEOM_PLANE}
+    gtype = {
+        "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
+        "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
+        "box": mujoco.mjtGeom.mjGEOM_BOX,
+        "plane": mujoco.mjtGeom.mjGEOM_PLANE,
+    }
     for o in obstacles:
         size = list(o.size) + [0.0] * (3 - len(o.size))
         if o.type == "plane":
             size[2] = 0.05  # grid spacing of the drawn patch
-        spec.worldbody.add_geom(name=f"obstacle/{o.name}", type=gtype[o.type], size=size, pos=list(o.pos),
-                                quat=list(o.quat), rgba=list(o.rgba))
+        spec.worldbody.add_geom(
+            name=f"obstacle/{o.name}",
+            type=gtype[o.type],
+            size=size,
+            pos=list(o.pos),
+            quat=list(o.quat),
+            rgba=list(o.rgba),
+        )
     # what renderings need (no effect on contacts): a sky gradient instead of a black void, a key
     # light from above with shadows and a fill light from the side
-    spec.add_texture(name="jcbp_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-                     rgb1=[0.93, 0.95, 0.98], rgb2=[0.62, 0.68, 0.78], width=64, height=64)
+    spec.add_texture(
+        name="jcbp_sky",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=[0.93, 0.95, 0.98],
+        rgb2=[0.62, 0.68, 0.78],
+        width=64,
+        height=64,
+    )
     spec.worldbody.add_light(pos=[0.0, 0.0, 4.0], dir=[0.0, 0.0, -1.0], diffuse=[0.6, 0.6, 0.6], castshadow=True)
     spec.worldbody.add_light(pos=[3.0, -3.0, 2.0], dir=[-0.6, 0.6, -0.4], diffuse=[0.25, 0.25, 0.25], castshadow=False)
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
@@ -197,8 +224,12 @@ def _static_contact_geoms(m):
         return None
     groups = getattr(cd, "_geom_groups", None)
     funcs = getattr(cd, "_COLLISION_FUNC", None)
-    if groups is None or funcs is None or int(getattr(cd, "_numeric")(m, "max_geom_pairs")) > -1 \
-            or int(cd._numeric(m, "max_contact_points")) > -1:
+    if (
+        groups is None
+        or funcs is None
+        or int(getattr(cd, "_numeric")(m, "max_geom_pairs")) > -1
+        or int(cd._numeric(m, "max_contact_points")) > -1
+    ):
         return None
     by_condim = {}
     for k, ids in groups(m).items():
@@ -233,15 +264,25 @@ def _layout(key) -> _Layout:
             kinds.append("contact-only")
         else:
             kinds.append("mjx")
-    names = [(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(a)) or f"geom{a}",
-              mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(b)) or f"geom{b}") for a, b in pairs]
+    names = [
+        (
+            mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(a)) or f"geom{a}",
+            mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(b)) or f"geom{b}",
+        )
+        for a, b in pairs
+    ]
     allow = set(key[3])
     keep = np.array([tuple(sorted(n)) not in allow for n in names], dtype=bool)
     new = np.where(keep, np.cumsum(keep) - 1, keep.sum())  # allowed pairs go to a dropped segment
     box = [(bp, new[i]) for bp, i in zip(box_pairs, box_index) if keep[i]]
-    return _Layout(pairs[keep], [n for n, k in zip(names, keep) if k], tuple(k for k, kp in zip(kinds, keep) if kp),
-                   new[slot.reshape(-1)], np.asarray([b for b, _ in box], dtype=int).reshape(-1, 2),
-                   np.asarray([i for _, i in box], dtype=int))
+    return _Layout(
+        pairs[keep],
+        [n for n, k in zip(names, keep) if k],
+        tuple(k for k, kp in zip(kinds, keep) if kp),
+        new[slot.reshape(-1)],
+        np.asarray([b for b, _ in box], dtype=int).reshape(-1, 2),
+        np.asarray([i for _, i in box], dtype=int),
+    )
 
 
 _GOLDEN = 0.6180339887498949
@@ -277,8 +318,10 @@ def primitive_box_distance(a, b, radius, c, R, h, iters: int = 60):
 def check_scene_q(scene: Scene, q):
     q = jnp.asarray(q)
     if q.shape != (scene.system.dof,):
-        raise ValueError(f"scene of {list(scene.system.names)} has {scene.system.dof} DoF: q must have shape "
-                         f"({scene.system.dof},), got {q.shape}")
+        raise ValueError(
+            f"scene of {list(scene.system.names)} has {scene.system.dof} DoF: q must have shape "
+            f"({scene.system.dof},), got {q.shape}"
+        )
     return q
 
 
@@ -292,19 +335,24 @@ def scene_distances(scene: Scene, q: Float[ArrayLike, " n"]) -> Float[Array, " P
     mx = _mjx_scene(scene._key)
     d = mjx.make_data(mx).replace(qpos=q.astype(mx.body_pos.dtype))
     d = mjx.kinematics(mx, d)
-    dist = jax.ops.segment_min(_contact(mjx.collision(mx, d)).dist, jnp.asarray(lay.slot), num_segments=len(lay.pairs) + 1)[:-1]
+    dist = jax.ops.segment_min(
+        _contact(mjx.collision(mx, d)).dist, jnp.asarray(lay.slot), num_segments=len(lay.pairs) + 1
+    )[:-1]
     if len(lay.box_index):
         import mujoco
 
         m = _compile(scene._key)
         g, bx = lay.box_pairs[:, 0], lay.box_pairs[:, 1]
-        half = np.where(m.geom_type[g] == int(mujoco.mjtGeom.mjGEOM_CAPSULE), m.geom_size[g, 1], 0.0)  # capsule half-length, 0 for a sphere
+        half = np.where(
+            m.geom_type[g] == int(mujoco.mjtGeom.mjGEOM_CAPSULE), m.geom_size[g, 1], 0.0
+        )  # capsule half-length, 0 for a sphere
         xpos, xmat = d.geom_xpos, d.geom_xmat.reshape(-1, 3, 3)
         axis = xmat[g][:, :, 2]
         a = xpos[g] - axis * half[:, None]
         b = xpos[g] + axis * half[:, None]
-        vals = jax.vmap(primitive_box_distance)(a, b, jnp.asarray(m.geom_size[g, 0]), xpos[bx], xmat[bx],
-                                                jnp.asarray(m.geom_size[bx]))
+        vals = jax.vmap(primitive_box_distance)(
+            a, b, jnp.asarray(m.geom_size[g, 0]), xpos[bx], xmat[bx], jnp.asarray(m.geom_size[bx])
+        )
         dist = dist.at[jnp.asarray(lay.box_index)].set(vals.astype(dist.dtype))
     return dist
 

@@ -61,7 +61,9 @@ class System:
         """Stacked q (dof,) → tuple of per-robot q_r."""
         q = jnp.asarray(q)
         if q.shape != (self.dof,):
-            raise ValueError(f"system {list(self.names)} has {self.dof} DoF: q must have shape ({self.dof},), got {q.shape}")
+            raise ValueError(
+                f"system {list(self.names)} has {self.dof} DoF: q must have shape ({self.dof},), got {q.shape}"
+            )
         return tuple(q[self.slice(i)] for i in range(len(self.robots)))
 
     def stack(self, qs):
@@ -75,8 +77,9 @@ class System:
 
 
 @partial(jax.jit, static_argnames=("robot", "frame"))
-def system_frame_pose(system: System, q: Float[ArrayLike, " n"], robot, frame: str,
-                      point: Float[ArrayLike, " 3"] | None = None) -> tuple[Float[Array, " 3"], Float[Array, " 4"]]:
+def system_frame_pose(
+    system: System, q: Float[ArrayLike, " n"], robot, frame: str, point: Float[ArrayLike, " 3"] | None = None
+) -> tuple[Float[Array, " 3"], Float[Array, " 4"]]:
     """Pose (position (3,), quaternion (4,)) of a frame of one robot of the system."""
     r = system.robot(robot)
     R, p = fk.frame_transform(r, system.split(q)[system.index(robot)], frame)

@@ -9,5 +9,17 @@ from .lang import Task, TaskFileError, load_tasks, parse_tasks
 from . import scenefile
 from .values import Edge, Namespace, Rectangle
 
-__all__ = ["Deburring", "Edge", "scenefile", "LaserTracing", "Namespace", "Rectangle", "Task", "TaskFileError", "Welding",
-           "deburring_surface", "load_tasks", "parse_tasks"]
+__all__ = [
+    "Deburring",
+    "Edge",
+    "scenefile",
+    "LaserTracing",
+    "Namespace",
+    "Rectangle",
+    "Task",
+    "TaskFileError",
+    "Welding",
+    "deburring_surface",
+    "load_tasks",
+    "parse_tasks",
+]

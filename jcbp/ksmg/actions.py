@@ -119,8 +119,10 @@ class Welding(_Action):
     @property
     def constraints(self):
         tip = Point(np.asarray(self.torch.origin), poc=self.torch.poc)
-        return (task.coincident(tip, _target(self.seam, self.vel, self.acc)[0]),
-                task.angle_line_plane(self.torch, self.plane, self.min_angle))
+        return (
+            task.coincident(tip, _target(self.seam, self.vel, self.acc)[0]),
+            task.angle_line_plane(self.torch, self.plane, self.min_angle),
+        )
 
     @property
     def gains(self):
@@ -177,13 +179,17 @@ class Deburring(_Action):
         _need(self, "tool", Cylinder, "a Cylinder (the drill bit)")
         _need(self, "edge", Edge, "an Edge (with its face normals)")
         if self.edge.poc is not None:
-            raise ValueError("Deburring: an edge on a moving object is not supported (its segment would need a "
-                             "motion in the PoC frame)")
+            raise ValueError(
+                "Deburring: an edge on a moving object is not supported (its segment would need a "
+                "motion in the PoC frame)"
+            )
         _check_profile(self)
         p1, p2, _ = self.surface
         if np.linalg.norm(p2 - p1) > self.tool.height:
-            raise ValueError(f"Deburring: the deburring surface is {np.linalg.norm(p2 - p1):.4g} m wide, more than the "
-                             f"drill bit's height {self.tool.height:.4g} m (less depth or an angle nearer 45°)")
+            raise ValueError(
+                f"Deburring: the deburring surface is {np.linalg.norm(p2 - p1):.4g} m wide, more than the "
+                f"drill bit's height {self.tool.height:.4g} m (less depth or an angle nearer 45°)"
+            )
 
     @property
     def surface(self):

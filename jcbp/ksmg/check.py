@@ -23,6 +23,7 @@ def check_tasks(loaded, tasks, samples: int = SAMPLES, seed: int = 0) -> dict:
         except PipelineError:  # the condition never holds: diagnose at t = 0
             t_end = 0.0
         times = np.linspace(0.0, t_end, TIMES) if t_end > 0 else (0.0,)
-        out[tk.name] = task.diagnose(loaded.system, tk.levels, times=times, samples=samples, seed=seed,
-                                     sources=tk.sources)
+        out[tk.name] = task.diagnose(
+            loaded.system, tk.levels, times=times, samples=samples, seed=seed, sources=tk.sources
+        )
     return out

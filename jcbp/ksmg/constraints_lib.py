@@ -36,8 +36,9 @@ def _options(ctx, kw, allowed, node):
     out = {}
     for k, (v, vnode) in kw.items():
         if k not in allowed and k not in ("priority", "K"):
-            raise src.error(f"unknown keyword {k!r}; allowed: {', '.join(sorted(set(allowed) | {'priority', 'K'}))}",
-                            vnode)
+            raise src.error(
+                f"unknown keyword {k!r}; allowed: {', '.join(sorted(set(allowed) | {'priority', 'K'}))}", vnode
+            )
         if isinstance(v, Varying):
             raise src.error(f"{k} must not depend on time", vnode)
         out[k] = (v, vnode)
@@ -60,8 +61,11 @@ def _arity(ctx, name, args, n, node, usage):
         raise ctx.src.error(f"{name} takes {n} primitives ({usage}), got {len(args)}", node)
     for a in args:
         if isinstance(a, Varying):
-            raise ctx.src.error(f"{name}: a time-varying number is not a primitive; create one with createPoint(…) in "
-                                f"Motion Description", node)
+            raise ctx.src.error(
+                f"{name}: a time-varying number is not a primitive; create one with createPoint(…) in "
+                f"Motion Description",
+                node,
+            )
 
 
 def _not_applicable(ctx, name, args, node, applies):
@@ -188,7 +192,9 @@ def _action(name):
 
     def call(ctx, args, kw, node):
         if args:
-            raise ctx.src.error(f"{name} takes keyword arguments only: {name}({', '.join(f'{k}=…' for k in fields)})", node)
+            raise ctx.src.error(
+                f"{name} takes keyword arguments only: {name}({', '.join(f'{k}=…' for k in fields)})", node
+            )
         prio, K, opt = _options(ctx, kw, fields, node)
         values = {k: float(_num(v, k, ctx.src, vnode)) if k in numbers else v for k, (v, vnode) in opt.items()}
         if K is not None and "K" in fields:
@@ -206,5 +212,12 @@ def _action(name):
     return call
 
 
-FUNCTIONS = {"Coincident": _coincident, "Parallel": _parallel, "Tangent": _tangent, "Angle": _angle,
-             "Distance": _distance, "Inside": _inside, **{n: _action(n) for n in actions.ACTIONS}}
+FUNCTIONS = {
+    "Coincident": _coincident,
+    "Parallel": _parallel,
+    "Tangent": _tangent,
+    "Angle": _angle,
+    "Distance": _distance,
+    "Inside": _inside,
+    **{n: _action(n) for n in actions.ACTIONS},
+}

@@ -50,8 +50,19 @@ import numpy as np
 
 from .. import task
 from ..task.geometry import Frame, Line, Plane, Point, Segment, Sphere
-from .values import (NOT_NUMBERS, Ambiguous, ConstraintSet, Rectangle, Src, TaskFileError, Varying, _field, _kind,
-                     _name_arg, _num)
+from .values import (
+    NOT_NUMBERS,
+    Ambiguous,
+    ConstraintSet,
+    Rectangle,
+    Src,
+    TaskFileError,
+    Varying,
+    _field,
+    _kind,
+    _name_arg,
+    _num,
+)
 
 MAX_FILE_BYTES = 1_000_000
 MAX_STATEMENT_CHARS = 4_000
@@ -60,7 +71,12 @@ MAX_DEPTH = 32  # nesting of brackets / expression tree
 MAX_MAGNITUDE = 1e12  # |literal| above this is refused: no quantity of a robot task needs it
 MAX_STRING = 64
 SECTIONS = ("context", "motion description", "constraints", "stop condition")
-_TOML_FIELDS = {"context": "context", "motion": "motion description", "constraints": "constraints", "stop": "stop condition"}
+_TOML_FIELDS = {
+    "context": "context",
+    "motion": "motion description",
+    "constraints": "constraints",
+    "stop": "stop condition",
+}
 
 
 def _at(x, env):
@@ -74,8 +90,9 @@ def _create(kind):
             raise src.error(f"create{kind} takes no keyword arguments", node)
         need = {"Point": (2,), "Line": (3,), "LineSegment": (3,), "Plane": (2, 3)}[kind]
         if len(args) not in need:
-            raise src.error(f"create{kind}('name', …) takes {' or '.join(map(str, need))} arguments, got {len(args)}",
-                            node)
+            raise src.error(
+                f"create{kind}('name', …) takes {' or '.join(map(str, need))} arguments, got {len(args)}", node
+            )
         _name_arg(args[0], src, node)
         if kind == "Plane" and len(args) == 2:  # createPlane('name', Rectangle): the rectangle's plane
             r = args[1]
@@ -84,8 +101,10 @@ def _create(kind):
             if isinstance(r, Plane):
                 return r
             return Plane(np.asarray(r.centre), np.asarray(r.normal), poc=r.poc)
-        vals = [a if isinstance(a, Varying) else _num(a, f"argument {i + 2} of create{kind}", src, node, shape=(3,))
-                for i, a in enumerate(args[1:])]
+        vals = [
+            a if isinstance(a, Varying) else _num(a, f"argument {i + 2} of create{kind}", src, node, shape=(3,))
+            for i, a in enumerate(args[1:])
+        ]
         for i, v in enumerate(vals):
             if isinstance(v, Varying):  # a time-varying vector: its shape is known once it is evaluated
                 shape = ctx.program._probe(v, src, f"argument {i + 2} of create{kind}", node).shape
@@ -119,6 +138,7 @@ def _world_position(ctx, args, kw, node):
     p = args[0]
     if not isinstance(p, (Point, Frame, Sphere)):
         raise src.error(f"getWorldPosition needs a Point, Frame or Sphere, got a {_kind(p)}", node)
+
     def position(poses, t):
         r = task.resolve(p, poses, t)
         return r[0] if isinstance(p, (Frame, Sphere)) else r
@@ -161,9 +181,20 @@ def _lift(f, args):
 
 
 _MATH = {
-    "sin": jnp.sin, "cos": jnp.cos, "tan": jnp.tan, "asin": jnp.arcsin, "acos": jnp.arccos, "atan": jnp.arctan,
-    "sqrt": jnp.sqrt, "exp": jnp.exp, "log": jnp.log, "abs": jnp.abs, "deg2rad": jnp.deg2rad, "rad2deg": jnp.rad2deg,
-    "norm": jnp.linalg.norm, "normalize": lambda v: v / jnp.linalg.norm(v),
+    "sin": jnp.sin,
+    "cos": jnp.cos,
+    "tan": jnp.tan,
+    "asin": jnp.arcsin,
+    "acos": jnp.arccos,
+    "atan": jnp.arctan,
+    "sqrt": jnp.sqrt,
+    "exp": jnp.exp,
+    "log": jnp.log,
+    "abs": jnp.abs,
+    "deg2rad": jnp.deg2rad,
+    "rad2deg": jnp.rad2deg,
+    "norm": jnp.linalg.norm,
+    "normalize": lambda v: v / jnp.linalg.norm(v),
 }
 _MATH2 = {"atan2": jnp.arctan2, "min": jnp.minimum, "max": jnp.maximum, "dot": jnp.dot, "cross": jnp.cross}
 
@@ -191,10 +222,16 @@ def _clamp(ctx, args, kw, node):
 from . import constraints_lib  # noqa: E402
 
 BUILTINS = {
-    "createPoint": _create("Point"), "createLine": _create("Line"), "createLineSegment": _create("LineSegment"),
-    "createPlane": _create("Plane"), "getWorldPosition": _world_position, "trapezoidal": _trapezoidal,
-    "sinusoidal": _sinusoidal, "clamp": _clamp,
-    **{n: _math(n, 1) for n in _MATH}, **{n: _math(n, 2) for n in _MATH2},
+    "createPoint": _create("Point"),
+    "createLine": _create("Line"),
+    "createLineSegment": _create("LineSegment"),
+    "createPlane": _create("Plane"),
+    "getWorldPosition": _world_position,
+    "trapezoidal": _trapezoidal,
+    "sinusoidal": _sinusoidal,
+    "clamp": _clamp,
+    **{n: _math(n, 1) for n in _MATH},
+    **{n: _math(n, 2) for n in _MATH2},
     **constraints_lib.FUNCTIONS,
 }
 # no infinities: a one-sided bound is written by leaving the other side out
@@ -203,19 +240,59 @@ CONSTANTS = {"pi": np.asarray(np.pi), "true": True, "false": False}
 
 # --- compiling expressions ---------------------------------------------------------------------
 
-_ALLOWED = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.BoolOp, ast.Compare, ast.Call, ast.Name, ast.Load,
-            ast.Attribute, ast.Constant, ast.List, ast.IfExp, ast.keyword, ast.Subscript,
-            ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.USub, ast.UAdd, ast.Not, ast.And, ast.Or,
-            ast.Lt, ast.LtE, ast.Gt, ast.GtE, ast.Eq, ast.NotEq)
+_ALLOWED = (
+    ast.Expression,
+    ast.BinOp,
+    ast.UnaryOp,
+    ast.BoolOp,
+    ast.Compare,
+    ast.Call,
+    ast.Name,
+    ast.Load,
+    ast.Attribute,
+    ast.Constant,
+    ast.List,
+    ast.IfExp,
+    ast.keyword,
+    ast.Subscript,
+    ast.Add,
+    ast.Sub,
+    ast.Mult,
+    ast.Div,
+    ast.Pow,
+    ast.USub,
+    ast.UAdd,
+    ast.Not,
+    ast.And,
+    ast.Or,
+    ast.Lt,
+    ast.LtE,
+    ast.Gt,
+    ast.GtE,
+    ast.Eq,
+    ast.NotEq,
+)
 _BINOPS = {ast.Add: jnp.add, ast.Sub: jnp.subtract, ast.Mult: jnp.multiply, ast.Div: jnp.divide, ast.Pow: jnp.power}
-_CMPOPS = {ast.Lt: jnp.less, ast.LtE: jnp.less_equal, ast.Gt: jnp.greater, ast.GtE: jnp.greater_equal,
-           ast.Eq: jnp.equal, ast.NotEq: jnp.not_equal}
-_REFUSED = {ast.BitXor: "'^' is not a power here: write x ** 2", ast.Lambda: "lambdas are not part of the language",
-            ast.NamedExpr: "':=' only at the start of a statement", ast.Starred: "'*' unpacking is not allowed",
-            ast.Dict: "dictionaries are not part of the language", ast.Tuple: "use [x, y, z] for vectors",
-            ast.JoinedStr: "f-strings are not part of the language", ast.Slice: "slices are not allowed",
-            ast.ListComp: "comprehensions are not part of the language",
-            ast.GeneratorExp: "comprehensions are not part of the language"}
+_CMPOPS = {
+    ast.Lt: jnp.less,
+    ast.LtE: jnp.less_equal,
+    ast.Gt: jnp.greater,
+    ast.GtE: jnp.greater_equal,
+    ast.Eq: jnp.equal,
+    ast.NotEq: jnp.not_equal,
+}
+_REFUSED = {
+    ast.BitXor: "'^' is not a power here: write x ** 2",
+    ast.Lambda: "lambdas are not part of the language",
+    ast.NamedExpr: "':=' only at the start of a statement",
+    ast.Starred: "'*' unpacking is not allowed",
+    ast.Dict: "dictionaries are not part of the language",
+    ast.Tuple: "use [x, y, z] for vectors",
+    ast.JoinedStr: "f-strings are not part of the language",
+    ast.Slice: "slices are not allowed",
+    ast.ListComp: "comprehensions are not part of the language",
+    ast.GeneratorExp: "comprehensions are not part of the language",
+}
 
 
 class _Ctx:
@@ -262,8 +339,9 @@ def _compile(node, ctx, depth=0):
             return np.asarray(float(v))
         if isinstance(v, str):
             if len(v) > MAX_STRING or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", v):
-                raise src.error(f"a name string must be an identifier of at most {MAX_STRING} characters, got {v[:20]!r}",
-                                node)
+                raise src.error(
+                    f"a name string must be an identifier of at most {MAX_STRING} characters, got {v[:20]!r}", node
+                )
             return v
         raise src.error(f"constant {type(v).__name__} is not part of the task language", node)
     if isinstance(node, ast.Name):
@@ -342,8 +420,9 @@ def _compile(node, ctx, depth=0):
         if name.startswith("_"):
             raise src.error(f"{name!r}: names starting with '_' are not accessible", node.func)
         if name not in BUILTINS:
-            raise src.error(f"unknown function {name!r}{_hint(name, BUILTINS)}; known: {', '.join(sorted(BUILTINS))}",
-                            node.func)
+            raise src.error(
+                f"unknown function {name!r}{_hint(name, BUILTINS)}; known: {', '.join(sorted(BUILTINS))}", node.func
+            )
         args = [rec(a) for a in node.args]
         kw = {}
         for k in node.keywords:
@@ -360,8 +439,10 @@ def _hint(name, known):
     odd = [(k, ch) for k, ch in enumerate(name) if not ch.isascii()]
     if odd:
         k, ch = odd[0]
-        return (f" (character {k + 1}, {ch!r}, is {unicodedata.name(ch, 'a non-ASCII character')} U+{ord(ch):04X}, "
-                f"not an ASCII letter)")
+        return (
+            f" (character {k + 1}, {ch!r}, is {unicodedata.name(ch, 'a non-ASCII character')} U+{ord(ch):04X}, "
+            f"not an ASCII letter)"
+        )
     close = difflib.get_close_matches(name, list(known), n=1)
     return f" (did you mean {close[0]!r}?)" if close else ""
 
@@ -390,6 +471,7 @@ def _shapes_agree(a, b, src, node):
 
 
 # --- statements and files ------------------------------------------------------------------------
+
 
 def split_statements(text: str, src: Src):
     """(statement text, Src) for each statement of a field: ended by ';' or a newline outside
@@ -539,8 +621,9 @@ class Program:
         if name in BUILTINS:
             raise ctx.src.error(f"{name!r} is a function: call it with arguments", node)
         known = sorted(set(self.consts) | set(self.motion) | set(self.scene_names))
-        raise ctx.src.error(f"unknown name {name!r}{_hint(name, known)}; defined here: {', '.join(known) or 'nothing yet'}",
-                            node)
+        raise ctx.src.error(
+            f"unknown name {name!r}{_hint(name, known)}; defined here: {', '.join(known) or 'nothing yet'}", node
+        )
 
     def env_at(self, t, upto=None):
         if t is _T0:  # the load-time probe: the values at t = 0 were computed once, in order
@@ -555,8 +638,11 @@ class Program:
 
     def start_poses(self, poc, src, node):
         if self._start_poses is None:
-            raise src.error(f"getWorldPosition of a primitive on {poc[0]}/{poc[1]} needs the robots' start "
-                            f"configuration (load the task with a scene)", node)
+            raise src.error(
+                f"getWorldPosition of a primitive on {poc[0]}/{poc[1]} needs the robots' start "
+                f"configuration (load the task with a scene)",
+                node,
+            )
         return self._start_poses(poc)
 
     # fields (each a list of (statement, Src) from `split_statements`) ---------------------------
@@ -573,7 +659,7 @@ class Program:
                 raise where.error(f"{name!r} is a scene name and cannot be assigned")
             if name in self.consts or name in self.motion:
                 raise where.error(f"{name!r} is already defined")
-            tree, s_expr = _parse(s[m.end():], where, m.end())
+            tree, s_expr = _parse(s[m.end() :], where, m.end())
             v = _compile(tree, _Ctx(self, s_expr, time_ok))
             if isinstance(v, ConstraintSet):
                 raise s_expr.error("a constraint belongs in the Constraints field")
@@ -589,8 +675,9 @@ class Program:
             except Exception as err:  # noqa: BLE001 (a JAX error in the user's formulas, located below)
                 for name, v, s_expr in probed:
                     self._probe(v, s_expr, name)
-                raise probed[0][2].error(f"the Motion Description cannot be traced: {type(err).__name__}: "
-                                         f"{str(err).splitlines()[0][:200]}") from None
+                raise probed[0][2].error(
+                    f"the Motion Description cannot be traced: {type(err).__name__}: {str(err).splitlines()[0][:200]}"
+                ) from None
 
     def _probe(self, v, src, name, node=None, trace=True):
         """Evaluate a time-varying value at t = 0 (and, with `trace`, trace it as under jit) so a bad
@@ -608,8 +695,9 @@ class Program:
         except TaskFileError:
             raise
         except Exception as err:  # a JAX shape/type error in the user's formula
-            raise src.error(f"{name} cannot be evaluated: {type(err).__name__}: {str(err).splitlines()[0][:200]}",
-                            node) from None
+            raise src.error(
+                f"{name} cannot be evaluated: {type(err).__name__}: {str(err).splitlines()[0][:200]}", node
+            ) from None
         if val.dtype.kind == "f" and not np.all(np.isfinite(val)):
             raise src.error(f"{name} is not finite at time = 0 ({val})", node)
         return val
@@ -625,12 +713,17 @@ class Program:
 
     def constraints(self, stmts, src):
         out = []
-        for v, tree, s_expr in self._expressions(stmts, "the Constraints field holds constraint calls, not assignments",
-                                                 time_ok=False):
+        for v, tree, s_expr in self._expressions(
+            stmts, "the Constraints field holds constraint calls, not assignments", time_ok=False
+        ):
             if not isinstance(v, ConstraintSet):
                 what = "expected a constraint such as Coincident(A, B)"
-                raise s_expr.error(what if not isinstance(tree.body, ast.Call) else
-                                   f"expected a constraint or an action, got a {_kind(v)}", tree.body)
+                raise s_expr.error(
+                    what
+                    if not isinstance(tree.body, ast.Call)
+                    else f"expected a constraint or an action, got a {_kind(v)}",
+                    tree.body,
+                )
             out.append(v)
             self.constraint_srcs.append(s_expr)
         if not out:
@@ -639,14 +732,18 @@ class Program:
 
     def stop(self, stmts):
         conds = []
-        for v, tree, s_expr in self._expressions(stmts, "the Stop Condition is a boolean expression, not an assignment",
-                                                 time_ok=True):
+        for v, tree, s_expr in self._expressions(
+            stmts, "the Stop Condition is a boolean expression, not an assignment", time_ok=True
+        ):
             _bool(v, s_expr, tree.body)
             if isinstance(v, Varying):  # what it yields at t = 0 must be a boolean too
                 val = self._probe(v, s_expr, "the Stop Condition")
                 if val.dtype != bool or val.ndim:
-                    raise s_expr.error(f"expected a boolean (a comparison such as s >= 1), got a time-varying "
-                                       f"{'number' if val.ndim == 0 else 'vector'}", tree.body)
+                    raise s_expr.error(
+                        f"expected a boolean (a comparison such as s >= 1), got a time-varying "
+                        f"{'number' if val.ndim == 0 else 'vector'}",
+                        tree.body,
+                    )
             conds.append(v)
         return conds
 
@@ -668,7 +765,9 @@ def _sections_from_text(text: str, file: str):
         nonlocal buf
         if field_ is not None:
             if field_ in cur:
-                raise TaskFileError(f"the field {field_.title()!r} appears twice in one task", file, buf_src.line - 1, 1)
+                raise TaskFileError(
+                    f"the field {field_.title()!r} appears twice in one task", file, buf_src.line - 1, 1
+                )
             cur[field_] = Section("\n".join(buf), buf_src)
         buf = []
 
@@ -688,8 +787,13 @@ def _sections_from_text(text: str, file: str):
             continue
         if field_ is None:
             if raw.strip() and not raw.strip().startswith(("#", "//")):
-                raise TaskFileError("text before the first field; expected one of: Context, Motion Description, "
-                                    "Constraints, Stop Condition (or 'Task <name>')", file, k, 1)
+                raise TaskFileError(
+                    "text before the first field; expected one of: Context, Motion Description, "
+                    "Constraints, Stop Condition (or 'Task <name>')",
+                    file,
+                    k,
+                    1,
+                )
             continue
         buf.append(raw)
     flush()
@@ -710,19 +814,23 @@ def _sections_from_toml(text: str, file: str):
         raise TaskFileError("TOML: arrays or tables nested too deeply", file, 1, 1) from None
     items = data.get("task")
     if not isinstance(items, list) or not items or set(data) - {"task"}:
-        raise TaskFileError("a TOML task file holds [[task]] tables only (name, context, motion, constraints, stop)",
-                            file, 1, 1)
+        raise TaskFileError(
+            "a TOML task file holds [[task]] tables only (name, context, motion, constraints, stop)", file, 1, 1
+        )
     # where each field's text starts in the file, in order of appearance
-    starts = [(m.group(1), text.count("\n", 0, m.end()) + 1, m.end())
-              for m in re.finditer(r"^\s*(context|motion|constraints|stop)\s*=\s*('''|\"\"\"|'|\")", text, re.M)]
+    starts = [
+        (m.group(1), text.count("\n", 0, m.end()) + 1, m.end())
+        for m in re.finditer(r"^\s*(context|motion|constraints|stop)\s*=\s*('''|\"\"\"|'|\")", text, re.M)
+    ]
     out, pos = [], 0
     for i, t in enumerate(items):
         if not isinstance(t, dict):
             raise TaskFileError("each [[task]] must be a table", file, 1, 1)
         bad = set(t) - set(_TOML_FIELDS) - {"name"}
         if bad:
-            raise TaskFileError(f"task {i + 1}: unknown keys {sorted(bad)}; allowed: name, {', '.join(_TOML_FIELDS)}",
-                                file, 1, 1)
+            raise TaskFileError(
+                f"task {i + 1}: unknown keys {sorted(bad)}; allowed: name, {', '.join(_TOML_FIELDS)}", file, 1, 1
+            )
         secs = {}
         for key in [k for k in t if k in _TOML_FIELDS]:
             if not isinstance(t[key], str):
@@ -731,8 +839,8 @@ def _sections_from_toml(text: str, file: str):
                 pos += 1
             line, off = (starts[pos][1], starts[pos][2]) if pos < len(starts) else (0, 0)
             pos += 1
-            multi = text[off - 3:off] in ("'''", '"""')
-            if multi and text[off:off + 1] == "\n":
+            multi = text[off - 3 : off] in ("'''", '"""')
+            if multi and text[off : off + 1] == "\n":
                 line, col = line + 1, 1
             else:
                 col = off - text.rfind("\n", 0, off)
@@ -741,8 +849,9 @@ def _sections_from_toml(text: str, file: str):
     return out
 
 
-def parse_tasks(text: str, names: dict | None = None, *, file: str = "<task>", start_poses=None,
-                fmt: str | None = None) -> list:
+def parse_tasks(
+    text: str, names: dict | None = None, *, file: str = "<task>", start_poses=None, fmt: str | None = None
+) -> list:
     """Compile the tasks of a task description (KSMG text layout, or TOML with `fmt="toml"`) against
     the scene names `names` ({name: Namespace | primitive | number}). Returns [Task]."""
     if len(text.encode()) > MAX_FILE_BYTES:
@@ -751,9 +860,12 @@ def parse_tasks(text: str, names: dict | None = None, *, file: str = "<task>", s
         raise TaskFileError("the file contains a NUL byte", file, 1, 1)
     raw = _sections_from_toml(text, file) if fmt == "toml" else _sections_from_text(text, file)
     if not raw:
-        raise TaskFileError("no task: expected the fields Context, Motion Description, Constraints, Stop Condition",
-                            file, 1, 1)
-    fields = [(name, {k: (split_statements(sec.text, sec.src), sec.src) for k, sec in secs.items()}) for name, secs in raw]
+        raise TaskFileError(
+            "no task: expected the fields Context, Motion Description, Constraints, Stop Condition", file, 1, 1
+        )
+    fields = [
+        (name, {k: (split_statements(sec.text, sec.src), sec.src) for k, sec in secs.items()}) for name, secs in raw
+    ]
     if sum(len(stmts) for _, f in fields for stmts, _ in f.values()) > MAX_STATEMENTS:
         raise TaskFileError(f"more than {MAX_STATEMENTS} statements", file, 1, 1)
     tasks = []
@@ -794,6 +906,7 @@ def _assemble(name, prog, sets, conds, src):
         levels.append(lvl)
     durations = tuple(s.duration for s in sets if s.duration is not None)
     if conds:
+
         def stop(t):
             env = prog.env_at(t)
             out = jnp.asarray(False)
@@ -806,8 +919,12 @@ def _assemble(name, prog, sets, conds, src):
         def stop(t):
             return jnp.asarray(t) >= t_end
     else:
-        raise TaskFileError(f"task {name}: the Stop Condition field is missing (needed unless an action gives the "
-                            f"duration)", src.file, src.line, src.col)
+        raise TaskFileError(
+            f"task {name}: the Stop Condition field is missing (needed unless an action gives the duration)",
+            src.file,
+            src.line,
+            src.col,
+        )
     return Task(name, levels, gains, stop, dict(prog.consts), prog.env_at, durations, sources)
 
 
@@ -825,5 +942,6 @@ def load_tasks(path, names: dict | None = None, start_poses=None) -> list:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as err:
         raise TaskFileError(f"not UTF-8 text ({err.reason})", str(path), 1, 1) from None
-    return parse_tasks(text, names, file=str(path), start_poses=start_poses,
-                       fmt="toml" if path.suffix.lower() == ".toml" else None)
+    return parse_tasks(
+        text, names, file=str(path), start_poses=start_poses, fmt="toml" if path.suffix.lower() == ".toml" else None
+    )

@@ -68,12 +68,20 @@ def check_motion(loaded, ph, d_safe: float):
     lim = {k: np.concatenate([getattr(r, k) for r in system.robots]) for k in ("q_min", "q_max", "qd_max", "qdd_max")}
     rng = np.where(np.isfinite(lim["q_max"] - lim["q_min"]), lim["q_max"] - lim["q_min"], 1.0)
     what = f"task {ph.task} {ph.label}" if ph.label != "retreat" else "retreat"
-    checks = [("a non-finite value", ~np.isfinite(np.concatenate([log.q, log.qd, log.qdd, log.e], axis=1)), None),
-              ("the position limit", (log.q < lim["q_min"] - LIMIT_RTOL * rng) | (log.q > lim["q_max"] + LIMIT_RTOL * rng),
-               np.maximum(lim["q_min"] - log.q, log.q - lim["q_max"]) / rng),
-              ("the velocity limit", np.abs(log.qd) > lim["qd_max"] * (1 + LIMIT_RTOL), np.abs(log.qd) / lim["qd_max"]),
-              ("the acceleration limit", np.abs(log.qdd) > lim["qdd_max"] * (1 + LIMIT_RTOL),
-               np.abs(log.qdd) / lim["qdd_max"])]
+    checks = [
+        ("a non-finite value", ~np.isfinite(np.concatenate([log.q, log.qd, log.qdd, log.e], axis=1)), None),
+        (
+            "the position limit",
+            (log.q < lim["q_min"] - LIMIT_RTOL * rng) | (log.q > lim["q_max"] + LIMIT_RTOL * rng),
+            np.maximum(lim["q_min"] - log.q, log.q - lim["q_max"]) / rng,
+        ),
+        ("the velocity limit", np.abs(log.qd) > lim["qd_max"] * (1 + LIMIT_RTOL), np.abs(log.qd) / lim["qd_max"]),
+        (
+            "the acceleration limit",
+            np.abs(log.qdd) > lim["qdd_max"] * (1 + LIMIT_RTOL),
+            np.abs(log.qdd) / lim["qdd_max"],
+        ),
+    ]
     for name, bad, amount in checks:
         if bad.any():
             k, j = np.argwhere(bad)[0]
@@ -88,14 +96,18 @@ def check_motion(loaded, ph, d_safe: float):
             err = np.abs(log.e[:, idx]).max(axis=1)
             if (err > TRACK_TOL).any():
                 k = int(np.argmax(err > TRACK_TOL))
-                raise PipelineError(f"{what}: the task error reached {err[k]:.3g} (> {TRACK_TOL:g}) at t = {log.t[k]:.4g} s")
+                raise PipelineError(
+                    f"{what}: the task error reached {err[k]:.3g} (> {TRACK_TOL:g}) at t = {log.t[k]:.4g} s"
+                )
     per_cycle = ph.distance[0] if ph.distance is not None else None
     if per_cycle is not None:
         floor = d_safe - DIST_TOL if ph.label == "process" else 0.0
         if (per_cycle <= floor).any():
             k = int(np.argmax(per_cycle <= floor))
-            raise PipelineError(f"{what}: a collision pair came {per_cycle[k] * 1e3:.3g} mm apart (≤ {floor * 1e3:.3g} mm) "
-                                f"at t = {log.t[k]:.4g} s")
+            raise PipelineError(
+                f"{what}: a collision pair came {per_cycle[k] * 1e3:.3g} mm apart (≤ {floor * 1e3:.3g} mm) "
+                f"at t = {log.t[k]:.4g} s"
+            )
 
 
 def holds_at(system, levels, q, t=0.0, tol=EQ_TOL):
@@ -105,7 +117,7 @@ def holds_at(system, levels, q, t=0.0, tol=EQ_TOL):
     e = np.asarray(task.evaluate(system, cons, jnp.asarray(q), t))
     row = 0
     for c in cons:
-        x = e[row:row + c.dim]
+        x = e[row : row + c.dim]
         row += c.dim
         if c.bound_on != "value":
             continue
@@ -137,8 +149,14 @@ def process_rollout(loaded, tk) -> sim.Rollout:
     cfg = loaded.run
     guard, gains = guard_level(loaded.scene, float(cfg["d_safe"]))
     gains.update(tk.gains)
-    return sim.Rollout(loaded.system, [guard] + tk.levels, T=float(cfg["cycle"]), method=cfg["method"],
-                       gains=task.Gains(K=float(cfg["K"])), overrides=gains)
+    return sim.Rollout(
+        loaded.system,
+        [guard] + tk.levels,
+        T=float(cfg["cycle"]),
+        method=cfg["method"],
+        gains=task.Gains(K=float(cfg["K"])),
+        overrides=gains,
+    )
 
 
 def check_gains(tk, cycle: float):
@@ -147,8 +165,10 @@ def check_gains(tk, cycle: float):
     for name, g in tk.gains.items():
         k = float(np.max(np.asarray(g.K, float)))
         if k * cycle >= 2.0:
-            raise PipelineError(f"task {tk.name}: {name} has K = {k:g} 1/s; K · cycle = {k * cycle:g} ≥ 2 makes the "
-                                f"Euler step e ← (1 − K T) e diverge: K < {2.0 / cycle:g} 1/s at cycle = {cycle:g} s")
+            raise PipelineError(
+                f"task {tk.name}: {name} has K = {k:g} 1/s; K · cycle = {k * cycle:g} ≥ 2 makes the "
+                f"Euler step e ← (1 − K T) e diverge: K < {2.0 / cycle:g} 1/s at cycle = {cycle:g} s"
+            )
 
 
 def stop_time(tk, cycle: float, max_duration: float):
@@ -156,7 +176,9 @@ def stop_time(tk, cycle: float, max_duration: float):
     ts = np.arange(0.0, max_duration + cycle / 2, cycle)
     hit = np.asarray(jax.jit(jax.vmap(tk.stop))(jnp.asarray(ts)))
     if not hit.any():
-        raise PipelineError(f"task {tk.name}: the Stop Condition does not hold within max_duration = {max_duration:g} s")
+        raise PipelineError(
+            f"task {tk.name}: the Stop Condition does not hold within max_duration = {max_duration:g} s"
+        )
     return float(ts[int(np.argmax(hit))])
 
 
@@ -167,8 +189,10 @@ def _rollout_phase(loaded, name, label, ro, q, steps, info=None):
     info = dict(info or {})
     info["wall_s"] = round(time.perf_counter() - t0, 2)
     if not np.isfinite(log.q).all():
-        raise PipelineError(f"task {name} {label}: the rollout produced a non-finite q at t = "
-                            f"{log.t[np.argmax(~np.isfinite(log.q).all(axis=1))]:.4g} s")
+        raise PipelineError(
+            f"task {name} {label}: the rollout produced a non-finite q at t = "
+            f"{log.t[np.argmax(~np.isfinite(log.q).all(axis=1))]:.4g} s"
+        )
     return Phase(name, label, ro, log, info, distances(loaded, log.q, per_cycle=True)), np.asarray(qf)
 
 
@@ -179,7 +203,7 @@ def _process_ok(ph, tol=EQ_TOL):
     if not eq:
         return True
     idx = np.concatenate([np.arange(sl.start, sl.stop) for _, sl in eq])
-    tail = ph.log.e[-max(1, len(ph.log.e) // 10):, idx]
+    tail = ph.log.e[-max(1, len(ph.log.e) // 10) :, idx]
     return bool(np.all(np.isfinite(tail)) and np.abs(tail).max() <= tol)
 
 
@@ -206,17 +230,20 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0, ret
             ph, q = _rollout_phase(loaded, tk.name, "process", process, q, steps, dict(stop_time_s=t_stop))
             phases.append(ph)
             if not _process_ok(ph):
-                raise PipelineError(f"task {tk.name}: the process did not meet the task from where the previous "
-                                    f"task ended (|e| > {EQ_TOL:g} at the end)")
+                raise PipelineError(
+                    f"task {tk.name}: the process did not meet the task from where the previous "
+                    f"task ended (|e| > {EQ_TOL:g} at the end)"
+                )
             check_motion(loaded, ph, d_safe)
             continue
         note(f"{tk.name}: approach search ({cfg['starts']} starts)")
         cands, info = search.approach_targets(scene, tk.levels, q, n=int(cfg["starts"]), d_safe=d_safe, seed=seed)
         if not len(cands):
-            raise PipelineError(f"task {tk.name}: no valid approach target among {cfg['starts']} starts "
-                                f"({info['converged']} converged, {info['valid']} valid: within the joint limits "
-                                f"and ≥ {d_safe:g} m from every collision); rejected: "
-                                + search.ksmg.rejection_summary(info))
+            raise PipelineError(
+                f"task {tk.name}: no valid approach target among {cfg['starts']} starts "
+                f"({info['converged']} converged, {info['valid']} valid: within the joint limits "
+                f"and ≥ {d_safe:g} m from every collision); rejected: " + search.ksmg.rejection_summary(info)
+            )
         note(f"{tk.name}: {len(cands)} distinct targets; planning (OMPL RRT-Connect)")
         ranks = np.arange(len(cands))  # the targets' ranks in the search's order (cands gets filtered)
         first, failed = 0, []
@@ -224,22 +251,35 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0, ret
             try:
                 found = search.plan_to_first(scene, q, cands[first:], cycle, d_safe=min(d_safe, 0.005), seed=seed)
             except ValueError as err:  # the configuration the approach starts from is not collision-free
-                raise PipelineError(f"task {tk.name}: cannot plan the approach: {err}"
-                                    + (" (set q_start in the scene's [[robot]])" if not phases else "")) from None
+                raise PipelineError(
+                    f"task {tk.name}: cannot plan the approach: {err}"
+                    + (" (set q_start in the scene's [[robot]])" if not phases else "")
+                ) from None
             if found is None:
-                raise PipelineError(f"task {tk.name}: no collision-free path to any of the "
-                                    f"{min(len(cands) - first, search.ksmg.CANDIDATES)} next approach targets"
-                                    + (f" (the process failed from targets {[int(ranks[f]) for f in failed]})"
-                                       if failed else ""))
+                raise PipelineError(
+                    f"task {tk.name}: no collision-free path to any of the "
+                    f"{min(len(cands) - first, search.ksmg.CANDIDATES)} next approach targets"
+                    + (f" (the process failed from targets {[int(ranks[f]) for f in failed]})" if failed else "")
+                )
             k, traj, path = found
             k += first
-            info.update(target_rank=int(ranks[k]), waypoints=len(path.q), path_s=round(float(traj.t[-1]), 3),
-                        path_min_distance=round(float(search.check_path(scene, path.q)), 4),
-                        process_failed_from=[int(ranks[f]) for f in failed])
-            ro = sim.Rollout(system, search.tracking_levels(system, traj), T=cycle, method=cfg["method"],
-                             gains=task.Gains(K=APPROACH_K))
-            ap, q_target = _rollout_phase(loaded, tk.name, "approach", ro, q,
-                                          int(round((float(traj.t[-1]) + 0.5) / cycle)), dict(info))
+            info.update(
+                target_rank=int(ranks[k]),
+                waypoints=len(path.q),
+                path_s=round(float(traj.t[-1]), 3),
+                path_min_distance=round(float(search.check_path(scene, path.q)), 4),
+                process_failed_from=[int(ranks[f]) for f in failed],
+            )
+            ro = sim.Rollout(
+                system,
+                search.tracking_levels(system, traj),
+                T=cycle,
+                method=cfg["method"],
+                gains=task.Gains(K=APPROACH_K),
+            )
+            ap, q_target = _rollout_phase(
+                loaded, tk.name, "approach", ro, q, int(round((float(traj.t[-1]) + 0.5) / cycle)), dict(info)
+            )
             check_motion(loaded, ap, d_safe)
             note(f"{tk.name}: process {duration:g} s from target {ranks[k]} (stop condition at {t_stop:g} s)")
             ph, q_end = _rollout_phase(loaded, tk.name, "process", process, q_target, steps, dict(stop_time_s=t_stop))
@@ -252,16 +292,23 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0, ret
             failed_ranks = [int(ranks[f]) for f in failed]
             info["process_failed_from"] = failed_ranks
             if len(failed) > retries or k + 1 >= len(cands):
-                raise PipelineError(f"task {tk.name}: the process failed from approach targets {failed_ranks} (the "
-                                    f"collision or joint-limit rows blocked the task; |e| > {EQ_TOL:g} at the end)")
+                raise PipelineError(
+                    f"task {tk.name}: the process failed from approach targets {failed_ranks} (the "
+                    f"collision or joint-limit rows blocked the task; |e| > {EQ_TOL:g} at the end)"
+                )
             # the next target that differs from every failed one (a near copy would fail the same way)
-            rest = [j for j in range(k + 1, len(cands))
-                    if min(np.max(np.abs(cands[j] - cands[f])) for f in failed) > DIVERSE]
+            rest = [
+                j
+                for j in range(k + 1, len(cands))
+                if min(np.max(np.abs(cands[j] - cands[f])) for f in failed) > DIVERSE
+            ]
             if not rest:
-                raise PipelineError(f"task {tk.name}: the process failed from approach targets {failed_ranks} and no "
-                                    f"other target differs from them by more than {DIVERSE:g} rad")
+                raise PipelineError(
+                    f"task {tk.name}: the process failed from approach targets {failed_ranks} and no "
+                    f"other target differs from them by more than {DIVERSE:g} rad"
+                )
             note(f"{tk.name}: the process failed from target {ranks[k]}; next: target {ranks[rest[0]]}")
-            cands, ranks = np.concatenate([cands[:k + 1], cands[rest]]), np.concatenate([ranks[:k + 1], ranks[rest]])
+            cands, ranks = np.concatenate([cands[: k + 1], cands[rest]]), np.concatenate([ranks[: k + 1], ranks[rest]])
             first = k + 1
     # 3. retreat
     if cfg["retreat"] and not np.allclose(q, loaded.q_start, atol=1e-3):
@@ -275,10 +322,22 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0, ret
             note("retreat: no path found; the motion ends at the last task")
         else:
             _, traj, path = found
-            ro = sim.Rollout(system, search.tracking_levels(system, traj), T=cycle, method=cfg["method"],
-                             gains=task.Gains(K=APPROACH_K))
-            ph, q = _rollout_phase(loaded, "retreat", "retreat", ro, q, int(round((float(traj.t[-1]) + 0.5) / cycle)),
-                                   dict(path_s=round(float(traj.t[-1]), 3)))
+            ro = sim.Rollout(
+                system,
+                search.tracking_levels(system, traj),
+                T=cycle,
+                method=cfg["method"],
+                gains=task.Gains(K=APPROACH_K),
+            )
+            ph, q = _rollout_phase(
+                loaded,
+                "retreat",
+                "retreat",
+                ro,
+                q,
+                int(round((float(traj.t[-1]) + 0.5) / cycle)),
+                dict(path_s=round(float(traj.t[-1]), 3)),
+            )
             check_motion(loaded, ph, d_safe)
             phases.append(ph)
     return phases
@@ -337,20 +396,33 @@ def summary(loaded, phases) -> dict:
             per_object = ph.distance[1]
         else:
             closest, per_object = distances(loaded, log.q)
-        d = dict(task=ph.task, phase=ph.label, t0=float(log.t[0]), duration_s=float(log.t[-1] - log.t[0] + ph.rollout.T),
-                 **ph.info, limit_violation=limit_violation(loaded.system, log), min_distance_m=closest,
-                 min_distance_to=per_object, min_scale=[float(x) for x in log.scales.min(axis=0)])
+        d = dict(
+            task=ph.task,
+            phase=ph.label,
+            t0=float(log.t[0]),
+            duration_s=float(log.t[-1] - log.t[0] + ph.rollout.T),
+            **ph.info,
+            limit_violation=limit_violation(loaded.system, log),
+            min_distance_m=closest,
+            min_distance_to=per_object,
+            min_scale=[float(x) for x in log.scales.min(axis=0)],
+        )
         if ph.label == "process":
-            half = log.e[len(log.e) // 2:]
+            half = log.e[len(log.e) // 2 :]
             eq = _rows(ph, task.EQUALITY)
             if eq:
                 idx = np.concatenate([np.arange(sl.start, sl.stop) for _, sl in eq])
-                d.update(e_eq_initial=float(np.abs(log.e[0, idx]).max()), e_eq_final=float(np.abs(log.e[-1, idx]).max()),
-                         e_eq_max_second_half=float(np.abs(half[:, idx]).max()))
+                d.update(
+                    e_eq_initial=float(np.abs(log.e[0, idx]).max()),
+                    e_eq_final=float(np.abs(log.e[-1, idx]).max()),
+                    e_eq_max_second_half=float(np.abs(half[:, idx]).max()),
+                )
             iq = _rows(ph, task.INEQUALITY)
             if iq:
-                v = max(float(np.max(np.maximum(np.maximum(c.lower - half[:, sl], half[:, sl] - c.upper), 0.0)))
-                        for c, sl in iq)
+                v = max(
+                    float(np.max(np.maximum(np.maximum(c.lower - half[:, sl], half[:, sl] - c.upper), 0.0)))
+                    for c, sl in iq
+                )
                 d.update(e_iq_violation_max_second_half=v)
         out.append(d)
     return dict(scene=loaded.file, robots=list(loaded.system.names), phases=out)
@@ -385,8 +457,10 @@ def write_outputs(loaded, phases, out: Path, animate: bool = True) -> dict:
         if ph.label != "process":
             continue
         title = f"{ph.task} process: {ph.rollout.method}-eSNS, T = {ph.rollout.T * 1e3:g} ms"
-        for name, fig in (("joints", plot.joints_figure(system, ph.log, title)),
-                          ("task", plot.task_figure(ph.rollout, ph.log, title))):
+        for name, fig in (
+            ("joints", plot.joints_figure(system, ph.log, title)),
+            ("task", plot.task_figure(ph.rollout, ph.log, title)),
+        ):
             path = out / f"{ph.task}_{name}.png"
             fig.savefig(path, dpi=90)
             plt.close(fig)
@@ -398,8 +472,13 @@ def write_outputs(loaded, phases, out: Path, animate: bool = True) -> dict:
         whole = SimpleNamespace(t=t, q=q)
         try:
             m = loaded.scene.model  # closer than render's default 2.2 × extent: the cell fills the frame
-            figs.append(str(plot.render(loaded.scene, q, out / "motion_mujoco.gif", frames=48,
-                                        distance=1.3 * float(m.stat.extent))))
+            figs.append(
+                str(
+                    plot.render(
+                        loaded.scene, q, out / "motion_mujoco.gif", frames=48, distance=1.3 * float(m.stat.extent)
+                    )
+                )
+            )
             rep["animation"] = "motion_mujoco.gif (MuJoCo)"
         except RuntimeError as err:
             figs.append(str(plot.animate(system, whole, out / "motion.gif", frames=36, title=Path(loaded.file).stem)))

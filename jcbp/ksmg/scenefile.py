@@ -67,9 +67,15 @@ MAX_MAGNITUDE = 1e6  # |coordinate| [m], |q| [rad | m], |quaternion entry|: larg
 MAX_TOML_DEPTH = 16  # nesting of arrays and tables (the deepest the schema has is 3)
 RUN_DEFAULTS = dict(cycle=0.005, method="fast", max_duration=30.0, d_safe=0.01, starts=64, retreat=True, K=10.0)
 _PRIM_FIELDS = {
-    "point": ("pos",), "line": ("origin", "direction"), "plane": ("point", "normal"), "segment": ("start", "end"),
-    "cylinder": ("base", "axis", "radius", "height"), "sphere": ("centre", "radius"), "frame": ("pos", "quat"),
-    "rectangle": ("centre", "normal", "u", "length", "width"), "edge": ("start", "end", "normals"),
+    "point": ("pos",),
+    "line": ("origin", "direction"),
+    "plane": ("point", "normal"),
+    "segment": ("start", "end"),
+    "cylinder": ("base", "axis", "radius", "height"),
+    "sphere": ("centre", "radius"),
+    "frame": ("pos", "quat"),
+    "rectangle": ("centre", "normal", "u", "length", "width"),
+    "edge": ("start", "end", "normals"),
 }
 _POINTS = {"pos", "origin", "point", "start", "end", "centre", "base"}  # transformed as points
 _DIRS = {"direction", "normal", "axis", "u"}  # transformed as directions
@@ -108,7 +114,9 @@ def _vec(v, n, file, where):
     except (TypeError, ValueError, OverflowError):
         raise SceneFileError(f"expected {n} numbers, got {v!r}", file, where) from None
     if a.shape != (n,) or not np.all(np.abs(a) <= MAX_MAGNITUDE):
-        raise SceneFileError(f"expected {n} finite numbers of magnitude ≤ {MAX_MAGNITUDE:g}, got {str(v)[:60]}", file, where)
+        raise SceneFileError(
+            f"expected {n} finite numbers of magnitude ≤ {MAX_MAGNITUDE:g}, got {str(v)[:60]}", file, where
+        )
     return a
 
 
@@ -118,7 +126,9 @@ def _num(v, file, where, positive=True):
     except OverflowError:  # an integer beyond the float range
         x = None
     if x is None or not np.isfinite(x) or (positive and not x > 0):
-        raise SceneFileError(f"expected a {'positive ' if positive else ''}finite number, got {str(v)[:40]}", file, where)
+        raise SceneFileError(
+            f"expected a {'positive ' if positive else ''}finite number, got {str(v)[:40]}", file, where
+        )
     return x
 
 
@@ -257,13 +267,21 @@ def _run_settings(data, file):
     if not MIN_CYCLE <= cycle <= MAX_CYCLE:
         raise SceneFileError(f"cycle must be in [{MIN_CYCLE:g}, {MAX_CYCLE:g}] s, got {cycle:g}", file, "[run].cycle")
     if run["max_duration"] / cycle > MAX_CYCLES:
-        raise SceneFileError(f"max_duration / cycle = {run['max_duration'] / cycle:.3g} cycles; at most {MAX_CYCLES} "
-                             f"(max_duration ≤ {MAX_CYCLES * cycle:g} s at this cycle)", file, "[run].max_duration")
+        raise SceneFileError(
+            f"max_duration / cycle = {run['max_duration'] / cycle:.3g} cycles; at most {MAX_CYCLES} "
+            f"(max_duration ≤ {MAX_CYCLES * cycle:g} s at this cycle)",
+            file,
+            "[run].max_duration",
+        )
     if not 0.0 <= run["d_safe"] <= MAX_D_SAFE:
         raise SceneFileError(f"d_safe must be in [0, {MAX_D_SAFE:g}] m, got {run['d_safe']:g}", file, "[run].d_safe")
     if run["K"] * cycle >= 2.0:
-        raise SceneFileError(f"K · cycle = {run['K'] * cycle:g} ≥ 2: the Euler step e ← (1 − K T) e diverges; "
-                             f"K < {2.0 / cycle:g} 1/s at this cycle", file, "[run].K")
+        raise SceneFileError(
+            f"K · cycle = {run['K'] * cycle:g} ≥ 2: the Euler step e ← (1 − K T) e diverges; "
+            f"K < {2.0 / cycle:g} 1/s at this cycle",
+            file,
+            "[run].K",
+        )
     return run
 
 
@@ -291,8 +309,9 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
             elif isinstance(model, str) and model.endswith((".xml", ".urdf")):
                 robot = kin.from_file(Path(base_dir) / model, name=r.get("name"), **kw)
             else:
-                raise SceneFileError(f"model must be a zoo robot ({', '.join(kin.ZOO)}) or a .xml/.urdf file, got "
-                                     f"{model!r}", file, where)
+                raise SceneFileError(
+                    f"model must be a zoo robot ({', '.join(kin.ZOO)}) or a .xml/.urdf file, got {model!r}", file, where
+                )
         except (KeyError, ValueError, FileNotFoundError) as err:
             raise SceneFileError(f"cannot load the robot: {err}", file, where) from None
         robots.append(robot)
@@ -313,8 +332,9 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
             raise SceneFileError(f"use [[{section}]] tables", file, section)
         for i, o in enumerate(items):
             where = f"[[{section}]] {i + 1}"
-            allowed = ("name", "pos", "quat", "primitives") + (("robot", "frame") if section == "tool" else
-                                                               ("geoms", "attach"))
+            allowed = ("name", "pos", "quat", "primitives") + (
+                ("robot", "frame") if section == "tool" else ("geoms", "attach")
+            )
             _keys(o, allowed, file, where, required=("name",) + (("robot", "frame") if section == "tool" else ()))
             name = o["name"]
             if not (isinstance(name, str) and name.isidentifier() and not name.startswith("_")):
@@ -329,14 +349,22 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
                 _keys(o["attach"], ("robot", "frame"), file, f"{where}.attach", required=("robot", "frame"))
                 attach = (o["attach"]["robot"], o["attach"]["frame"])
                 if "geoms" in o:
-                    raise SceneFileError("an attached object cannot have geoms (collision geometry moves with the "
-                                         "robot model: put it in the robot's MJCF)", file, where)
+                    raise SceneFileError(
+                        "an attached object cannot have geoms (collision geometry moves with the "
+                        "robot model: put it in the robot's MJCF)",
+                        file,
+                        where,
+                    )
             if attach is not None:
                 if attach[0] not in system.names:
                     raise SceneFileError(f"no robot {attach[0]!r}; robots: {list(system.names)}", file, where)
                 if attach[1] not in system.robot(attach[0]).frame_names:
-                    raise SceneFileError(f"robot {attach[0]} has no frame {attach[1]!r}; frames: "
-                                         f"{list(system.robot(attach[0]).frame_names)}", file, where)
+                    raise SceneFileError(
+                        f"robot {attach[0]} has no frame {attach[1]!r}; frames: "
+                        f"{list(system.robot(attach[0]).frame_names)}",
+                        file,
+                        where,
+                    )
                 poc = attach
             prims = {}
             prim_specs = o.get("primitives", {})
@@ -354,9 +382,16 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
                 gpos, gR, gquat = _pose_of(g, file, gw)
                 gname = g.get("name", f"{name}_{k}" if len(o.get("geoms", [])) > 1 else name)
                 try:
-                    obstacles.append(kin.Obstacle(gname, g["type"], g["size"], tuple(pos + R @ gpos),
-                                                  tuple(np.asarray(quat_mul(quat, gquat))),
-                                                  **({"rgba": tuple(g["rgba"])} if "rgba" in g else {})))
+                    obstacles.append(
+                        kin.Obstacle(
+                            gname,
+                            g["type"],
+                            g["size"],
+                            tuple(pos + R @ gpos),
+                            tuple(np.asarray(quat_mul(quat, gquat))),
+                            **({"rgba": tuple(g["rgba"])} if "rgba" in g else {}),
+                        )
+                    )
                 except (ValueError, TypeError, OverflowError) as err:
                     raise SceneFileError(str(err), file, gw) from None
                 geoms.append(f"obstacle/{gname}")

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..task.geometry import Cylinder, Frame, Line, Plane, Point, Segment, Sphere
 
+
 class TaskFileError(ValueError):
     """A task file that cannot be compiled: `file:line:col: message`."""
 
@@ -36,6 +37,7 @@ class Src:
 
 
 # --- values ------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Varying:
@@ -71,9 +73,15 @@ class Edge:
 PRIMITIVES = (Point, Line, Plane, Segment, Cylinder, Frame, Sphere, Rectangle, Edge)
 # fields a task may read, per primitive type (the only attribute access there is)
 FIELDS = {
-    Point: ("pos",), Line: ("origin", "direction"), Plane: ("point", "normal"), Segment: ("start", "end", "length"),
-    Cylinder: ("base", "axis", "radius", "height"), Frame: ("pos", "quat"), Sphere: ("centre", "radius"),
-    Rectangle: ("centre", "normal", "u", "length", "width"), Edge: ("start", "end", "normals", "length"),
+    Point: ("pos",),
+    Line: ("origin", "direction"),
+    Plane: ("point", "normal"),
+    Segment: ("start", "end", "length"),
+    Cylinder: ("base", "axis", "radius", "height"),
+    Frame: ("pos", "quat"),
+    Sphere: ("centre", "radius"),
+    Rectangle: ("centre", "normal", "u", "length", "width"),
+    Edge: ("start", "end", "normals", "length"),
 }
 
 
@@ -94,8 +102,9 @@ class Namespace:
 
     def get(self, key, src, node):
         if key not in self._entries:
-            raise src.error(f"{self._name} has no primitive or field {key!r}; it has: {', '.join(sorted(self._entries))}",
-                            node)
+            raise src.error(
+                f"{self._name} has no primitive or field {key!r}; it has: {', '.join(sorted(self._entries))}", node
+            )
         return self._entries[key]
 
     def __repr__(self):
@@ -110,8 +119,11 @@ def _field(value, key, src, node):
             if key not in names:
                 raise src.error(f"a {t.__name__} has no field {key!r}; it has: {', '.join(names)}", node)
             if getattr(value, "motion", None) is not None:
-                raise src.error(f"{key!r} of a moving {t.__name__} depends on time; use getWorldPosition or the "
-                                f"Motion Description variables it was made from", node)
+                raise src.error(
+                    f"{key!r} of a moving {t.__name__} depends on time; use getWorldPosition or the "
+                    f"Motion Description variables it was made from",
+                    node,
+                )
             if key == "length" and t in (Segment, Edge):
                 return np.asarray(np.linalg.norm(np.asarray(value.end) - np.asarray(value.start)), float)
             return np.asarray(getattr(value, key), float)
@@ -137,6 +149,7 @@ def _kind(v):
 
 # --- constraints -----------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class ConstraintSet:
     """What one Constraints statement yields: jcbp.task constraints on one priority level (1 = the
@@ -153,6 +166,7 @@ NOT_NUMBERS = (str, bool, np.bool_, Namespace, ConstraintSet) + PRIMITIVES  # wh
 
 
 # --- the built-ins ---------------------------------------------------------------------------
+
 
 def _num(x, what, src, node, shape=None):
     """A constant number/vector (np.ndarray) or an error naming what was expected."""
@@ -174,5 +188,3 @@ def _name_arg(x, src, node):
     if not isinstance(x, str):
         raise src.error(f"the first argument must be the primitive's name as a 'string', got a {_kind(x)}", node)
     return x
-
-

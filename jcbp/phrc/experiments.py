@@ -41,14 +41,33 @@ class Size:
     actor_hidden: tuple = (64, 64)  # (67)
     critic_hidden: tuple = (128, 128)  # (77)
     cem_horizon: int = 7
-    variants: tuple = ("qlmpvic", "qlmpvic_projected", "qlmpvic_no_lyapunov", "qlmpvic_band", "mbrlc", "mbrlc_assist",
-                       "fixed")
+    variants: tuple = (
+        "qlmpvic",
+        "qlmpvic_projected",
+        "qlmpvic_no_lyapunov",
+        "qlmpvic_band",
+        "mbrlc",
+        "mbrlc_assist",
+        "fixed",
+    )
 
 
 SIZES = {
-    "small": Size(users=3, motions=2, seeds=2, explore_sessions=2, fit_epochs=30, pretrain_sessions=2,
-                  scratch_users=2, scratch_sessions=2, model_hidden=(32, 32), actor_hidden=(16, 16),
-                  critic_hidden=(16, 16), cem_horizon=3, variants=("qlmpvic", "mbrlc", "fixed")),
+    "small": Size(
+        users=3,
+        motions=2,
+        seeds=2,
+        explore_sessions=2,
+        fit_epochs=30,
+        pretrain_sessions=2,
+        scratch_users=2,
+        scratch_sessions=2,
+        model_hidden=(32, 32),
+        actor_hidden=(16, 16),
+        critic_hidden=(16, 16),
+        cem_horizon=3,
+        variants=("qlmpvic", "mbrlc", "fixed"),
+    ),
     "cpu": Size(model_hidden=(128,) * 3),
     "full": Size(),
 }
@@ -60,10 +79,16 @@ INDICATORS = ("mean_abs_force", "peak_abs_force", "rms_jerk", "oscillations", "s
 def configs(size: Size, tb: tbm.Testbed):
     """The paper's Q-LMPVIC and MBRLC configurations at this size."""
     cemc = CEMConfig(horizon=size.cem_horizon)
-    q = qlmpvic.QConfig(model_hidden=size.model_hidden, actor_hidden=size.actor_hidden,
-                        critic_hidden=size.critic_hidden, cem=cemc, dt_hl=tb.hl_dt)
-    m = mbrlc.MConfig(model_hidden=size.model_hidden, cem=cemc, dt_hl=tb.hl_dt,
-                      wall_low=tb.wall_low, wall_high=tb.wall_high)
+    q = qlmpvic.QConfig(
+        model_hidden=size.model_hidden,
+        actor_hidden=size.actor_hidden,
+        critic_hidden=size.critic_hidden,
+        cem=cemc,
+        dt_hl=tb.hl_dt,
+    )
+    m = mbrlc.MConfig(
+        model_hidden=size.model_hidden, cem=cemc, dt_hl=tb.hl_dt, wall_low=tb.wall_low, wall_high=tb.wall_high
+    )
     return q, m
 
 
@@ -71,9 +96,12 @@ def variant_controllers(size: Size, tb: tbm.Testbed) -> dict:
     """name → (family "qlmpvic" | "mbrlc" | None, Controller, config): every variant one switch away from
     the paper's configuration."""
     q, m = configs(size, tb)
-    qv = {"qlmpvic": q, "qlmpvic_projected": dataclasses.replace(q, project_applied=True),
-          "qlmpvic_no_lyapunov": dataclasses.replace(q, lyapunov=False),
-          "qlmpvic_band": dataclasses.replace(q, sontag_band=AUTHORS_BAND)}
+    qv = {
+        "qlmpvic": q,
+        "qlmpvic_projected": dataclasses.replace(q, project_applied=True),
+        "qlmpvic_no_lyapunov": dataclasses.replace(q, lyapunov=False),
+        "qlmpvic_band": dataclasses.replace(q, sontag_band=AUTHORS_BAND),
+    }
     mv = {"mbrlc": m, "mbrlc_assist": m.assist()}
     out = {}
     for name in size.variants:
@@ -117,10 +145,14 @@ def sontag_fields(out: Path, n: int = 41, K_h=300.0, D_h=15.0, M_h=1.5, tb=tbm.T
     h = sontag.sontag(a, b)
     zdot = f + g1 * h[..., :1] + g2 * h[..., 1:]
     vdot = jnp.sum(sontag.lyapunov_gradient(Z) * zdot, -1)
-    res = {"grid": [n, n], "human": {"K_h": K_h, "D_h": D_h, "M_h": M_h},
-           "max_Vdot": float(vdot.max()), "h1_range": [float(h[..., 0].min()), float(h[..., 0].max())],
-           "h2_range": [float(h[..., 1].min()), float(h[..., 1].max())],
-           "h1_jump_at_xdot0": float(np.abs(np.asarray(h[:, n // 2 + 1, 0] - h[:, n // 2 - 1, 0])).max())}
+    res = {
+        "grid": [n, n],
+        "human": {"K_h": K_h, "D_h": D_h, "M_h": M_h},
+        "max_Vdot": float(vdot.max()),
+        "h1_range": [float(h[..., 0].min()), float(h[..., 0].max())],
+        "h2_range": [float(h[..., 1].min()), float(h[..., 1].max())],
+        "h1_jump_at_xdot0": float(np.abs(np.asarray(h[:, n // 2 + 1, 0] - h[:, n // 2 - 1, 0])).max()),
+    }
     _plot_fields(out, XD, FH, np.asarray(h), np.asarray(zdot))
     return res
 
@@ -146,7 +178,9 @@ def _plot_fields(out, XD, FH, h, zdot):
 def _population_run(tb, ctrl, cstates, users, key, n_blocks, learn, motions, batched_state: bool):
     """vmap of session.run over users (and over controller states when batched_state)."""
     n = users.stiffness.shape[0]
-    return session.jitted_run(tb, ctrl, n_blocks, learn, motions, batched_state)(cstates, users, jax.random.split(key, n))
+    return session.jitted_run(tb, ctrl, n_blocks, learn, motions, batched_state)(
+        cstates, users, jax.random.split(key, n)
+    )
 
 
 def explore(tb, impedance, u_min, u_max, users, key, motions, n_h=5):
@@ -171,8 +205,18 @@ def fit(agent, data, key, cfg, epochs, split=0.8):
     norm = models.normaliser_from_data(jnp.asarray(z[tr]), jnp.asarray(u[tr]), jnp.asarray(zn[tr]))
     agent = agent._replace(norm=norm)
     j = lambda a: jnp.asarray(a)  # noqa: E731
-    agent, ltr, lte = qlmpvic.fit_model(agent, j(z[tr]), j(u[tr]), j(zn[tr]), key, cfg, epochs=epochs,
-                                        z_test=j(z[te]), u_test=j(u[te]), zn_test=j(zn[te]))
+    agent, ltr, lte = qlmpvic.fit_model(
+        agent,
+        j(z[tr]),
+        j(u[tr]),
+        j(zn[tr]),
+        key,
+        cfg,
+        epochs=epochs,
+        z_test=j(z[te]),
+        u_test=j(u[te]),
+        zn_test=j(zn[te]),
+    )
     return agent, np.asarray(ltr), np.asarray(lte), (z[te], u[te], zn[te])
 
 
@@ -183,8 +227,13 @@ def model_fit(out: Path, size: Size, key, tb=tbm.Testbed(), plot=True) -> tuple[
     qc, _ = configs(size, tb)
     mconfs = {n: c for n, (fam, _, c) in variant_controllers(size, tb).items() if fam == "mbrlc"}
     k = jax.random.split(key, 6)
-    users = _stack_users([hm.nominal()] + [jax.tree_util.tree_map(lambda l: l[i], hm.sample_population(k[0], size.explore_sessions))
-                                            for i in range(size.explore_sessions - 1)])
+    users = _stack_users(
+        [hm.nominal()]
+        + [
+            jax.tree_util.tree_map(lambda l: l[i], hm.sample_population(k[0], size.explore_sessions))
+            for i in range(size.explore_sessions - 1)
+        ]
+    )
     q_imp = lambda u, z: (u[0], jnp.asarray(tb.stiffness, u.dtype), u[1])  # noqa: E731
     t0 = time.perf_counter()
     qdata = explore(tb, q_imp, qc.u_min, qc.u_max, users, k[1], size.motions)
@@ -194,8 +243,12 @@ def model_fit(out: Path, size: Size, key, tb=tbm.Testbed(), plot=True) -> tuple[
     qa, qtr, qte, (zt, ut, znt) = fit(qa, qdata, k[4], qc, size.fit_epochs)
     t_fit = time.perf_counter() - t0
     fitted = {n: qa for n, (fam, _, _) in variant_controllers(size, tb).items() if fam == "qlmpvic"}
-    res = {"transitions": int(len(qdata[0])), "epochs": size.fit_epochs,
-           "qlmpvic_train_loss": [float(qtr[0]), float(qtr[-1])], "qlmpvic_test_loss": [float(qte[0]), float(qte[-1])]}
+    res = {
+        "transitions": int(len(qdata[0])),
+        "epochs": size.fit_epochs,
+        "qlmpvic_train_loss": [float(qtr[0]), float(qtr[-1])],
+        "qlmpvic_test_loss": [float(qte[0]), float(qte[-1])],
+    }
     for name, mc in mconfs.items():
         m_imp = lambda u, z, mc=mc: (mbrlc.setpoint(z, u[0], mc), u[0], u[1])  # noqa: E731
         mdata = explore(tb, m_imp, mc.u_min, mc.u_max, users, k[2], size.motions)
@@ -203,13 +256,25 @@ def model_fit(out: Path, size: Size, key, tb=tbm.Testbed(), plot=True) -> tuple[
         ma_q = qlmpvic.Agent(ma.model, ma.model_opt, qa.actor, qa.actor_opt, qa.critic, qa.critic_opt, ma.norm)
         ma_q, mtr, mte, _ = fit(ma_q, mdata, k[5], qc, size.fit_epochs)
         fitted[name] = mbrlc.MAgent(ma_q.model, ma_q.model_opt, ma_q.norm)
-        res[f"{name}_train_loss"], res[f"{name}_test_loss"] = [float(mtr[0]), float(mtr[-1])], [float(mte[0]), float(mte[-1])]
+        res[f"{name}_train_loss"], res[f"{name}_test_loss"] = (
+            [float(mtr[0]), float(mtr[-1])],
+            [float(mte[0]), float(mte[-1])],
+        )
     pred = np.asarray(qlmpvic.mean_delta(qa, jnp.asarray(zt), jnp.asarray(ut)))
     meas = znt - zt
     rmse = np.sqrt(np.mean((pred - meas) ** 2, 0))
-    res.update({"test_rmse_dz": {"dxdot_m_s": float(rmse[0]), "dx_m": float(rmse[1]), "dfh_N": float(rmse[2])},
-                "test_std_dz": {"dxdot_m_s": float(meas[:, 0].std()), "dx_m": float(meas[:, 1].std()), "dfh_N": float(meas[:, 2].std())},
-                "explore_s": t_explore, "fit_s": t_fit})
+    res.update(
+        {
+            "test_rmse_dz": {"dxdot_m_s": float(rmse[0]), "dx_m": float(rmse[1]), "dfh_N": float(rmse[2])},
+            "test_std_dz": {
+                "dxdot_m_s": float(meas[:, 0].std()),
+                "dx_m": float(meas[:, 1].std()),
+                "dfh_N": float(meas[:, 2].std()),
+            },
+            "explore_s": t_explore,
+            "fit_s": t_fit,
+        }
+    )
     if plot:
         _plot_fit(out, qtr, qte, meas, pred)
     return res, fitted
@@ -248,8 +313,14 @@ def _metrics_all(log, users, tb, motions):
 
 
 def _summary(rows):
-    return {k: {"mean": float(np.mean([r[k] for r in rows])), "std": float(np.std([r[k] for r in rows])),
-                "per_user": [float(r[k]) for r in rows]} for k in rows[0]}
+    return {
+        k: {
+            "mean": float(np.mean([r[k] for r in rows])),
+            "std": float(np.std([r[k] for r in rows])),
+            "per_user": [float(r[k]) for r in rows],
+        }
+        for k in rows[0]
+    }
 
 
 def pretrain(tb, ctrl, agent, h, key, sessions, motions):
@@ -262,7 +333,11 @@ def pretrain(tb, ctrl, agent, h, key, sessions, motions):
         agent, log, info = run(agent, h, k)
         if "finite" in info and not bool(np.all(np.asarray(info["finite"]))):
             print(f"warning: non-finite updates dropped in pre-training: {np.asarray(~info['finite']).sum(0).tolist()}")
-        hist.append(metrics.session_metrics(jax.tree_util.tree_map(np.asarray, log), tb.dt, tb.hl_dt, dur, motions)["mean_abs_force"])
+        hist.append(
+            metrics.session_metrics(jax.tree_util.tree_map(np.asarray, log), tb.dt, tb.hl_dt, dur, motions)[
+                "mean_abs_force"
+            ]
+        )
     return agent, hist
 
 
@@ -287,7 +362,14 @@ def compare_seed(size: Size, key, tb=tbm.Testbed(), fitted=None, keep_logs: bool
     for name, (fam, ctrl, _) in variants.items():
         if fam is not None:
             agents[name], res["pretrain_mean_abs_force"][name] = pretrain(
-                tb, ctrl, fitted[name], hm.nominal(), k[1] if fam == "qlmpvic" else k[2], size.pretrain_sessions, size.motions)
+                tb,
+                ctrl,
+                fitted[name],
+                hm.nominal(),
+                k[1] if fam == "qlmpvic" else k[2],
+                size.pretrain_sessions,
+                size.motions,
+            )
         else:
             agents[name] = None
     res["pretrain_s"] = time.perf_counter() - t0
@@ -307,8 +389,12 @@ def compare_seed(size: Size, key, tb=tbm.Testbed(), fitted=None, keep_logs: bool
                 scen[name]["nonfinite_blocks"] = bad.reshape(bad.shape[0] * bad.shape[1], -1).sum(0).tolist()
             if fam == "qlmpvic":
                 u = np.asarray(log.u)
-                scen[name]["setpoint_at_a_bound_frac"] = float(np.mean(np.isclose(u[..., 0], variants[name][2].u_min[0])
-                                                                       | np.isclose(u[..., 0], variants[name][2].u_max[0])))
+                scen[name]["setpoint_at_a_bound_frac"] = float(
+                    np.mean(
+                        np.isclose(u[..., 0], variants[name][2].u_min[0])
+                        | np.isclose(u[..., 0], variants[name][2].u_max[0])
+                    )
+                )
                 scen[name]["lyapunov_box_collapsed_frac"] = box_collapsed_fraction(log.box)
             if keep_logs and not payload:
                 logs[name] = jax.tree_util.tree_map(lambda l: np.asarray(l[0]), log)  # user 0
@@ -341,11 +427,15 @@ def statistics(seed_results: list) -> dict:
                 ref = [r["scenarios"][scen]["mbrlc"][ind]["per_user"] for r in seed_results]
                 row[ind] = _ci95([np.mean(p) for p in per])
                 if name != "mbrlc":
-                    row[ind]["win_frac_vs_mbrlc"] = _ci95([np.mean(np.array(p) < np.array(q)) for p, q in zip(per, ref)])
+                    row[ind]["win_frac_vs_mbrlc"] = _ci95(
+                        [np.mean(np.array(p) < np.array(q)) for p, q in zip(per, ref)]
+                    )
                     row[ind]["diff_vs_mbrlc"] = _ci95([np.mean(p) - np.mean(q) for p, q in zip(per, ref)])
             if "lyapunov_box_collapsed_frac" in seed_results[0]["scenarios"][scen][name]:
                 row["lyapunov_box_collapsed_frac"] = [
-                    _ci95([r["scenarios"][scen][name]["lyapunov_box_collapsed_frac"][i] for r in seed_results]) for i in range(2)]
+                    _ci95([r["scenarios"][scen][name]["lyapunov_box_collapsed_frac"][i] for r in seed_results])
+                    for i in range(2)
+                ]
             out[scen][name] = row
     return out
 
@@ -365,10 +455,20 @@ def compare(out: Path, size: Size, key, tb=tbm.Testbed(), seeds: int | None = No
         r = compare_seed(size, kc, tb, fitted, keep_logs=(i == 0))
         per_seed.append(r)
         print(f"phrc compare: seed {i + 1}/{n_seeds} done ({time.perf_counter() - t0:.0f} s)", flush=True)
-        (out / "phrc_compare_partial.json").write_text(json.dumps(_jsonable({"seeds_done": i + 1, "per_seed": per_seed})))
-    res = {"seeds": n_seeds, "users": size.users, "motions": size.motions, "variants": list(size.variants),
-           "stats": statistics(per_seed), "per_seed": per_seed, "wall_s": time.perf_counter() - t0,
-           "agents": per_seed[0]["agents"], "session_logs": per_seed[0]["session_logs"]}
+        (out / "phrc_compare_partial.json").write_text(
+            json.dumps(_jsonable({"seeds_done": i + 1, "per_seed": per_seed}))
+        )
+    res = {
+        "seeds": n_seeds,
+        "users": size.users,
+        "motions": size.motions,
+        "variants": list(size.variants),
+        "stats": statistics(per_seed),
+        "per_seed": per_seed,
+        "wall_s": time.perf_counter() - t0,
+        "agents": per_seed[0]["agents"],
+        "session_logs": per_seed[0]["session_logs"],
+    }
     if plot:
         plot_indicators(out, res["stats"])
         plot_session(out, res["session_logs"], tb)
@@ -377,7 +477,9 @@ def compare(out: Path, size: Size, key, tb=tbm.Testbed(), seeds: int | None = No
 
 def table(stats_: dict) -> str:
     """The comparison as text: mean ± 95 % CI over seeds, and the per-user win fraction against MBRLC."""
-    lines = [f"{'scenario':10s} {'variant':20s} " + " ".join(f"{i:>22s}" for i in INDICATORS) + f" {'win|f| vs MBRLC':>16s}"]
+    lines = [
+        f"{'scenario':10s} {'variant':20s} " + " ".join(f"{i:>22s}" for i in INDICATORS) + f" {'win|f| vs MBRLC':>16s}"
+    ]
     for scen, sc in stats_.items():
         for name, row in sc.items():
             cells = " ".join(f"{row[i]['mean']:12.4g} ± {row[i]['ci95']:<7.3g}" for i in INDICATORS)
@@ -387,9 +489,13 @@ def table(stats_: dict) -> str:
     return "\n".join(lines)
 
 
-LABELS = {"mean_abs_force": "mean |f_h| [N] (effort)", "peak_abs_force": "peak |f_h| [N]",
-          "rms_jerk": "RMS jerk [m/s³] (smoothness)", "oscillations": "extra reversals (stability)",
-          "setpoint_force_lag": "setpoint-force lag [s] (Fig. 10)"}
+LABELS = {
+    "mean_abs_force": "mean |f_h| [N] (effort)",
+    "peak_abs_force": "peak |f_h| [N]",
+    "rms_jerk": "RMS jerk [m/s³] (smoothness)",
+    "oscillations": "extra reversals (stability)",
+    "setpoint_force_lag": "setpoint-force lag [s] (Fig. 10)",
+}
 
 
 def plot_indicators(out: Path, stats_: dict):
@@ -425,7 +531,9 @@ def plot_session(out: Path, logs: dict, tb=tbm.Testbed()):
         t_hl = np.arange(len(log.x_d)) * tb.hl_dt
         line = axs[0].step(t_hl, log.x_d, where="post", lw=1, label=f"{name} x_d")[0]
         axs[0].plot(np.arange(len(log.ticks.x)) * tb.dt, log.ticks.x, color=line.get_color(), lw=0.5, ls=":")
-        axs[1].plot(np.arange(len(log.ticks.f_hand)) * tb.dt, log.ticks.f_hand, color=line.get_color(), lw=0.6, label=name)
+        axs[1].plot(
+            np.arange(len(log.ticks.f_hand)) * tb.dt, log.ticks.f_hand, color=line.get_color(), lw=0.6, label=name
+        )
         axs[2].step(t_hl, log.stiffness, where="post", color=line.get_color(), lw=1)
         axs[3].step(t_hl, log.zeta, where="post", color=line.get_color(), lw=1)
     axs[0].set(ylabel="x_d (steps), x (dotted) [m]")
@@ -448,7 +556,11 @@ def plot_learning(out: Path, per_seed: list, training: dict | None):
     for name in per_seed[0]["pretrain_mean_abs_force"]:
         h = np.array([r["pretrain_mean_abs_force"][name] for r in per_seed])
         axs[0].errorbar(np.arange(1, h.shape[1] + 1), h.mean(0), yerr=h.std(0), capsize=2, label=name)
-    axs[0].set(xlabel="pre-training session (nominal user)", ylabel="mean |f_h| [N]", title="pre-training, mean ± sd over seeds")
+    axs[0].set(
+        xlabel="pre-training session (nominal user)",
+        ylabel="mean |f_h| [N]",
+        title="pre-training, mean ± sd over seeds",
+    )
     axs[0].legend(fontsize=7)
     if training is not None:
         hist = np.array(training["mean_abs_force_per_session"])
@@ -458,7 +570,11 @@ def plot_learning(out: Path, per_seed: list, training: dict | None):
         if training.get("reference") is not None:
             axs[1].axhline(1.1 * training["reference"], color="k", ls="--", lw=0.8, label="1.1 × pre-trained")
         axs[1].legend(fontsize=7)
-    axs[1].set(xlabel="simulated training time [min]", ylabel="session mean |f_h| [N]", title="Q-LMPVIC from scratch (scenario iii)")
+    axs[1].set(
+        xlabel="simulated training time [min]",
+        ylabel="session mean |f_h| [N]",
+        title="Q-LMPVIC from scratch (scenario iii)",
+    )
     fig.tight_layout()
     fig.savefig(out / "learning_curves.png", dpi=80)
     plt.close(fig)
@@ -482,8 +598,11 @@ def training_time(size: Size, key, tb=tbm.Testbed(), reference=None) -> dict:
             h = jax.tree_util.tree_map(lambda l: l[i], users)
             agents[i], log, _ = run(agents[i], h, ki)
             li = jax.tree_util.tree_map(np.asarray, log)
-            row.append(metrics.session_metrics(li, tb.dt, tb.hl_dt, float(hm.session_duration(h, size.motions)),
-                                               size.motions)["mean_abs_force"])
+            row.append(
+                metrics.session_metrics(li, tb.dt, tb.hl_dt, float(hm.session_duration(h, size.motions)), size.motions)[
+                    "mean_abs_force"
+                ]
+            )
         hist.append(row)
     hist = np.array(hist)  # (sessions, users)
     sess_s = nb * qc.n_h * tb.hl_dt
@@ -518,8 +637,13 @@ def run(experiment: str, out: Path, size: str = "small", seed: int = 0, seeds: i
     sz = SIZES[size]
     key = jax.random.PRNGKey(seed)
     k = jax.random.split(key, 4)
-    res = {"size": size, "size_params": dataclasses.asdict(sz), "seed": seed, "devices": [str(d) for d in jax.devices()],
-           "dtype": str(jnp.zeros(()).dtype)}
+    res = {
+        "size": size,
+        "size_params": dataclasses.asdict(sz),
+        "seed": seed,
+        "devices": [str(d) for d in jax.devices()],
+        "dtype": str(jnp.zeros(()).dtype),
+    }
     t0 = time.perf_counter()
     if experiment in ("fields", "all"):
         res["fields"] = sontag_fields(out)
@@ -532,8 +656,11 @@ def run(experiment: str, out: Path, size: str = "small", seed: int = 0, seeds: i
         ref = res["compare"]["stats"]["no_payload"]["qlmpvic"]["mean_abs_force"]["mean"] if "compare" in res else None
         res["training"] = training_time(sz, k[3], reference=ref)
     if experiment in ("compare", "training", "all"):
-        plot_learning(out, res["compare"]["per_seed"] if "compare" in res else
-                      [{"pretrain_mean_abs_force": {}}], res.get("training"))
+        plot_learning(
+            out,
+            res["compare"]["per_seed"] if "compare" in res else [{"pretrain_mean_abs_force": {}}],
+            res.get("training"),
+        )
     res["wall_s"] = time.perf_counter() - t0
     if "compare" in res:
         res["table"] = table(res["compare"]["stats"])
@@ -547,7 +674,9 @@ def add_arguments(p: argparse.ArgumentParser):
     p.add_argument("--out", type=Path, default=Path("phrc_out"))
     p.add_argument("--size", default="small", choices=tuple(SIZES))
     p.add_argument("--seed", type=int, default=0, help="base key; repetition i uses fold_in(key, i)")
-    p.add_argument("--seeds", type=int, default=None, help="repetitions of the comparison (default: the size's, 5 at cpu/full)")
+    p.add_argument(
+        "--seeds", type=int, default=None, help="repetitions of the comparison (default: the size's, 5 at cpu/full)"
+    )
 
 
 def main(args) -> int:

@@ -100,8 +100,9 @@ def act(agent: MAgent, z, key, cfg: MConfig):
 
 def train(agent: MAgent, b: Batch, key, cfg: MConfig):
     """Model update on the buffer (Adam)."""
-    model, mo, loss, ok = model_steps(agent.model, agent.model_opt, agent.norm, b, optax.adam(cfg.lr_model),
-                                    cfg.model_epochs)
+    model, mo, loss, ok = model_steps(
+        agent.model, agent.model_opt, agent.norm, b, optax.adam(cfg.lr_model), cfg.model_epochs
+    )
     return agent._replace(model=model, model_opt=mo), {"model_loss": loss[-1], "finite": ok}
 
 

@@ -104,8 +104,19 @@ def _limit_rows(r, q, qd):
     return jnp.minimum(al, au), au
 
 
-def interval(ptb: PandaTestbed, h: hm.Human, s: PandaState, x_d, stiffness, zeta, key, p0, quat0,
-             n_motions: int = hm.N_MOTIONS, method: str = "basic"):
+def interval(
+    ptb: PandaTestbed,
+    h: hm.Human,
+    s: PandaState,
+    x_d,
+    stiffness,
+    zeta,
+    key,
+    p0,
+    quat0,
+    n_motions: int = hm.N_MOTIONS,
+    method: str = "basic",
+):
     """`substeps` ticks of the Panda testbed at constant (x̃_d, K_z, ζ_z). Returns (state, log dict)."""
     tb = ptb.base
     r = robot()
@@ -113,8 +124,10 @@ def interval(ptb: PandaTestbed, h: hm.Human, s: PandaState, x_d, stiffness, zeta
     noise = h.noise_std * jax.random.normal(key, (tb.substeps,), dtype=s.q.dtype)
     alpha = 1.0 - jnp.exp(-2.0 * jnp.pi * tb.filter_hz * tb.dt)
     K = jnp.array([tb.stiffness, tb.stiffness, stiffness])
-    D = jnp.stack([tbm.damping_from_ratio(tb.damping_ratio, tb.stiffness, tb.mass)] * 2
-                  + [tbm.damping_from_ratio(zeta, stiffness, tb.mass)])
+    D = jnp.stack(
+        [tbm.damping_from_ratio(tb.damping_ratio, tb.stiffness, tb.mass)] * 2
+        + [tbm.damping_from_ratio(zeta, stiffness, tb.mass)]
+    )
     D_rot = tbm.damping_from_ratio(tb.damping_ratio, ptb.rot_stiffness, ptb.rot_mass)
     tau_max = jnp.asarray(r.tau_max)
 
@@ -130,8 +143,11 @@ def interval(ptb: PandaTestbed, h: hm.Human, s: PandaState, x_d, stiffness, zeta
         f_filt = s.f_filt + alpha * (f_sensor - s.f_filt)
         f_meas = tbm.deadband(f_filt, tb.deadband)
         below, above = tb.wall_low - p[2], p[2] - tb.wall_high
-        f_wall = (tb.wall_stiffness * jnp.maximum(below, 0.0) - tb.wall_stiffness * jnp.maximum(above, 0.0)
-                  - tb.wall_damping * v[2] * ((below > 0) | (above > 0)))
+        f_wall = (
+            tb.wall_stiffness * jnp.maximum(below, 0.0)
+            - tb.wall_stiffness * jnp.maximum(above, 0.0)
+            - tb.wall_damping * v[2] * ((below > 0) | (above > 0))
+        )
         p_d = jnp.stack([p0[0], p0[1], x_d])
         f = jnp.stack([0.0 * f_meas, 0.0 * f_meas, f_meas + f_wall])
         acc_t = (f - D * v[:3] - K * (p - p_d)) / tb.mass
@@ -139,8 +155,11 @@ def interval(ptb: PandaTestbed, h: hm.Human, s: PandaState, x_d, stiffness, zeta
         acc_r = (-D_rot * v[3:] - ptb.rot_stiffness * phi) / ptb.rot_mass
         Jf = J[:3].T @ jnp.array([0.0, 0.0, 1.0]) * f_meas  # Jᵥᵀ f_meas (7,)
         lo, hi = _limit_rows(r, s.q, s.qd)
-        lvl1 = esns.Level(C=jnp.concatenate([jnp.eye(n), M]), lower=jnp.concatenate([lo, -tau_max - hb + Jf]),
-                          upper=jnp.concatenate([hi, tau_max - hb + Jf]))
+        lvl1 = esns.Level(
+            C=jnp.concatenate([jnp.eye(n), M]),
+            lower=jnp.concatenate([lo, -tau_max - hb + Jf]),
+            upper=jnp.concatenate([hi, tau_max - hb + Jf]),
+        )
         lvl2 = esns.Level(A=J, b=jnp.concatenate([acc_t, acc_r]), drift=jdqd)
         sol = esns.solve(esns.Problem(levels=(lvl1, lvl2), metric=M, u_ref=-K_NULL_DAMP * s.qd), method=method)
         qdd_cmd = jnp.where(jnp.all(jnp.isfinite(sol.u)), sol.u, -K_NULL_DAMP * s.qd)
@@ -149,8 +168,17 @@ def interval(ptb: PandaTestbed, h: hm.Human, s: PandaState, x_d, stiffness, zeta
         qd = s.qd + tb.dt * qdd
         q = s.q + tb.dt * qd
         a_z = (J[:3] @ qdd + jdqd[:3])[2]
-        log = {"z": p[2], "vz": v[2], "az": a_z, "f_hand": f_hand, "f_meas": f_meas, "tau": tau, "q": q,
-               "scale": sol.scales[-1], "xy_err": jnp.linalg.norm(p[:2] - p0[:2])}
+        log = {
+            "z": p[2],
+            "vz": v[2],
+            "az": a_z,
+            "f_hand": f_hand,
+            "f_meas": f_meas,
+            "tau": tau,
+            "q": q,
+            "scale": sol.scales[-1],
+            "xy_err": jnp.linalg.norm(p[:2] - p0[:2]),
+        }
         return PandaState(s.t + tb.dt, q, qd, a_z, f_filt), log
 
     return jax.lax.scan(tick, s, noise)

@@ -70,8 +70,11 @@ class QConfig:
             raise ValueError("n_h ≥ 1, ensemble ≥ 1, 0 < γ ≤ 1 and 0 < cem_gamma ≤ 1 needed")
         if self.value_scale <= 0:
             raise ValueError(f"value_scale must be > 0, got {self.value_scale}")
-        if self.sontag_band is not None and (len(self.sontag_band) != 2 or any(
-                len(b) != 2 for b in self.sontag_band) or any(a > b for a, b in zip(*self.sontag_band))):
+        if self.sontag_band is not None and (
+            len(self.sontag_band) != 2
+            or any(len(b) != 2 for b in self.sontag_band)
+            or any(a > b for a, b in zip(*self.sontag_band))
+        ):
             raise ValueError(f"sontag_band must be ((lo1, lo2), (hi1, hi2)) with lo ≤ hi, got {self.sontag_band}")
 
     def small(self, **kw) -> "QConfig":
@@ -95,8 +98,11 @@ def _opts(cfg: QConfig):
     """Adam (model), Adam with a settable rate (actor), SGD (critic) — Sec. 3.4.3. The critic's SGD
     step is clipped to global norm `critic_clip` (our stabilisation: without it the bootstrapped
     targets diverged to NaN within a few sessions at lr 1e-3)."""
-    return (optax.adam(cfg.lr_model), optax.inject_hyperparams(optax.adam)(learning_rate=cfg.lr_actor),
-            optax.chain(optax.clip_by_global_norm(cfg.critic_clip), optax.sgd(cfg.lr_critic)))
+    return (
+        optax.adam(cfg.lr_model),
+        optax.inject_hyperparams(optax.adam)(learning_rate=cfg.lr_actor),
+        optax.chain(optax.clip_by_global_norm(cfg.critic_clip), optax.sgd(cfg.lr_critic)),
+    )
 
 
 def _all_finite(tree):
@@ -134,8 +140,9 @@ def lyapunov_box(agent: Agent, z, cfg: QConfig):
     """Ū(z) of (87) from the learned model: lo, hi, h, b (each (..., 2))."""
     u_min, u_max = _bounds(cfg, z.dtype)
     band = None if cfg.sontag_band is None else tuple(jnp.asarray(b, z.dtype) for b in cfg.sontag_band)
-    return sontag.lyapunov_box(lambda zz, uu: mean_delta(agent, zz, uu), z, u_min, u_max, cfg.dt_hl, cfg.p1, cfg.p2,
-                               band)
+    return sontag.lyapunov_box(
+        lambda zz, uu: mean_delta(agent, zz, uu), z, u_min, u_max, cfg.dt_hl, cfg.p1, cfg.p2, band
+    )
 
 
 def actor(agent: Agent, z, cfg: QConfig):
@@ -187,7 +194,9 @@ def mpc_cost(agent: Agent, z0, seqs, cfg: QConfig):
         z_last = zs[-1]
     else:
         run, z_last = 0.0, jnp.broadcast_to(z0, (agent.model[0][0].shape[0], seqs.shape[0], 3))
-    term = critic_value(agent.critic, agent.norm, z_last, jnp.broadcast_to(seqs[:, H - 1], z_last.shape[:-1] + (2,)), cfg)
+    term = critic_value(
+        agent.critic, agent.norm, z_last, jnp.broadcast_to(seqs[:, H - 1], z_last.shape[:-1] + (2,)), cfg
+    )
     return (run + disc[H - 1] * term).mean(0)
 
 
@@ -243,7 +252,8 @@ def critic_steps(agent: Agent, b: Batch, cfg: QConfig):
         target = jax.lax.stop_gradient(critic_target(agent, c, z1, cfg))  # (79)
         # E_c (78), measured in the network's output units (÷ value_scale)
         loss, g = jax.value_and_grad(
-            lambda cc: 0.5 * ((critic_value(cc, agent.norm, z, u, cfg) - target) / cfg.value_scale) ** 2)(c)
+            lambda cc: 0.5 * ((critic_value(cc, agent.norm, z, u, cfg) - target) / cfg.value_scale) ** 2
+        )(c)
         upd, s = oc.update(g, s, c)
         return (optax.apply_updates(c, upd), s), loss
 
@@ -268,7 +278,9 @@ def actor_steps(agent: Agent, z_next, targets, cfg: QConfig):
         a, s = carry
         z1, ut = tr
         lr = actor_learning_rate(z1[2], cfg)
-        s = s._replace(hyperparams={**s.hyperparams, "learning_rate": jnp.asarray(lr, s.hyperparams["learning_rate"].dtype)})
+        s = s._replace(
+            hyperparams={**s.hyperparams, "learning_rate": jnp.asarray(lr, s.hyperparams["learning_rate"].dtype)}
+        )
 
         def loss_fn(aa):
             ua = models.actor_apply(aa, agent.norm, z1, u_min, u_max)
@@ -286,13 +298,19 @@ def actor_steps(agent: Agent, z_next, targets, cfg: QConfig):
 def train(agent: Agent, b: Batch, key, cfg: QConfig):
     """One training block (Alg. 3 lines 9-19): model (line 10), critic (11-16), CEM targets and actor
     (17-19), each part on the result of the one before. Returns (agent, info dict of scalars)."""
-    model, model_opt, mloss, ok_m = model_steps(agent.model, agent.model_opt, agent.norm, b, _opts(cfg)[0], cfg.model_epochs)
+    model, model_opt, mloss, ok_m = model_steps(
+        agent.model, agent.model_opt, agent.norm, b, _opts(cfg)[0], cfg.model_epochs
+    )
     agent = agent._replace(model=model, model_opt=model_opt)
     agent, closs, ok_c = critic_steps(agent, b, cfg)
     targets, cem_cost = cem_targets(agent, b.z_next, key, cfg)
     agent, aloss, ok_a = actor_steps(agent, b.z_next, targets, cfg)
-    info = {"model_loss": mloss[-1], "critic_loss": closs.mean(), "actor_loss": aloss.mean(),
-            "finite": jnp.stack([ok_m, ok_c, ok_a, jnp.all(jnp.isfinite(cem_cost))])}  # model, critic, actor update kept; CEM costs finite
+    info = {
+        "model_loss": mloss[-1],
+        "critic_loss": closs.mean(),
+        "actor_loss": aloss.mean(),
+        "finite": jnp.stack([ok_m, ok_c, ok_a, jnp.all(jnp.isfinite(cem_cost))]),
+    }  # model, critic, actor update kept; CEM costs finite
     return agent, info
 
 
@@ -302,8 +320,20 @@ def jitted(cfg: QConfig):
     return jax.jit(functools.partial(act, cfg=cfg)), jax.jit(functools.partial(train, cfg=cfg))
 
 
-def fit_model(agent: Agent, z, u, z_next, key, cfg: QConfig, epochs: int = 200, batch: int = 256, lr=None,
-              z_test=None, u_test=None, zn_test=None):
+def fit_model(
+    agent: Agent,
+    z,
+    u,
+    z_next,
+    key,
+    cfg: QConfig,
+    epochs: int = 200,
+    batch: int = 256,
+    lr=None,
+    z_test=None,
+    u_test=None,
+    zn_test=None,
+):
     """Offline (pre-)training of the ensemble on recorded transitions (Fig. 6): minibatch Adam.
     Returns (agent, train losses (epochs,), test losses (epochs,) or None)."""
     opt = optax.adam(lr or cfg.lr_model)

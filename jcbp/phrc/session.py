@@ -39,17 +39,23 @@ def _qlmpvic_box(a, z, cfg):
 
 @functools.cache
 def qlmpvic_controller(cfg: qlmpvic.QConfig, stiffness: float = 500.0) -> Controller:
-    return Controller(lambda a, z, k: qlmpvic.act(a, z, cfg),
-                      lambda u, z: (u[0], jnp.asarray(stiffness, u.dtype), u[1]),
-                      lambda a, b, k: qlmpvic.train(a, b, k, cfg), cfg.n_h,
-                      lambda a, z: _qlmpvic_box(a, z, cfg))
+    return Controller(
+        lambda a, z, k: qlmpvic.act(a, z, cfg),
+        lambda u, z: (u[0], jnp.asarray(stiffness, u.dtype), u[1]),
+        lambda a, b, k: qlmpvic.train(a, b, k, cfg),
+        cfg.n_h,
+        lambda a, z: _qlmpvic_box(a, z, cfg),
+    )
 
 
 @functools.cache
 def mbrlc_controller(cfg: mbrlc.MConfig) -> Controller:
-    return Controller(lambda a, z, k: mbrlc.act(a, z, k, cfg),
-                      lambda u, z: (mbrlc.setpoint(z, u[0], cfg), u[0], u[1]),
-                      lambda a, b, k: mbrlc.train(a, b, k, cfg), cfg.n_h)
+    return Controller(
+        lambda a, z, k: mbrlc.act(a, z, k, cfg),
+        lambda u, z: (mbrlc.setpoint(z, u[0], cfg), u[0], u[1]),
+        lambda a, b, k: mbrlc.train(a, b, k, cfg),
+        cfg.n_h,
+    )
 
 
 def random_controller(u_min, u_max, impedance: Callable, n_h: int = 5) -> Controller:
@@ -61,12 +67,18 @@ def random_controller(u_min, u_max, impedance: Callable, n_h: int = 5) -> Contro
 @functools.cache
 def fixed_controller(zeta: float = 0.7, stiffness: float = 500.0) -> Controller:
     """Reference without learning: setpoint at the measured position each step, ζ fixed."""
-    return Controller(lambda a, z, k: jnp.stack([z[1], jnp.asarray(zeta, z.dtype)]),
-                      lambda u, z: (u[0], jnp.asarray(stiffness, u.dtype), u[1]), None, 5)
+    return Controller(
+        lambda a, z, k: jnp.stack([z[1], jnp.asarray(zeta, z.dtype)]),
+        lambda u, z: (u[0], jnp.asarray(stiffness, u.dtype), u[1]),
+        None,
+        5,
+    )
 
 
 @functools.cache
-def jitted_run(tb: tbm.Testbed, ctrl: Controller, n_blocks: int, learn: bool, n_motions: int, batched_state: bool | None):
+def jitted_run(
+    tb: tbm.Testbed, ctrl: Controller, n_blocks: int, learn: bool, n_motions: int, batched_state: bool | None
+):
     """`run` jitted, cached per (testbed, controller, sizes): batched_state None → one user;
     False → vmap over users (shared controller state); True → vmap over users and states."""
     fn = lambda c, h, k: run(tb, ctrl, c, h, k, n_blocks, learn, n_motions)  # noqa: E731
@@ -91,8 +103,17 @@ def n_blocks_for(tb: tbm.Testbed, n_h: int, duration: float) -> int:
     return int(-(-duration // (tb.hl_dt * n_h)))
 
 
-def run(tb: tbm.Testbed, ctrl: Controller, cstate, h: hm.Human, key, n_blocks: int, learn: bool = True,
-        n_motions: int = hm.N_MOTIONS, x0: float = hm.WALL_LOW):
+def run(
+    tb: tbm.Testbed,
+    ctrl: Controller,
+    cstate,
+    h: hm.Human,
+    key,
+    n_blocks: int,
+    learn: bool = True,
+    n_motions: int = hm.N_MOTIONS,
+    x0: float = hm.WALL_LOW,
+):
     """One session of n_blocks · N_h high-level steps. Returns (cstate, SessionLog, info of last block)."""
     s0 = tbm.initial_state(x0)
     s0 = jax.tree_util.tree_map(lambda l: l.astype(jnp.zeros(()).dtype), s0)
@@ -119,7 +140,9 @@ def run(tb: tbm.Testbed, ctrl: Controller, cstate, h: hm.Human, key, n_blocks: i
             cst, info = ctrl.train(cst, Batch(out[0], out[1], out[2]), k2)
         return (s, z, cst), (out, info)
 
-    (_, _, cstate), (out, info) = jax.lax.scan(block, (s0, tbm.observe(tb, s0), cstate), jax.random.split(key, n_blocks))
+    (_, _, cstate), (out, info) = jax.lax.scan(
+        block, (s0, tbm.observe(tb, s0), cstate), jax.random.split(key, n_blocks)
+    )
     flat = jax.tree_util.tree_map(lambda l: l.reshape((-1,) + l.shape[2:]), out)
     z, u, z1, x_d, K, zeta, box, ticks = flat
     ticks = jax.tree_util.tree_map(lambda l: l.reshape(-1), ticks)

@@ -114,8 +114,11 @@ def interval(tb: Testbed, h: hm.Human, s: LowLevel, x_d, stiffness, zeta, key, n
         f_filt = s.f_filt + alpha * (f_sensor - s.f_filt)
         f_meas = deadband(f_filt, tb.deadband)
         below, above = tb.wall_low - s.x, s.x - tb.wall_high
-        f_wall = (tb.wall_stiffness * jnp.maximum(below, 0.0) - tb.wall_stiffness * jnp.maximum(above, 0.0)
-                  - tb.wall_damping * s.v * ((below > 0) | (above > 0)))
+        f_wall = (
+            tb.wall_stiffness * jnp.maximum(below, 0.0)
+            - tb.wall_stiffness * jnp.maximum(above, 0.0)
+            - tb.wall_damping * s.v * ((below > 0) | (above > 0))
+        )
         a = (f_meas + f_wall - D * s.v - stiffness * (s.x - x_d)) / tb.mass
         v = s.v + a * tb.dt
         x = s.x + v * tb.dt

@@ -8,6 +8,32 @@ from .planning import PLANNERS, Path, Trajectory, check_path, collision_free, de
 from .sampling import SAMPLERS, halton, joint_box, roberts, starts
 from .select import CRITERIA, first_plannable, select, targets
 
-__all__ = ["Approach", "ApproachResult", "approach", "IK", "IKOptions", "IKResult", "solve_ik", "SAMPLERS", "halton", "joint_box", "roberts", "starts",
-           "CRITERIA", "first_plannable", "select", "targets", "PLANNERS", "Path", "Trajectory", "check_path",
-           "collision_free", "densify", "plan", "time_parameterise", "approach_targets", "plan_to_first", "tracking_levels"]
+__all__ = [
+    "Approach",
+    "ApproachResult",
+    "approach",
+    "IK",
+    "IKOptions",
+    "IKResult",
+    "solve_ik",
+    "SAMPLERS",
+    "halton",
+    "joint_box",
+    "roberts",
+    "starts",
+    "CRITERIA",
+    "first_plannable",
+    "select",
+    "targets",
+    "PLANNERS",
+    "Path",
+    "Trajectory",
+    "check_path",
+    "collision_free",
+    "densify",
+    "plan",
+    "time_parameterise",
+    "approach_targets",
+    "plan_to_first",
+    "tracking_levels",
+]

@@ -26,9 +26,13 @@ SNAP = 1e-12  # model constants within this of 0 or ±1 are taken as exactly tha
 def _mat(quat) -> np.ndarray:
     """Rotation matrix of a constant quaternion (η, εx, εy, εz), in NumPy float64."""
     w, x, y, z = np.asarray(quat, float) / np.linalg.norm(quat)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def is_const(x) -> bool:
@@ -87,8 +91,11 @@ def matvec(A, v):
 
 
 def cross(a, b):
-    return [sub(mul(a[1], b[2]), mul(a[2], b[1])), sub(mul(a[2], b[0]), mul(a[0], b[2])),
-            sub(mul(a[0], b[1]), mul(a[1], b[0]))]
+    return [
+        sub(mul(a[1], b[2]), mul(a[2], b[1])),
+        sub(mul(a[2], b[0]), mul(a[0], b[2])),
+        sub(mul(a[0], b[1]), mul(a[1], b[0])),
+    ]
 
 
 def const_mat(R) -> list:
@@ -115,7 +122,9 @@ def _rot_about(axis, c, s):
     x, y, z = ax
     C = 1.0 - c
     S = [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]
-    return [[add(add(c if i == j else 0.0, mul(s, S[i][j])), mul(C, ax[i] * ax[j])) for j in range(3)] for i in range(3)]
+    return [
+        [add(add(c if i == j else 0.0, mul(s, S[i][j])), mul(C, ax[i] * ax[j])) for j in range(3)] for i in range(3)
+    ]
 
 
 def chain(robot: Robot, frame: str):
@@ -130,8 +139,16 @@ def chain(robot: Robot, frame: str):
     body = robot.frame_body[fi]
     steps = []
     for b in robot.ancestors(body):
-        js = [(j, robot.joint_type[j], np.asarray(robot.joint_axis[j], float), np.asarray(robot.joint_pos[j], float),
-               float(robot.qpos0[j])) for j in robot.body_joints[b]]
+        js = [
+            (
+                j,
+                robot.joint_type[j],
+                np.asarray(robot.joint_axis[j], float),
+                np.asarray(robot.joint_pos[j], float),
+                float(robot.qpos0[j]),
+            )
+            for j in robot.body_joints[b]
+        ]
         steps.append((const_mat(_mat(robot.body_quat[b])), const_vec(np.asarray(robot.body_pos[b], float)), js))
     base = (const_mat(_mat(robot.base_quat)), const_vec(np.asarray(robot.base_pos, float)))
     frame_off = (const_mat(_mat(robot.frame_quat[fi])), const_vec(np.asarray(robot.frame_pos[fi], float)))

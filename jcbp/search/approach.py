@@ -87,32 +87,64 @@ class Approach:
     others report what they reached by then).
     """
 
-    def __init__(self, system: kin.System, levels, *, iters: int = 200, gain: float = 1.0, step: float = 0.3,
-                 tol: float = 1e-6, method: str = "fast", secondary: bool = True, centring: float = 0.1,
-                 limit_gain: float = 1.0, until: str = "all", collision_check: str = "mjx",
-                 scene: kin.Scene | None = None, check_collision: bool = True, collision_rows: bool = False,
-                 d_safe: float = 0.0, q_current=None, max_iter: int | None = None):
+    def __init__(
+        self,
+        system: kin.System,
+        levels,
+        *,
+        iters: int = 200,
+        gain: float = 1.0,
+        step: float = 0.3,
+        tol: float = 1e-6,
+        method: str = "fast",
+        secondary: bool = True,
+        centring: float = 0.1,
+        limit_gain: float = 1.0,
+        until: str = "all",
+        collision_check: str = "mjx",
+        scene: kin.Scene | None = None,
+        check_collision: bool = True,
+        collision_rows: bool = False,
+        d_safe: float = 0.0,
+        q_current=None,
+        max_iter: int | None = None,
+    ):
         if method not in esns.METHODS:
             raise ValueError(f"method must be one of {esns.METHODS}, got {method!r}")
         if isinstance(iters, (bool, np.bool_)) or not isinstance(iters, (int, np.integer)) or iters < 1:
             raise ValueError(f"iters must be a whole number ≥ 1, got {iters!r}")
-        for name, v, ok, rng in (("gain", gain, lambda x: 0 < x <= 1, "0 < gain ≤ 1"),
-                                 ("step", step, lambda x: x > 0, "step > 0 [rad]"),
-                                 ("tol", tol, lambda x: x > 0, "tol > 0"),
-                                 ("centring", centring, lambda x: x >= 0, "centring ≥ 0"),
-                                 ("limit_gain", limit_gain, lambda x: x > 0, "limit_gain > 0"),
-                                 ("d_safe", d_safe, lambda x: x >= 0, "d_safe ≥ 0 [m] (a negative one would switch "
-                                                                      "collision avoidance off)")):
+        for name, v, ok, rng in (
+            ("gain", gain, lambda x: 0 < x <= 1, "0 < gain ≤ 1"),
+            ("step", step, lambda x: x > 0, "step > 0 [rad]"),
+            ("tol", tol, lambda x: x > 0, "tol > 0"),
+            ("centring", centring, lambda x: x >= 0, "centring ≥ 0"),
+            ("limit_gain", limit_gain, lambda x: x > 0, "limit_gain > 0"),
+            (
+                "d_safe",
+                d_safe,
+                lambda x: x >= 0,
+                "d_safe ≥ 0 [m] (a negative one would switch collision avoidance off)",
+            ),
+        ):
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
                 raise TypeError(f"{name} must be a number, got {v!r}")
             if not (np.isfinite(v) and ok(v)):
                 raise ValueError(f"{name} = {v!r} is out of range: {rng}, finite")
-        if max_iter is not None and (isinstance(max_iter, (bool, np.bool_)) or not isinstance(max_iter, (int, np.integer))
-                                     or not 1 <= max_iter <= esns.MAX_ITER):
+        if max_iter is not None and (
+            isinstance(max_iter, (bool, np.bool_))
+            or not isinstance(max_iter, (int, np.integer))
+            or not 1 <= max_iter <= esns.MAX_ITER
+        ):
             raise ValueError(f"max_iter must be a whole number in 1..{esns.MAX_ITER} (or None), got {max_iter!r}")
         if scene is not None and scene.system.names != system.names:
             raise ValueError(f"scene robots {list(scene.system.names)} differ from the system's {list(system.names)}")
-        self.system, self.iters, self.gain, self.step, self.tol = system, int(iters), float(gain), float(step), float(tol)
+        self.system, self.iters, self.gain, self.step, self.tol = (
+            system,
+            int(iters),
+            float(gain),
+            float(step),
+            float(tol),
+        )
         self.method, self.secondary, self.centring, self.max_iter = method, secondary, float(centring), max_iter
         self.limit_gain = float(limit_gain)
         if until not in ("all", "any"):
@@ -132,8 +164,10 @@ class Approach:
         except (TypeError, ValueError):
             raise TypeError(f"q_current must be {system.dof} numbers, got {q_current!r}") from None
         if qc.shape != (system.dof,) or not np.all(np.isfinite(qc)):
-            raise ValueError(f"q_current must be {system.dof} finite numbers, shape ({system.dof},), got {qc.shape}"
-                             f"{'' if qc.shape != (system.dof,) else ' with non-finite entries'}")
+            raise ValueError(
+                f"q_current must be {system.dof} finite numbers, shape ({system.dof},), got {qc.shape}"
+                f"{'' if qc.shape != (system.dof,) else ' with non-finite entries'}"
+            )
         self.q_current = jnp.asarray(qc, dtype=jnp.result_type(float))
         self.box = (system.limits("q_min"), system.limits("q_max"))
         self._run = jax.jit(self._batch)
@@ -161,8 +195,14 @@ class Approach:
         if self.secondary:
             lo, hi = self.box
             mid = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), np.asarray(self.q_current))
-            solver.append(tuple(dataclasses.replace(task.joint_target(self.system, r, lambda t, m=mid[self.system.slice(r)]: m),
-                                                    name=CENTRING) for r in self.system.names))
+            solver.append(
+                tuple(
+                    dataclasses.replace(
+                        task.joint_target(self.system, r, lambda t, m=mid[self.system.slice(r)]: m), name=CENTRING
+                    )
+                    for r in self.system.names
+                )
+            )
         return solver, own
 
     def _error(self, own, rows, q):
@@ -187,8 +227,9 @@ class Approach:
             # order, which would otherwise hold the error above tol for as long as it moves
             fade = jnp.minimum(1.0, err / (100.0 * self.tol))
             ov = dict(overrides, **{CENTRING: Gains(K=self.centring * self.gain * fade)})
-            prob = task.to_problem(self.system, solver, q, zeros, 0.0, control="velocity", gains=Gains(K=self.gain),
-                                   overrides=ov)
+            prob = task.to_problem(
+                self.system, solver, q, zeros, 0.0, control="velocity", gains=Gains(K=self.gain), overrides=ov
+            )
             u = esns.solve(prob, method=self.method, max_iter=self.max_iter).u
             u = jnp.where(jnp.all(jnp.isfinite(u)), u, 0.0)
             alpha = jnp.minimum(1.0, self.step / jnp.maximum(jnp.max(jnp.abs(u)), 1e-300))
@@ -208,7 +249,9 @@ class Approach:
 
         q0c = jnp.clip(q0s, lo, hi)
         S = q0s.shape[0]
-        q, err, it, _ = jax.lax.while_loop(cond, body, (q0c, error(q0c), jnp.zeros(S, jnp.int32), jnp.zeros((), jnp.int32)))
+        q, err, it, _ = jax.lax.while_loop(
+            cond, body, (q0c, error(q0c), jnp.zeros(S, jnp.int32), jnp.zeros((), jnp.int32))
+        )
         eq_cons = tuple(c for c in own if c.kind == task.EQUALITY)
         return jax.vmap(lambda a, b, c, d: self._report(a, b, c, d, eq_cons, lo, hi))(q0s, q, err, it)
 
@@ -229,9 +272,20 @@ class Approach:
         else:
             dmin = jnp.asarray(jnp.inf, q.dtype)
         free = dmin > self.d_safe
-        return ApproachResult(q=q, start=q0, converged=converged, error=err, iterations=it, in_limits=in_limits,
-                              limit_margin=margin, manipulability=manip, distance=dist, min_distance=dmin,
-                              collision_free=free, valid=converged & in_limits & free)
+        return ApproachResult(
+            q=q,
+            start=q0,
+            converged=converged,
+            error=err,
+            iterations=it,
+            in_limits=in_limits,
+            limit_margin=margin,
+            manipulability=manip,
+            distance=dist,
+            min_distance=dmin,
+            collision_free=free,
+            valid=converged & in_limits & free,
+        )
 
     def _batch(self, q0s, params):
         if params is None:
@@ -281,8 +335,9 @@ class Approach:
         dmin = np.array([checker.closest(x)[0] for x in q.reshape(-1, q.shape[-1])]).reshape(q.shape[:-1])
         dmin = jnp.asarray(dmin, dtype=out.error.dtype)
         free = dmin > self.d_safe
-        return dataclasses.replace(out, min_distance=dmin, collision_free=free,
-                                   valid=out.converged & out.in_limits & free)
+        return dataclasses.replace(
+            out, min_distance=dmin, collision_free=free, valid=out.converged & out.in_limits & free
+        )
 
 
 def _inward(lo, hi, dtype):

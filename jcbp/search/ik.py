@@ -97,17 +97,34 @@ class IKOptions:
 
     def __post_init__(self):
         nonneg = ("first_iters", "sns_passes")
-        ints = dict(starts=self.starts, keep=self.keep, first_iters=self.first_iters, iters=self.iters,
-                    chunk=self.chunk, sns_passes=self.sns_passes, block=self.block, num_warps=self.num_warps)
+        ints = dict(
+            starts=self.starts,
+            keep=self.keep,
+            first_iters=self.first_iters,
+            iters=self.iters,
+            chunk=self.chunk,
+            sns_passes=self.sns_passes,
+            block=self.block,
+            num_warps=self.num_warps,
+        )
         for k, v in ints.items():
             if isinstance(v, bool) or not (isinstance(v, (int, np.integer)) and v >= (0 if k in nonneg else 1)):
-                raise ValueError(f"IK option {k} must be a {'non-negative' if k in nonneg else 'positive'} integer, got {v!r}")
+                raise ValueError(
+                    f"IK option {k} must be a {'non-negative' if k in nonneg else 'positive'} integer, got {v!r}"
+                )
         if self.keep > self.starts:
             raise ValueError(f"IK option keep ({self.keep}) cannot exceed starts ({self.starts})")
         if self.first_iters > self.iters:
             raise ValueError(f"IK option first_iters ({self.first_iters}) cannot exceed iters ({self.iters})")
-        pos = dict(tol_pos=self.tol_pos, tol_rot=self.tol_rot, rot_weight=self.rot_weight, lam0=self.lam0,
-                   lam_min=self.lam_min, lam_max=self.lam_max, max_step=self.max_step)
+        pos = dict(
+            tol_pos=self.tol_pos,
+            tol_rot=self.tol_rot,
+            rot_weight=self.rot_weight,
+            lam0=self.lam0,
+            lam_min=self.lam_min,
+            lam_max=self.lam_max,
+            max_step=self.max_step,
+        )
         for k, v in pos.items():
             if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v > 0):
                 raise ValueError(f"IK option {k} must be finite and > 0, got {v!r}")
@@ -118,7 +135,9 @@ class IKOptions:
         if self.restart_lam is not None and not (np.isfinite(self.restart_lam) and self.restart_lam > self.lam0):
             raise ValueError(f"IK option restart_lam must be None or finite and > lam0, got {self.restart_lam!r}")
         if not self.lam_min <= self.lam0 <= self.lam_max:
-            raise ValueError(f"IK options need lam_min ≤ lam0 ≤ lam_max, got {self.lam_min}, {self.lam0}, {self.lam_max}")
+            raise ValueError(
+                f"IK options need lam_min ≤ lam0 ≤ lam_max, got {self.lam_min}, {self.lam0}, {self.lam_max}"
+            )
         if self.backend not in BACKENDS:
             raise ValueError(f"IK option backend must be one of {BACKENDS}, got {self.backend!r}")
         if self.block & (self.block - 1):
@@ -157,8 +176,11 @@ def _forward(spec: _Spec, q):
     fi = spec.robot.frame_index(spec.frame)
     R, p, joints = _frame_world(spec.robot, jnp.stack(q), fi)
     J = _geometric_jacobian(spec.robot, fi, p, joints)
-    return ([[R[i, j] for j in range(3)] for i in range(3)], [p[i] for i in range(3)],
-            [[J[i, j] for j in range(spec.robot.dof)] for i in range(6)])
+    return (
+        [[R[i, j] for j in range(3)] for i in range(3)],
+        [p[i] for i in range(3)],
+        [[J[i, j] for j in range(spec.robot.dof)] for i in range(6)],
+    )
 
 
 def _residual(spec: _Spec, q, target):
@@ -174,13 +196,13 @@ def _residual(spec: _Spec, q, target):
 def _cost(spec: _Spec, e):
     c = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
     if len(e) > 3:
-        c = c + spec.options.rot_weight ** 2 * (e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
+        c = c + spec.options.rot_weight**2 * (e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
     return c
 
 
 def _converged(spec: _Spec, e):
     o = spec.options
-    ok = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) < o.tol_pos ** 2
+    ok = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) < o.tol_pos**2
     if len(e) > 3:
         ok = ok & ((e[3] * e[3] + e[4] * e[4] + e[5] * e[5]) < (2.0 * np.sin(0.5 * o.tol_rot)) ** 2)
     return ok
@@ -199,8 +221,15 @@ def _step(spec: _Spec, q, e, J, lam):
     fix = [0.0] * n
     dq = fix
     for p in range(max(o.sns_passes, 1)):
-        Jf = [[JW[i][j] if free[j] is None or (_soa.is_const(JW[i][j]) and JW[i][j] == 0.0)
-               else jnp.where(free[j], JW[i][j], 0.0) for j in range(n)] for i in range(m)]
+        Jf = [
+            [
+                JW[i][j]
+                if free[j] is None or (_soa.is_const(JW[i][j]) and JW[i][j] == 0.0)
+                else jnp.where(free[j], JW[i][j], 0.0)
+                for j in range(n)
+            ]
+            for i in range(m)
+        ]
         r = [-(w[i] * _soa.add(e[i], _soa.dot(J[i], fix))) for i in range(m)]
         A = [[_soa.add(_soa.dot(Jf[i], Jf[k]), lam if i == k else 0.0) for k in range(m)] for i in range(m)]
         y = _soa.cholesky_solve(A, r, EPS_PIVOT)
@@ -300,7 +329,7 @@ def _cholesky_solve_arrays(spec, A, b):
         s = y[i]
         if i < m - 1:
             Lcol = jnp.stack([rows[k][i] for k in range(i + 1, m)])
-            s = s - _dot(spec, "k...,k...->...", Lcol, jnp.stack(x[i + 1:]))
+            s = s - _dot(spec, "k...,k...->...", Lcol, jnp.stack(x[i + 1 :]))
         x[i] = s * inv[i]
     return jnp.stack(x)
 
@@ -312,22 +341,32 @@ def _iterate(spec: _Spec, st: _State, target) -> _State:
     if spec.in_kernel:
         cand = _step(spec, st.q, e, J, st.lam)
     else:
-        cand = _step_arrays(spec, jnp.stack(st.q), jnp.stack(e), jnp.stack([jnp.stack(
-            [jnp.broadcast_to(x, st.cost.shape).astype(st.cost.dtype) for x in row]) for row in J]), st.lam)
+        cand = _step_arrays(
+            spec,
+            jnp.stack(st.q),
+            jnp.stack(e),
+            jnp.stack(
+                [jnp.stack([jnp.broadcast_to(x, st.cost.shape).astype(st.cost.dtype) for x in row]) for row in J]
+            ),
+            st.lam,
+        )
     e_c, _ = _residual(spec, cand, target)
     cost_c = _cost(spec, e_c)
     live = st.done < 0.5
     better = (cost_c < st.cost) & live
     q = [jnp.where(better, c, x) for c, x in zip(cand, st.q)]
-    lam = jnp.where(live, jnp.where(better, jnp.maximum(st.lam * o.down, o.lam_min),
-                                    jnp.minimum(st.lam * o.up, o.lam_max)), st.lam)
+    lam = jnp.where(
+        live, jnp.where(better, jnp.maximum(st.lam * o.down, o.lam_min), jnp.minimum(st.lam * o.up, o.lam_max)), st.lam
+    )
     done = jnp.where(better & _converged(spec, e_c), 1.0, st.done)
-    return _State(q=q, cost=jnp.where(better, cost_c, st.cost), lam=lam, done=done,
-                  it=st.it + jnp.where(live, 1.0, 0.0))
+    return _State(
+        q=q, cost=jnp.where(better, cost_c, st.cost), lam=lam, done=done, it=st.it + jnp.where(live, 1.0, 0.0)
+    )
 
 
 def _run_iterations(spec: _Spec, st: _State, target, count: int) -> _State:
     """`count` iterations; stops early once every start is done (the whole batch, or one block)."""
+
     def cond(c):
         s, k = c
         return (k < count) & (jnp.min(s.done) < 0.5)
@@ -399,9 +438,14 @@ def _pallas_iterations(spec: _Spec, st: _State, target, count: int) -> _State:
 
         kw["compiler_params"] = plgpu.CompilerParams(num_warps=o.num_warps, num_stages=1)
     out = pl.pallas_call(
-        kernel, out_shape=jax.ShapeDtypeStruct(S.shape, S.dtype), grid=(S.shape[1] // B,),
+        kernel,
+        out_shape=jax.ShapeDtypeStruct(S.shape, S.dtype),
+        grid=(S.shape[1] // B,),
         in_specs=[pl.BlockSpec((rows, B), lambda i: (0, i)), pl.BlockSpec((16, B), lambda i: (0, i))],
-        out_specs=pl.BlockSpec((rows, B), lambda i: (0, i)), interpret=o.interpret, **kw)(S, T)
+        out_specs=pl.BlockSpec((rows, B), lambda i: (0, i)),
+        interpret=o.interpret,
+        **kw,
+    )(S, T)
     return _unpack(out[:, :N].reshape((rows,) + shape), dof)
 
 
@@ -435,7 +479,9 @@ class IK:
 
     def _spec(self, dtype) -> _Spec:
         lo, hi = _inward(self.box[0], self.box[1], dtype)
-        return _Spec(self.robot, self.frame, self.chain, self.options, tuple(float(x) for x in lo), tuple(float(x) for x in hi))
+        return _Spec(
+            self.robot, self.frame, self.chain, self.options, tuple(float(x) for x in lo), tuple(float(x) for x in hi)
+        )
 
     def backend(self) -> str:
         b = self.options.backend
@@ -461,8 +507,13 @@ class IK:
         q = list(jnp.moveaxis(jnp.clip(q0, lo, hi), -1, 0))
         tgt = target(q0.shape[1])
         e, _ = _residual(spec, q, tgt)
-        st = _State(q=q, cost=_cost(spec, e), lam=jnp.full((P, q0.shape[1]), o.lam0, dt),
-                    done=jnp.where(_converged(spec, e), 1.0, 0.0).astype(dt), it=jnp.zeros((P, q0.shape[1]), dt))
+        st = _State(
+            q=q,
+            cost=_cost(spec, e),
+            lam=jnp.full((P, q0.shape[1]), o.lam0, dt),
+            done=jnp.where(_converged(spec, e), 1.0, 0.0).astype(dt),
+            it=jnp.zeros((P, q0.shape[1]), dt),
+        )
         if o.first_iters:
             st = iterations(spec, st, tgt, o.first_iters)
         # seed pruning: the `keep` lowest costs of each problem go on
@@ -482,14 +533,20 @@ class IK:
             """Starts stalled at a local minimum (λ driven up to restart_lam by rejected steps; on the
             box boundary, typically) begin again from a fresh uniform start."""
             stalled = (s.lam >= o.restart_lam) & (s.done < 0.5)
-            draw = lambda kd: jax.random.uniform(jax.random.fold_in(jax.random.wrap_key_data(kd), k),  # noqa: E731
-                                                 (len(s.q), s.cost.shape[-1]), dt)
+            draw = lambda kd: jax.random.uniform(
+                jax.random.fold_in(jax.random.wrap_key_data(kd), k),  # noqa: E731
+                (len(s.q), s.cost.shape[-1]),
+                dt,
+            )
             u = jnp.moveaxis(jax.vmap(draw)(keys), 0, 1)  # (dof, P, keep): problem p's draws from its own key
-            fresh = [jnp.asarray(a, dt) + u[j] * jnp.asarray(b - a, dt) for j, (a, b) in enumerate(zip(spec.lo, spec.hi))]
+            fresh = [
+                jnp.asarray(a, dt) + u[j] * jnp.asarray(b - a, dt) for j, (a, b) in enumerate(zip(spec.lo, spec.hi))
+            ]
             q = [jnp.where(stalled, f, x) for f, x in zip(fresh, s.q)]
             e_n, _ = _residual(spec, q, tgt)
-            return s._replace(q=q, cost=jnp.where(stalled, _cost(spec, e_n), s.cost),
-                              lam=jnp.where(stalled, o.lam0, s.lam).astype(dt))
+            return s._replace(
+                q=q, cost=jnp.where(stalled, _cost(spec, e_n), s.cost), lam=jnp.where(stalled, o.lam0, s.lam).astype(dt)
+            )
 
         def body(c):
             s, k = c
@@ -513,8 +570,14 @@ class IK:
         b = jnp.argmin(score, axis=-1)
         pick = lambda x: jnp.take_along_axis(x, b[:, None], axis=-1)[:, 0]  # noqa: E731
         q_best = jnp.stack([pick(x) for x in st.q], axis=-1)
-        return IKResult(q=q_best, pos_error=pick(pe), rot_error=pick(rot), converged=pick(conv),
-                        iterations=pick(st.it).astype(jnp.int32), start_converged=jnp.mean(conv.astype(dt), axis=-1))
+        return IKResult(
+            q=q_best,
+            pos_error=pick(pe),
+            rot_error=pick(rot),
+            converged=pick(conv),
+            iterations=pick(st.it).astype(jnp.int32),
+            start_converged=jnp.mean(conv.astype(dt), axis=-1),
+        )
 
     def starts_for(self, P: int, key, dtype) -> jax.Array:
         """Uniform random starts (P, S, dof) inside the joint box."""
@@ -554,7 +617,9 @@ class IK:
             if q0.ndim == 2:
                 q0 = jnp.broadcast_to(q0, (P,) + q0.shape)
             if q0.shape[0] != P or q0.shape[2:] != (self.robot.dof,) or q0.ndim != 3:
-                raise ValueError(f"q0 must have shape (S, {self.robot.dof}) or ({P}, S, {self.robot.dof}), got {q0.shape}")
+                raise ValueError(
+                    f"q0 must have shape (S, {self.robot.dof}) or ({P}, S, {self.robot.dof}), got {q0.shape}"
+                )
             if q0.shape[1] < self.options.keep:
                 raise ValueError(f"q0 has {q0.shape[1]} starts per problem, fewer than keep = {self.options.keep}")
             if not bool(jnp.all(jnp.isfinite(q0))):
@@ -567,17 +632,22 @@ class IK:
         else:
             if mesh not in self._sharded:
                 self._sharded[mesh] = _shard.sharded(self._solve, mesh, 4)
-            out = _shard.run(self._sharded[mesh], mesh,
-                             (pos.astype(dtype), quat.astype(dtype), np.asarray(q0), np.asarray(keys)))
+            out = _shard.run(
+                self._sharded[mesh], mesh, (pos.astype(dtype), quat.astype(dtype), np.asarray(q0), np.asarray(keys))
+            )
         return jax.tree.map(lambda x: x[0], out) if single else out
 
 
 def _quat_rows_to_mat(q):
     """Rotation matrices (3, 3, *b) of unit quaternions (4, *b) (η, εx, εy, εz)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
-    return jnp.stack([jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)]),
-                      jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)]),
-                      jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])])
+    return jnp.stack(
+        [
+            jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)]),
+            jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)]),
+            jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]),
+        ]
+    )
 
 
 def _inward(lo, hi, dtype):
@@ -597,13 +667,17 @@ def _fingerprint(robot: kin.Robot) -> str:
     h = hashlib.sha1()
     for leaf in jax.tree.leaves(robot):
         h.update(np.ascontiguousarray(np.asarray(leaf, np.float64)).tobytes())
-    h.update(repr((robot.name, robot.body_parent, robot.body_joints, robot.joint_type, robot.frame_names,
-                   robot.frame_body)).encode())
+    h.update(
+        repr(
+            (robot.name, robot.body_parent, robot.body_joints, robot.joint_type, robot.frame_names, robot.frame_body)
+        ).encode()
+    )
     return h.hexdigest()
 
 
-def solve_ik(robot: kin.Robot, frame: str, pos, quat=None, *, key=None, q0=None, dtype=None, devices=None,
-             **options) -> IKResult:
+def solve_ik(
+    robot: kin.Robot, frame: str, pos, quat=None, *, key=None, q0=None, dtype=None, devices=None, **options
+) -> IKResult:
     """Solve IK for one target (pos (3,), quat (4,)) or many (P, 3), (P, 4) in one call.
 
     Returns an `IKResult` (the best start per target, its errors, whether it converged). The

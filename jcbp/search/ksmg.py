@@ -22,8 +22,16 @@ SPEED, ACCEL = 0.8, 0.4  # fractions of q̇_max, q̈_max of the time parameteris
 MIN_MARGIN = 0.05  # targets nearer a joint limit (normalised by the range) are tried last
 
 
-def approach_targets(scene: kin.Scene, levels, q_current, n: int = 64, d_safe: float = 0.01, seed: int = 0,
-                     sigma: float = 0.5, min_margin: float = MIN_MARGIN):
+def approach_targets(
+    scene: kin.Scene,
+    levels,
+    q_current,
+    n: int = 64,
+    d_safe: float = 0.01,
+    seed: int = 0,
+    sigma: float = 0.5,
+    min_margin: float = MIN_MARGIN,
+):
     """The distinct valid targets (K, dof) among n Gaussian starts (σ [rad] around q_current) solved
     by `Approach` on `levels` at t = 0 with every collision pair of the scene ≥ d_safe apart (MuJoCo
     C): nearest to q_current first, those closer than `min_margin` (normalised by the range) to a
@@ -42,13 +50,21 @@ def approach_targets(scene: kin.Scene, levels, q_current, n: int = 64, d_safe: f
     # close blocks the task as soon as it moves (the eSNS then scales it to 0)
     margin = np.asarray(res.limit_margin).reshape(-1)[chosen]
     chosen = np.concatenate([chosen[margin >= min_margin], chosen[margin < min_margin]]).astype(int)
-    info = dict(starts=n, converged=int(np.sum(res.converged)), valid=int(np.sum(res.valid)), distinct=len(chosen),
-                seconds=round(time.perf_counter() - t0, 2), **_rejections(scene, res, d_safe))
+    info = dict(
+        starts=n,
+        converged=int(np.sum(res.converged)),
+        valid=int(np.sum(res.valid)),
+        distinct=len(chosen),
+        seconds=round(time.perf_counter() - t0, 2),
+        **_rejections(scene, res, d_safe),
+    )
     if len(chosen):
         i = int(chosen[0])
-        info.update(distance=float(np.asarray(res.distance).reshape(-1)[i]),
-                    min_distance=float(np.asarray(res.min_distance).reshape(-1)[i]),
-                    limit_margin=float(np.asarray(res.limit_margin).reshape(-1)[i]))
+        info.update(
+            distance=float(np.asarray(res.distance).reshape(-1)[i]),
+            min_distance=float(np.asarray(res.min_distance).reshape(-1)[i]),
+            limit_margin=float(np.asarray(res.limit_margin).reshape(-1)[i]),
+        )
     return np.asarray(res.q)[chosen], info
 
 
@@ -57,8 +73,11 @@ def _rejections(scene, res, d_safe):
     converged, within limits, collision-free), and the closest pair of each collision reject."""
     conv, lim, free = (np.asarray(x).reshape(-1) for x in (res.converged, res.in_limits, res.collision_free))
     hit = conv & lim & ~free
-    rejected = {"not converged": int(np.sum(~conv)), "joint limits": int(np.sum(conv & ~lim)),
-                "collision": int(np.sum(hit))}
+    rejected = {
+        "not converged": int(np.sum(~conv)),
+        "joint limits": int(np.sum(conv & ~lim)),
+        "collision": int(np.sum(hit)),
+    }
     colliding = {}
     if hit.any():
         checker = _Checker(scene, d_safe)
@@ -68,16 +87,19 @@ def _rejections(scene, res, d_safe):
                 count, best = colliding.get(pair, (0, np.inf))
                 colliding[pair] = (count + 1, min(best, float(dist)))
     ranked = sorted(colliding.items(), key=lambda kv: (-kv[1][0], kv[1][1]))
-    return dict(rejected=rejected, colliding=[dict(pair=list(p), starts=c, min_distance=round(d, 5))
-                                              for p, (c, d) in ranked])
+    return dict(
+        rejected=rejected, colliding=[dict(pair=list(p), starts=c, min_distance=round(d, 5)) for p, (c, d) in ranked]
+    )
 
 
 def rejection_summary(info) -> str:
     """One line: the count per reason and the three most frequent closest colliding pairs."""
     text = ", ".join(f"{v} {k}" for k, v in info["rejected"].items())
     if info["colliding"]:
-        pairs = "; ".join(f"{c['pair'][0]} – {c['pair'][1]} ({c['starts']} starts, down to {c['min_distance'] * 1e3:.1f} mm)"
-                          for c in info["colliding"][:3])
+        pairs = "; ".join(
+            f"{c['pair'][0]} – {c['pair'][1]} ({c['starts']} starts, down to {c['min_distance'] * 1e3:.1f} mm)"
+            for c in info["colliding"][:3]
+        )
         text += f"; closest colliding pairs: {pairs} (put an intended contact in the scene's allow)"
     return text
 
@@ -87,13 +109,17 @@ def plan_to_first(scene: kin.Scene, q_from, candidates, dt: float, d_safe: float
     time-parameterised at SPEED·q̇_max and ACCEL·q̈_max with step dt: (rank, trajectory, path), or
     None. (The velocity-level tracking of the sampled path, feed-forward of its secant slopes plus
     K = 50 feedback, reaches about twice the profile's acceleration in single cycles: hence 0.4.)"""
-    found = first_plannable(q_from, np.asarray(candidates)[:CANDIDATES], lambda a, b: plan(
-        scene, a, b, planner="rrtconnect", time_limit=PLAN_TIME, d_safe=d_safe, seed=seed))
+    found = first_plannable(
+        q_from,
+        np.asarray(candidates)[:CANDIDATES],
+        lambda a, b: plan(scene, a, b, planner="rrtconnect", time_limit=PLAN_TIME, d_safe=d_safe, seed=seed),
+    )
     if found is None:
         return None
     k, _, path = found
-    traj = time_parameterise(path, qd_max=SPEED * scene.system.limits("qd_max"),
-                             qdd_max=ACCEL * scene.system.limits("qdd_max"), dt=dt)
+    traj = time_parameterise(
+        path, qd_max=SPEED * scene.system.limits("qd_max"), qdd_max=ACCEL * scene.system.limits("qdd_max"), dt=dt
+    )
     return k, traj, path
 
 
@@ -101,5 +127,13 @@ def tracking_levels(system: kin.System, traj):
     """One level of joint targets q_d(t) following a sampled trajectory (held at its end)."""
     t = jnp.asarray(traj.t)
     Q = jnp.asarray(traj.q)
-    return [[task.joint_target(system, r.name, (lambda sl: lambda s: jax.vmap(lambda col: jnp.interp(s, t, col))(
-        Q[:, sl].T))(system.slice(r.name))) for r in system.robots]]
+    return [
+        [
+            task.joint_target(
+                system,
+                r.name,
+                (lambda sl: lambda s: jax.vmap(lambda col: jnp.interp(s, t, col))(Q[:, sl].T))(system.slice(r.name)),
+            )
+            for r in system.robots
+        ]
+    ]

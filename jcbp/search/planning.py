@@ -42,8 +42,13 @@ import numpy as np
 from .sampling import joint_box
 
 PLANNERS = ("rrtconnect", "bitstar", "rrtstar", "prm", "aitstar")
-_OMPL_CLASS = {"rrtconnect": "RRTConnect", "bitstar": "BITstar", "rrtstar": "RRTstar", "prm": "PRM",
-               "aitstar": "AITstar"}
+_OMPL_CLASS = {
+    "rrtconnect": "RRTConnect",
+    "bitstar": "BITstar",
+    "rrtstar": "RRTstar",
+    "prm": "PRM",
+    "aitstar": "AITstar",
+}
 DEFAULT_QD_MAX = 1.0  # [rad/s | m/s] for a joint whose velocity limit is infinite (not given)
 DEFAULT_QDD_MAX = 2.0  # [rad/s² | m/s²] for a joint whose acceleration limit is infinite (not given)
 _DISTMAX = 1.0  # [m] mj_geomDistance reports distances beyond this as this
@@ -56,8 +61,10 @@ def _ompl():
         from ompl import geometric as og
         from ompl import util as ou
     except ImportError as e:  # pragma: no cover - depends on the installation
-        raise ImportError("jcbp.search.plan (jcbp.search.planning) needs OMPL's Python bindings: pip install 'jcbp[plan]' "
-                          "(ompl==2.0.1)") from e
+        raise ImportError(
+            "jcbp.search.plan (jcbp.search.planning) needs OMPL's Python bindings: pip install 'jcbp[plan]' "
+            "(ompl==2.0.1)"
+        ) from e
     return ob, og, ou
 
 
@@ -185,7 +192,7 @@ def _pairs(scene):
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
     mujoco.mj_collision(m, d)
-    pairs = np.unique(np.sort(np.asarray(d.contact.geom[:d.ncon]), axis=1), axis=0).reshape(-1, 2)
+    pairs = np.unique(np.sort(np.asarray(d.contact.geom[: d.ncon]), axis=1), axis=0).reshape(-1, 2)
     allowed = _allowed_ids(scene, m)
     pairs = np.array([p for p in pairs.tolist() if tuple(p) not in allowed], dtype=int).reshape(-1, 2)
     name = lambda g: mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or f"geom{g}"  # noqa: E731
@@ -227,20 +234,34 @@ def _joint_names(system):
 def _check_configuration(what, q, system, lo, hi):
     q = np.asarray(q, dtype=np.float64)
     if q.shape != (system.dof,):
-        raise ValueError(f"{what}: the scene of {list(system.names)} has {system.dof} DoF, so q must have shape "
-                         f"({system.dof},), got {q.shape}")
+        raise ValueError(
+            f"{what}: the scene of {list(system.names)} has {system.dof} DoF, so q must have shape "
+            f"({system.dof},), got {q.shape}"
+        )
     if not np.all(np.isfinite(q)):
         raise ValueError(f"{what}: q must be finite, got {q}")
     out = np.flatnonzero((q < lo) | (q > hi))
     if len(out):
         j = int(out[0])
-        raise ValueError(f"{what}: joint {_joint_names(system)[j]} (q[{j}] = {q[j]:.6g}) lies outside the planning "
-                         f"box [{lo[j]:.6g}, {hi[j]:.6g}] (the joint limits; home ± π for an unbounded joint)")
+        raise ValueError(
+            f"{what}: joint {_joint_names(system)[j]} (q[{j}] = {q[j]:.6g}) lies outside the planning "
+            f"box [{lo[j]:.6g}, {hi[j]:.6g}] (the joint limits; home ± π for an unbounded joint)"
+        )
     return q
 
 
-def plan(scene, q_start, q_goal, *, planner: str = "rrtconnect", time_limit: float = 2.0, resolution: float = 0.01,
-         d_safe: float = 0.0, seed: int | None = None, simplify: bool = True) -> Path | None:
+def plan(
+    scene,
+    q_start,
+    q_goal,
+    *,
+    planner: str = "rrtconnect",
+    time_limit: float = 2.0,
+    resolution: float = 0.01,
+    d_safe: float = 0.0,
+    seed: int | None = None,
+    simplify: bool = True,
+) -> Path | None:
     """A collision-free joint-space path from q_start to q_goal (dof,) [rad | m] in a `kin.Scene`,
     or None when the planner finds none within `time_limit` [s] (the KSMG retry policy,
     `select.first_plannable`, then takes the next target).
@@ -262,9 +283,11 @@ def plan(scene, q_start, q_goal, *, planner: str = "rrtconnect", time_limit: flo
     ob, og, ou = _ompl()
     cls = getattr(og, _OMPL_CLASS[planner], None)
     if cls is None:
-        raise ValueError(f"planner {planner!r}: OMPL's Python bindings (ompl 2.0.1 on PyPI) have no "
-                         f"og.{_OMPL_CLASS[planner]}; use 'bitstar' (BIT*), the closest available informed "
-                         f"(batch, heuristically ordered, asymptotically optimal) planner")
+        raise ValueError(
+            f"planner {planner!r}: OMPL's Python bindings (ompl 2.0.1 on PyPI) have no "
+            f"og.{_OMPL_CLASS[planner]}; use 'bitstar' (BIT*), the closest available informed "
+            f"(batch, heuristically ordered, asymptotically optimal) planner"
+        )
     if not (math.isfinite(time_limit) and time_limit > 0):
         raise ValueError(f"time_limit must be a positive finite number of seconds, got {time_limit}")
     if not (math.isfinite(resolution) and resolution > 0):
@@ -282,8 +305,10 @@ def plan(scene, q_start, q_goal, *, planner: str = "rrtconnect", time_limit: flo
     for what, q in (("start", q_start), ("goal", q_goal)):
         if not checker.valid(q):
             dist, pair = checker.closest(q)
-            raise ValueError(f"{what} configuration is not collision-free: minimum distance {dist:.4g} m "
-                             f"({pair[0]} – {pair[1]}) ≤ d_safe = {d_safe:g} m")
+            raise ValueError(
+                f"{what} configuration is not collision-free: minimum distance {dist:.4g} m "
+                f"({pair[0]} – {pair[1]}) ≤ d_safe = {d_safe:g} m"
+            )
 
     dof = system.dof
     level = ou.getLogLevel()

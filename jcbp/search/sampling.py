@@ -12,8 +12,48 @@ import numpy as np
 from .. import kin
 
 SAMPLERS = ("halton", "roberts", "uniform", "gaussian")
-_PRIMES = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71, 73, 79, 83, 89, 97, 101,
-           103, 107, 109, 113, 127, 131, 137, 139, 149, 151, 157, 163, 167, 173)
+_PRIMES = (
+    2,
+    3,
+    5,
+    7,
+    11,
+    13,
+    17,
+    19,
+    23,
+    29,
+    31,
+    37,
+    41,
+    43,
+    47,
+    53,
+    59,
+    61,
+    67,
+    71,
+    73,
+    79,
+    83,
+    89,
+    97,
+    101,
+    103,
+    107,
+    109,
+    113,
+    127,
+    131,
+    137,
+    139,
+    149,
+    151,
+    157,
+    163,
+    167,
+    173,
+)
 
 
 def joint_box(system: kin.System, unbounded: float = np.pi):
@@ -51,8 +91,9 @@ def roberts(n: int, d: int) -> np.ndarray:
     return np.mod(0.5 + np.arange(1, n + 1)[:, None] * alpha[None, :], 1.0)
 
 
-def starts(system: kin.System, n: int, key, sampler: str = "halton", seed=None, sigma: float = 0.3,
-           box=None) -> jnp.ndarray:
+def starts(
+    system: kin.System, n: int, key, sampler: str = "halton", seed=None, sigma: float = 0.3, box=None
+) -> jnp.ndarray:
     """n start configurations (n, dof) inside the joint box (or `box` = (lo, hi)).
     sampler: halton | roberts | uniform | gaussian (around `seed` (dof,) with std `sigma` [rad|m],
     clipped to the box)."""

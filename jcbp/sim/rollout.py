@@ -63,8 +63,10 @@ def _metric_fn(metric):
             return lambda q, qd, M: M
         if metric == "inverse_mass":
             return lambda q, qd, M: jnp.linalg.inv(M)
-        raise ValueError(f"metric must be None, 'identity', 'mass', 'inverse_mass', an (n, n) array or a "
-                         f"function (q, qd, M) → H; got {metric!r}")
+        raise ValueError(
+            f"metric must be None, 'identity', 'mass', 'inverse_mass', an (n, n) array or a "
+            f"function (q, qd, M) → H; got {metric!r}"
+        )
     if callable(metric):
         return metric
     H = jnp.asarray(metric)
@@ -104,22 +106,44 @@ class Rollout:
     dynamics move the robots at torque level (default: the controller's own model).
     """
 
-    def __init__(self, system: kin.System, levels, *, T: float, control: str = "velocity",
-                 integrator: str = "euler", method: str = "fast", gains: Gains = Gains(), overrides=None,
-                 metric=None, u_ref=None, plant: kin.System | None = None, torque_limits: bool = True,
-                 max_iter: int | None = None):
+    def __init__(
+        self,
+        system: kin.System,
+        levels,
+        *,
+        T: float,
+        control: str = "velocity",
+        integrator: str = "euler",
+        method: str = "fast",
+        gains: Gains = Gains(),
+        overrides=None,
+        metric=None,
+        u_ref=None,
+        plant: kin.System | None = None,
+        torque_limits: bool = True,
+        max_iter: int | None = None,
+    ):
         if control not in CONTROLS:
             raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
         if method not in esns.METHODS:
             raise ValueError(f"method must be one of {esns.METHODS}, got {method!r}")
-        if isinstance(T, bool) or not isinstance(T, (int, float, np.integer, np.floating)) or not (np.isfinite(T) and T > 0):
+        if (
+            isinstance(T, bool)
+            or not isinstance(T, (int, float, np.integer, np.floating))
+            or not (np.isfinite(T) and T > 0)
+        ):
             raise ValueError(f"cycle time T must be finite and > 0 [s], got {T!r}")
         if not isinstance(gains, Gains) or not all(isinstance(g, Gains) for g in (overrides or {}).values()):
-            raise TypeError(f"gains must be a task.Gains and overrides a {{constraint name: task.Gains}}, got {gains!r}")
-        if max_iter is not None and (isinstance(max_iter, (bool, np.bool_)) or not isinstance(max_iter, (int, np.integer))
-                                     or not 1 <= max_iter <= esns.MAX_ITER):
+            raise TypeError(
+                f"gains must be a task.Gains and overrides a {{constraint name: task.Gains}}, got {gains!r}"
+            )
+        if max_iter is not None and (
+            isinstance(max_iter, (bool, np.bool_))
+            or not isinstance(max_iter, (int, np.integer))
+            or not 1 <= max_iter <= esns.MAX_ITER
+        ):
             raise ValueError(f"max_iter must be a whole number in 1..{esns.MAX_ITER} (or None), got {max_iter!r}")
         if plant is not None and (control != "torque" or plant.dof != system.dof):
             raise ValueError("plant= is a torque-level option and needs the same DoF as the system")
@@ -147,10 +171,20 @@ class Rollout:
         M = h = None
         if self.control != "velocity":
             M, h = system_dynamics(self.system, q, qd)
-        prob = task.to_problem(self.system, self.levels, q, qd, t, control=self.control, gains=self.gains,
-                               overrides=self.overrides, metric=self._metric(q, qd, M),
-                               u_ref=self._u_ref(q, qd, M), torque_limits=self.torque_limits,
-                               dynamics=None if M is None else (M, h))
+        prob = task.to_problem(
+            self.system,
+            self.levels,
+            q,
+            qd,
+            t,
+            control=self.control,
+            gains=self.gains,
+            overrides=self.overrides,
+            metric=self._metric(q, qd, M),
+            u_ref=self._u_ref(q, qd, M),
+            torque_limits=self.torque_limits,
+            dynamics=None if M is None else (M, h),
+        )
         sol = esns.solve(prob, method=self.method, max_iter=self.max_iter, warm=warm if self.method == "opt" else None)
         u = sol.u
         if self.control == "velocity":
@@ -190,9 +224,21 @@ class Rollout:
         else:
             q_next, qd_next, qd_log, qdd_log = q + T * dq, qd + T * dqd, qd, dqd
         e = task.evaluate(self.system, self.constraints, q, t)
-        log = Log(t=t, q=q, qd=qd_log, qdd=qdd_log, u=u, tau=tau, e=e,
-                  scales=sol.scales, status=sol.status, iterations=sol.iterations, saturated=sol.saturated,
-                  cap_hit=sol.cap_hit, cost=sol.cost)
+        log = Log(
+            t=t,
+            q=q,
+            qd=qd_log,
+            qdd=qdd_log,
+            u=u,
+            tau=tau,
+            e=e,
+            scales=sol.scales,
+            status=sol.status,
+            iterations=sol.iterations,
+            saturated=sol.saturated,
+            cap_hit=sol.cap_hit,
+            cost=sol.cost,
+        )
         return (q_next, qd_next, t + T, sol.warm), log
 
     def _scan(self, q0, qd0, t0, steps):
@@ -217,8 +263,11 @@ class Rollout:
             raise ValueError(f"qd0 must have shape ({n},), got {qd0.shape}")
         if not (bool(jnp.all(jnp.isfinite(q0))) and bool(jnp.all(jnp.isfinite(qd0)))):
             raise ValueError("q0 and qd0 must be finite")
-        if isinstance(steps, (bool, np.bool_)) or not isinstance(steps, (int, float, np.integer, np.floating)) \
-                or not (1 <= steps <= MAX_STEPS and float(steps).is_integer()):
+        if (
+            isinstance(steps, (bool, np.bool_))
+            or not isinstance(steps, (int, float, np.integer, np.floating))
+            or not (1 <= steps <= MAX_STEPS and float(steps).is_integer())
+        ):
             raise ValueError(f"steps must be a whole number in 1..{MAX_STEPS}, got {steps!r}")
         if not (isinstance(t0, (int, float, np.integer, np.floating)) and np.isfinite(t0)):
             raise ValueError(f"t0 must be finite [s], got {t0!r}")

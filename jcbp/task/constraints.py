@@ -53,14 +53,20 @@ class Constraint:
         if self.row_names and len(self.row_names) != self.dim:
             raise ValueError(f"{self.name}: {len(self.row_names)} row_names for {self.dim} rows")
         if self.bound_on not in ("value", "velocity", "acceleration"):
-            raise ValueError(f"{self.name}: bound_on must be 'value', 'velocity' or 'acceleration', got {self.bound_on!r}")
+            raise ValueError(
+                f"{self.name}: bound_on must be 'value', 'velocity' or 'acceleration', got {self.bound_on!r}"
+            )
         if self.bound_on != "value" and self.kind != INEQUALITY:
             raise ValueError(f"{self.name}: bounds on the {self.bound_on} need kind {INEQUALITY!r}")
         if self.kind not in (EQUALITY, INEQUALITY):
             raise ValueError(f"{self.name}: kind must be {EQUALITY!r} or {INEQUALITY!r}, got {self.kind!r}")
         if self.kind == INEQUALITY:
-            lo = np.broadcast_to(np.asarray(-np.inf if self.lower is None else self.lower, dtype=np.float64), (self.dim,))
-            hi = np.broadcast_to(np.asarray(np.inf if self.upper is None else self.upper, dtype=np.float64), (self.dim,))
+            lo = np.broadcast_to(
+                np.asarray(-np.inf if self.lower is None else self.lower, dtype=np.float64), (self.dim,)
+            )
+            hi = np.broadcast_to(
+                np.asarray(np.inf if self.upper is None else self.upper, dtype=np.float64), (self.dim,)
+            )
             if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or np.any(lo > hi):
                 raise ValueError(f"{self.name}: lower {lo} > upper {hi} (or NaN)")
             object.__setattr__(self, "lower", lo.copy())
@@ -77,8 +83,14 @@ def coincident(a: Point, b: Point) -> Constraint:
     """Point–point coincidence, e = A − B (3,)."""
     _require(a, (Point,), "coincident", b)
     _require(b, (Point,), "coincident", a)
-    return Constraint(lambda poses, q, t: resolve(a, poses, t) - resolve(b, poses, t), 3, pocs_of(a, b), name="coincident",
-                      unit="m", row_names=XYZ)
+    return Constraint(
+        lambda poses, q, t: resolve(a, poses, t) - resolve(b, poses, t),
+        3,
+        pocs_of(a, b),
+        name="coincident",
+        unit="m",
+        row_names=XYZ,
+    )
 
 
 def _orthonormal_complement(d):
@@ -112,8 +124,9 @@ def signed_distance(p: Point, plane: Plane, lower=0.0, upper=np.inf) -> Constrai
         return jnp.atleast_1d(n @ (resolve(p, poses, t) - o))
 
     if np.isfinite(lower) and lower == upper:
-        return Constraint(lambda poses, q, t: fn(poses, q, t) - lower, 1, pocs_of(p, plane), name="point_on_plane",
-                          unit="m")
+        return Constraint(
+            lambda poses, q, t: fn(poses, q, t) - lower, 1, pocs_of(p, plane), name="point_on_plane", unit="m"
+        )
     return Constraint(fn, 1, pocs_of(p, plane), INEQUALITY, lower, upper, name="signed_distance", unit="m")
 
 
@@ -140,8 +153,9 @@ def point_distance(a: Point, b: Point, lower=0.0, upper=np.inf) -> Constraint:
         return jnp.atleast_1d(jnp.linalg.norm(resolve(a, poses, t) - resolve(b, poses, t)))
 
     if np.isfinite(lower) and lower == upper:
-        return Constraint(lambda poses, q, t: fn(poses, q, t) - lower, 1, pocs_of(a, b), name="point_distance",
-                          unit="m")
+        return Constraint(
+            lambda poses, q, t: fn(poses, q, t) - lower, 1, pocs_of(a, b), name="point_distance", unit="m"
+        )
     return Constraint(fn, 1, pocs_of(a, b), INEQUALITY, lower, upper, name="point_distance", unit="m")
 
 
@@ -158,8 +172,7 @@ def angle_line_plane(line: Line, plane: Plane, alpha_min: float) -> Constraint:
         _, n = resolve(plane, poses, t)
         return jnp.atleast_1d(jnp.arcsin(jnp.clip(d @ n, -ANGLE_CLIP, ANGLE_CLIP)) - alpha_min)
 
-    return Constraint(fn, 1, pocs_of(line, plane), INEQUALITY, 0.0, np.inf, name="angle_line_plane",
-                      unit="rad")
+    return Constraint(fn, 1, pocs_of(line, plane), INEQUALITY, 0.0, np.inf, name="angle_line_plane", unit="rad")
 
 
 def equal_distances(points, centre: Point) -> Constraint:
@@ -197,9 +210,14 @@ def coincident_frames(frame: Frame, target: Frame) -> Constraint:
 
 def cartesian_pose(poc: tuple, pos_d: Callable, quat_d: Callable) -> Constraint:
     """Classic IK as a constraint (3.3.2): the PoC frame coincides with the goal p_d(t), (4.54)-(4.55)."""
-    c = coincident_frames(Frame(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), poc=poc),
-                          Frame(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]),
-                                motion=lambda t: (jnp.asarray(pos_d(t)), jnp.asarray(quat_d(t)))))
+    c = coincident_frames(
+        Frame(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), poc=poc),
+        Frame(
+            np.zeros(3),
+            np.array([1.0, 0.0, 0.0, 0.0]),
+            motion=lambda t: (jnp.asarray(pos_d(t)), jnp.asarray(quat_d(t))),
+        ),
+    )
     return Constraint(c.fn, 6, (poc,), name="cartesian_pose", unit=POSE_UNIT, row_names=POSE_ROWS)
 
 
@@ -207,8 +225,15 @@ def joint_target(system: kin.System, robot: str, q_d: Callable) -> Constraint:
     """e = q_r − q_d(t) (dof_r,) for one robot of the system (3.3.2: J_c = I on its columns)."""
     sl = system.slice(robot)
     n = sl.stop - sl.start
-    return Constraint(lambda poses, q, t: q[sl] - jnp.asarray(q_d(t)), n, (), name="joint_target", robots=(robot,),
-                      unit=_joint_unit(system.robot(robot)), row_names=system.robot(robot).joint_names)
+    return Constraint(
+        lambda poses, q, t: q[sl] - jnp.asarray(q_d(t)),
+        n,
+        (),
+        name="joint_target",
+        robots=(robot,),
+        unit=_joint_unit(system.robot(robot)),
+        row_names=system.robot(robot).joint_names,
+    )
 
 
 def _joint_unit(robot) -> str:
@@ -220,24 +245,54 @@ def joint_position_limits(system: kin.System, robot: str) -> Constraint:
     """q_min ≤ q_r ≤ q_max as inequality rows (e = q_r, C = I on the robot's columns)."""
     sl = system.slice(robot)
     r = system.robot(robot)
-    return Constraint(lambda poses, q, t: q[sl], r.dof, (), INEQUALITY, r.q_min, r.q_max,
-                      name="joint_position_limits", robots=(robot,), unit=_joint_unit(r), row_names=r.joint_names)
+    return Constraint(
+        lambda poses, q, t: q[sl],
+        r.dof,
+        (),
+        INEQUALITY,
+        r.q_min,
+        r.q_max,
+        name="joint_position_limits",
+        robots=(robot,),
+        unit=_joint_unit(r),
+        row_names=r.joint_names,
+    )
 
 
 def joint_velocity_limits(system: kin.System, robot: str) -> Constraint:
     """−q̇_max ≤ q̇_r ≤ q̇_max as rows on e = q_r with bound_on="velocity"."""
     sl, r = system.slice(robot), system.robot(robot)
-    return Constraint(lambda poses, q, t: q[sl], r.dof, (), INEQUALITY, -r.qd_max, r.qd_max,
-                      name="joint_velocity_limits", robots=(robot,), bound_on="velocity", unit=_joint_unit(r),
-                      row_names=r.joint_names)
+    return Constraint(
+        lambda poses, q, t: q[sl],
+        r.dof,
+        (),
+        INEQUALITY,
+        -r.qd_max,
+        r.qd_max,
+        name="joint_velocity_limits",
+        robots=(robot,),
+        bound_on="velocity",
+        unit=_joint_unit(r),
+        row_names=r.joint_names,
+    )
 
 
 def joint_acceleration_limits(system: kin.System, robot: str) -> Constraint:
     """−q̈_max ≤ q̈_r ≤ q̈_max as rows on e = q_r with bound_on="acceleration"."""
     sl, r = system.slice(robot), system.robot(robot)
-    return Constraint(lambda poses, q, t: q[sl], r.dof, (), INEQUALITY, -r.qdd_max, r.qdd_max,
-                      name="joint_acceleration_limits", robots=(robot,), bound_on="acceleration", unit=_joint_unit(r),
-                      row_names=r.joint_names)
+    return Constraint(
+        lambda poses, q, t: q[sl],
+        r.dof,
+        (),
+        INEQUALITY,
+        -r.qdd_max,
+        r.qdd_max,
+        name="joint_acceleration_limits",
+        robots=(robot,),
+        bound_on="acceleration",
+        unit=_joint_unit(r),
+        row_names=r.joint_names,
+    )
 
 
 def self_collision(system: kin.System, robot: str, d_min: float = 0.01) -> Constraint:
@@ -249,8 +304,18 @@ def self_collision(system: kin.System, robot: str, d_min: float = 0.01) -> Const
         raise ValueError(f"self_collision: d_min must be finite, got {d_min}")
     sl, r = system.slice(robot), system.robot(robot)
     names = kin.collision_pairs(r)[1]
-    return Constraint(lambda poses, q, t: kin.collision_distances(r, q[sl]), len(names), (), INEQUALITY, d_min, np.inf,
-                      name="self_collision", robots=(robot,), unit="m", row_names=tuple(f"{a} – {b}" for a, b in names))
+    return Constraint(
+        lambda poses, q, t: kin.collision_distances(r, q[sl]),
+        len(names),
+        (),
+        INEQUALITY,
+        d_min,
+        np.inf,
+        name="self_collision",
+        robots=(robot,),
+        unit="m",
+        row_names=tuple(f"{a} – {b}" for a, b in names),
+    )
 
 
 def collision(scene: kin.Scene, d_min: float = 0.01) -> Constraint:
@@ -260,17 +325,35 @@ def collision(scene: kin.Scene, d_min: float = 0.01) -> Constraint:
     if not np.isfinite(d_min):
         raise ValueError(f"collision: d_min must be finite, got {d_min}")
     names = scene.pairs[1]
-    return Constraint(lambda poses, q, t: kin.scene_distances(scene, q), len(names), (), INEQUALITY, d_min, np.inf,
-                      name="collision", robots=scene.system.names, unit="m",
-                      row_names=tuple(f"{a} – {b}" for a, b in names))
+    return Constraint(
+        lambda poses, q, t: kin.scene_distances(scene, q),
+        len(names),
+        (),
+        INEQUALITY,
+        d_min,
+        np.inf,
+        name="collision",
+        robots=scene.system.names,
+        unit="m",
+        row_names=tuple(f"{a} – {b}" for a, b in names),
+    )
 
 
 def link_velocity(poc: tuple, axis, upper=np.inf, lower=-np.inf) -> Constraint:
     """lower ≤ aᵀ ṗ_p ≤ upper [m/s] for a frame's velocity along a world axis a (the elbow
     y-velocity ≤ 0.35 m/s of 4.3.5-A): e = aᵀ p_p with bound_on="velocity"."""
     a = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
-    return Constraint(lambda poses, q, t: jnp.atleast_1d(poses[poc][0] @ a), 1, (poc,), INEQUALITY, lower, upper,
-                      name="link_velocity", bound_on="velocity", unit="m")
+    return Constraint(
+        lambda poses, q, t: jnp.atleast_1d(poses[poc][0] @ a),
+        1,
+        (poc,),
+        INEQUALITY,
+        lower,
+        upper,
+        name="link_velocity",
+        bound_on="velocity",
+        unit="m",
+    )
 
 
 def parallel(line: Line, segment: Segment) -> Constraint:
@@ -320,8 +403,14 @@ def tangent(cylinder: Cylinder, plane: Plane, segment: Segment):
     if length > cylinder.height:
         raise ValueError(f"tangent: the segment ({length:.4g} m) is longer than the cylinder ({cylinder.height:.4g} m)")
     return (
-        Constraint(eq, 4, pocs, name="tangent_eq", unit="1 (axis ∥ P1P2), m (distances)",
-                   row_names=("axis ∥ P1P2 u₁", "axis ∥ P1P2 u₂", "n₁ distance − r", "n₂ distance")),
+        Constraint(
+            eq,
+            4,
+            pocs,
+            name="tangent_eq",
+            unit="1 (axis ∥ P1P2), m (distances)",
+            row_names=("axis ∥ P1P2 u₁", "axis ∥ P1P2 u₂", "n₁ distance − r", "n₂ distance"),
+        ),
         Constraint(ineq, 1, pocs, INEQUALITY, length / 2, cylinder.height - length / 2, name="tangent_iq", unit="m"),
     )
 
@@ -329,8 +418,16 @@ def tangent(cylinder: Cylinder, plane: Plane, segment: Segment):
 def link_position(poc: tuple, axis, lower=-np.inf, upper=np.inf) -> Constraint:
     """lower ≤ aᵀ p_p ≤ upper [m] for a frame's position along a world axis a (Tab. 4.5 elbow y)."""
     a = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
-    return Constraint(lambda poses, q, t: jnp.atleast_1d(poses[poc][0] @ a), 1, (poc,), INEQUALITY, lower, upper,
-                      name="link_position", unit="m")
+    return Constraint(
+        lambda poses, q, t: jnp.atleast_1d(poses[poc][0] @ a),
+        1,
+        (poc,),
+        INEQUALITY,
+        lower,
+        upper,
+        name="link_position",
+        unit="m",
+    )
 
 
 @jax.tree_util.register_dataclass
@@ -403,8 +500,9 @@ def linearise(system: kin.System, constraints, q: Float[ArrayLike, " n"], t: Flo
     return Linearisation(e=e, J_c=E_q + E_p @ J, e_t=e_t, E_q=E_q, E_p=E_p, J=J)
 
 
-def second_order(system: kin.System, constraints, q: Float[ArrayLike, " n"], qd: Float[ArrayLike, " n"],
-                 t: Float[ArrayLike, ""]) -> tuple[Float[Array, " m"], Float[Array, " m"], Float[Array, " m"]]:
+def second_order(
+    system: kin.System, constraints, q: Float[ArrayLike, " n"], qd: Float[ArrayLike, " n"], t: Float[ArrayLike, ""]
+) -> tuple[Float[Array, " m"], Float[Array, " m"], Float[Array, " m"]]:
     """(J̇_c q̇ (m,), ė_t (m,), ∂e_t/∂t (m,)) along q(t) with q̈ = 0 (3.34)-(3.35).
 
     ë = J_c q̈ + J̇_c q̇ + ė_t, where J̇_c and ė_t are total time derivatives along the motion

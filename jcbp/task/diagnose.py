@@ -109,8 +109,11 @@ def _samples(system, q_region, trajectory, times, samples, seed):
         if Q.ndim != 2 or Q.shape[1] != system.dof or ts.shape != (Q.shape[0],):
             raise ValueError(f"trajectory must be (t (S,), q (S, {system.dof})), got {ts.shape} and {Q.shape}")
         return ts, Q
-    lo, hi = (np.asarray(system.limits("q_min"), float), np.asarray(system.limits("q_max"), float)) \
-        if q_region is None else (np.asarray(x, float) for x in q_region)
+    lo, hi = (
+        (np.asarray(system.limits("q_min"), float), np.asarray(system.limits("q_max"), float))
+        if q_region is None
+        else (np.asarray(x, float) for x in q_region)
+    )
     if lo.shape != (system.dof,) or hi.shape != (system.dof,) or np.any(lo > hi) or not np.all(np.isfinite(lo - hi)):
         raise ValueError(f"q_region must be two finite ({system.dof},) arrays with lower ≤ upper")
     rng = np.random.default_rng(seed)
@@ -152,9 +155,19 @@ def _projector(system, cons, iterations):
     return jax.jit(jax.vmap(jax.vmap(run, in_axes=(0, 0, None)), in_axes=(None, None, 0)))
 
 
-def diagnose(system: kin.System, levels, q_region=None, trajectory=None, *, times=(0.0,), samples: int = 32,
-             seed: int = 0, sources: dict | None = None, min_fraction: float = 0.75,
-             iterations: int = 60) -> Diagnosis:
+def diagnose(
+    system: kin.System,
+    levels,
+    q_region=None,
+    trajectory=None,
+    *,
+    times=(0.0,),
+    samples: int = 32,
+    seed: int = 0,
+    sources: dict | None = None,
+    min_fraction: float = 0.75,
+    iterations: int = 60,
+) -> Diagnosis:
     """Report dependent, contradictory and sacrificed constraints of `levels` (highest priority first).
 
     q_region: (q_lower, q_upper) (n,) box to sample `samples` configurations in (default the joint
@@ -206,8 +219,9 @@ def diagnose(system: kin.System, levels, q_region=None, trajectory=None, *, time
         for k, (a, b) in enumerate(tested):
             masks[C + k][rows[a]] = True
             masks[C + k][rows[b]] = True
-        resid = np.asarray(_projector(system, cons, iterations)(jnp.asarray(Q), jnp.asarray(ts),
-                                                                jnp.asarray(np.stack(masks))))
+        resid = np.asarray(
+            _projector(system, cons, iterations)(jnp.asarray(Q), jnp.asarray(ts), jnp.asarray(np.stack(masks)))
+        )
         alone_met = resid[:C] < MET_TOL
         for k, (a, b) in enumerate(tested):
             usable = alone_met[a] & alone_met[b]
@@ -220,23 +234,47 @@ def diagnose(system: kin.System, levels, q_region=None, trajectory=None, *, time
         lv = (level_of[a] + 1, level_of[b] + 1)
         kinds = " and ".join(("equality" if eq[i] else "inequality band") + f" {label[i]}" for i in (a, b))
         lvl_txt = f"level {lv[0]}" if lv[0] == lv[1] else f"levels {lv[0]} and {lv[1]}"
-        out.append(Finding(CONTRADICTION, max(lv), (label[a], label[b]),
-                           f"{kinds} ({lvl_txt}) cannot hold together: each alone is met, together their "
-                           f"least-squares residual stays {gap:.3g} [m | rad]", where(hit), float(frac)))
+        out.append(
+            Finding(
+                CONTRADICTION,
+                max(lv),
+                (label[a], label[b]),
+                f"{kinds} ({lvl_txt}) cannot hold together: each alone is met, together their "
+                f"least-squares residual stays {gap:.3g} [m | rad]",
+                where(hit),
+                float(frac),
+            )
+        )
 
     # dependent equality rows within a level
     for i in range(C):
         if eq[i]:
             hit = rank_c[i] < cons[i].dim
             if hit.mean() >= min_fraction:
-                out.append(Finding(DEPENDENT, level_of[i] + 1, (label[i],),
-                                   f"the {cons[i].dim} equality rows of {label[i]} (level {level_of[i] + 1}) have "
-                                   f"rank {int(np.median(rank_c[i]))}", where(hit), float(hit.mean())))
+                out.append(
+                    Finding(
+                        DEPENDENT,
+                        level_of[i] + 1,
+                        (label[i],),
+                        f"the {cons[i].dim} equality rows of {label[i]} (level {level_of[i] + 1}) have "
+                        f"rank {int(np.median(rank_c[i]))}",
+                        where(hit),
+                        float(hit.mean()),
+                    )
+                )
     for (a, b), hit in shared.items():
         if eq[a] and eq[b] and level_of[a] == level_of[b] and (a, b) not in contradicted and hit.mean() >= min_fraction:
-            out.append(Finding(DEPENDENT, level_of[a] + 1, (label[a], label[b]),
-                               f"equalities {label[a]} and {label[b]} (level {level_of[a] + 1}) constrain the same "
-                               f"directions (linearly dependent rows)", where(hit), float(hit.mean())))
+            out.append(
+                Finding(
+                    DEPENDENT,
+                    level_of[a] + 1,
+                    (label[a], label[b]),
+                    f"equalities {label[a]} and {label[b]} (level {level_of[a] + 1}) constrain the same "
+                    f"directions (linearly dependent rows)",
+                    where(hit),
+                    float(hit.mean()),
+                )
+            )
 
     # sacrificed by the equality rows of the levels above
     for i in range(C):
@@ -255,16 +293,30 @@ def diagnose(system: kin.System, levels, q_region=None, trajectory=None, *, time
             hit = locked.any(axis=-1)
         if hit.mean() < min_fraction:
             continue
-        takers = [label[j] for j in above if (min(i, j), max(i, j)) in shared
-                  and shared[(min(i, j), max(i, j))].mean() >= min_fraction]
+        takers = [
+            label[j]
+            for j in above
+            if (min(i, j), max(i, j)) in shared and shared[(min(i, j), max(i, j))].mean() >= min_fraction
+        ]
         if eq[i]:
-            what = (f"equality {label[i]} (level {k + 1}) keeps {int(np.median(left[hit]))} of its "
-                    f"{int(np.median(rank_c[i][hit]))} directions")
+            what = (
+                f"equality {label[i]} (level {k + 1}) keeps {int(np.median(left[hit]))} of its "
+                f"{int(np.median(rank_c[i][hit]))} directions"
+            )
         else:
-            what = (f"inequality {label[i]} (level {k + 1}) has {int(np.median(locked[hit].sum(-1)))} of its "
-                    f"{cons[i].dim} rows locked (not enforceable when active)")
-        out.append(Finding(SACRIFICED, k + 1, (label[i],) + tuple(takers),
-                           f"{what} under the equalities of levels 1..{k}" + (f" ({', '.join(takers)})" if takers else ""),
-                           where(hit), float(hit.mean())))
+            what = (
+                f"inequality {label[i]} (level {k + 1}) has {int(np.median(locked[hit].sum(-1)))} of its "
+                f"{cons[i].dim} rows locked (not enforceable when active)"
+            )
+        out.append(
+            Finding(
+                SACRIFICED,
+                k + 1,
+                (label[i],) + tuple(takers),
+                f"{what} under the equalities of levels 1..{k}" + (f" ({', '.join(takers)})" if takers else ""),
+                where(hit),
+                float(hit.mean()),
+            )
+        )
     order = {CONTRADICTION: 0, SACRIFICED: 1, DEPENDENT: 2}
     return Diagnosis(tuple(sorted(out, key=lambda f: (order[f.kind], f.level))), S)

@@ -70,8 +70,9 @@ class Gains:
             ok = (np.isfinite(a) & (a >= 0)) if finite else (a > 0)  # (NaN fails both)
             if not np.all(ok):
                 rng = "finite and ≥ 0" if finite else "> 0 (inf for no limit)"
-                raise ValueError(f"Gains.{name} must be {rng} [{'1/s' if name in 'KD' else 'units of ė / ë'}], "
-                                 f"got {x!r}")
+                raise ValueError(
+                    f"Gains.{name} must be {rng} [{'1/s' if name in 'KD' else 'units of ė / ë'}], got {x!r}"
+                )
 
 
 def _gains(c, gains, overrides):
@@ -136,8 +137,9 @@ def _equality_rows(system, cons, q, qd, t, control, gains, overrides):
     return lin.J_c, acceleration_reference(lin.e, e_dot, et_dot, D, K), jdq
 
 
-def system_dynamics(system: kin.System, q: Float[ArrayLike, " n"], qd: Float[ArrayLike, " n"]
-                    ) -> tuple[Float[Array, "n n"], Float[Array, " n"]]:
+def system_dynamics(
+    system: kin.System, q: Float[ArrayLike, " n"], qd: Float[ArrayLike, " n"]
+) -> tuple[Float[Array, "n n"], Float[Array, " n"]]:
     """Block-diagonal M(q) (n, n) and h = c + g (n,) of the System, from MJX per robot."""
     Ms, hs = [], []
     for robot, qr, qdr in zip(system.robots, system.split(q), system.split(qd)):
@@ -171,9 +173,21 @@ def _state(what, x, n):
     return x if jnp.issubdtype(x.dtype, jnp.floating) else x.astype(jnp.result_type(float))
 
 
-def to_problem(system: kin.System, levels, q: Float[ArrayLike, " n"], qd: Float[ArrayLike, " n"], t: Float[ArrayLike, ""],
-               *, control="velocity", gains: Gains = Gains(), overrides=None,
-               metric=None, u_ref=None, torque_limits=True, dynamics=None) -> esns.Problem:
+def to_problem(
+    system: kin.System,
+    levels,
+    q: Float[ArrayLike, " n"],
+    qd: Float[ArrayLike, " n"],
+    t: Float[ArrayLike, ""],
+    *,
+    control="velocity",
+    gains: Gains = Gains(),
+    overrides=None,
+    metric=None,
+    u_ref=None,
+    torque_limits=True,
+    dynamics=None,
+) -> esns.Problem:
     """Map a task (levels of constraints, highest priority first) at state (q, q̇, t) to an
     `esns.Problem` by Tab. 4.1. overrides: {constraint name: Gains}. metric H and u_ref are in the
     control variable's space (q̇, q̈ or τ'); default H = I, u_ref = 0. dynamics: optional (M, h)
@@ -206,10 +220,12 @@ def to_problem(system: kin.System, levels, q: Float[ArrayLike, " n"], qd: Float[
             tau_max = jnp.concatenate([jnp.asarray(r.tau_max) for r in system.robots])
             Ct, lt, ht = jnp.eye(n), -tau_max - h, tau_max - h
             if "C" in kw:
-                kw.update(C=jnp.concatenate([kw["C"], Ct]), lower=jnp.concatenate([kw["lower"], lt]),
-                          upper=jnp.concatenate([kw["upper"], ht]))
+                kw.update(
+                    C=jnp.concatenate([kw["C"], Ct]),
+                    lower=jnp.concatenate([kw["lower"], lt]),
+                    upper=jnp.concatenate([kw["upper"], ht]),
+                )
             else:
                 kw.update(C=Ct, lower=lt, upper=ht)
         out.append(esns.Level(**kw))
-    return esns.Problem(levels=tuple(out), metric=metric,
-                        u_ref=jnp.zeros(n) if u_ref is None else u_ref)
+    return esns.Problem(levels=tuple(out), metric=metric, u_ref=jnp.zeros(n) if u_ref is None else u_ref)

@@ -38,6 +38,8 @@ def sinusoidal(time, duration):
     t = jnp.clip(jnp.asarray(time), 0.0, duration)
     w = jnp.pi / duration
     inside = (jnp.asarray(time) >= 0) & (jnp.asarray(time) <= duration)
-    return 0.5 * (1 - jnp.cos(w * t)), jnp.where(inside, 0.5 * w * jnp.sin(w * t), 0.0), jnp.where(
-        inside, 0.5 * w**2 * jnp.cos(w * t), 0.0
+    return (
+        0.5 * (1 - jnp.cos(w * t)),
+        jnp.where(inside, 0.5 * w * jnp.sin(w * t), 0.0),
+        jnp.where(inside, 0.5 * w**2 * jnp.cos(w * t), 0.0),
     )

@@ -71,8 +71,12 @@ def test_certifier_rejects_what_it_cannot_bound():
         certify.derivative_bounds(studies.system(), studies.case1_task().constraint())
     sys_ = kin.System((kin.load("omnibase"),))
     with pytest.raises(ValueError):  # a mobile base: prismatic joints
-        certify.derivative_bounds(sys_, studies.PoseTarget(("omnibase", sys_.robots[0].frame_names[0]),
-                                                           lambda t: jnp.zeros(3), lambda t: jnp.array([1.0, 0, 0, 0])))
+        certify.derivative_bounds(
+            sys_,
+            studies.PoseTarget(
+                ("omnibase", sys_.robots[0].frame_names[0]), lambda t: jnp.zeros(3), lambda t: jnp.array([1.0, 0, 0, 0])
+            ),
+        )
     with pytest.raises(ValueError):
         studies.certifier().constants(T1.Region(np.zeros(6), np.ones(6)))
 
@@ -108,8 +112,17 @@ def test_priority_constants_of_one_level_and_bad_levels(certified):
 def test_two_level_condition_admits_only_converging_points(certified):
     """Every (γ, s₀) the two-level condition admits converges in its rollout and stays under the
     envelope (4.72); the rollouts converge on a larger set (conservative)."""
-    r = T1.study_levels(priority_clik(), certified.constants, region(), studies.q_star(), np.random.default_rng(1).normal(size=7),
-                        np.geomspace(1e-5, 0.9 * studies.R_T1, 6), (0.05, 0.5, 0.9, 1.6), studies.T_T1, 150)
+    r = T1.study_levels(
+        priority_clik(),
+        certified.constants,
+        region(),
+        studies.q_star(),
+        np.random.default_rng(1).normal(size=7),
+        np.geomspace(1e-5, 0.9 * studies.R_T1, 6),
+        (0.05, 0.5, 0.9, 1.6),
+        studies.T_T1,
+        150,
+    )
     n = r["counts"]
     assert n["admissible_in_Q"] > 0
     assert n["admitted_but_diverged"] == 0 and n["admitted_above_envelope"] == 0

@@ -43,7 +43,9 @@ def check_fig4_29(rep):
     g = rep["gamma_T"]
     for ff in ("feedforward", "no_feedforward"):
         assert not any(rep[ff]["rk4"]["unstable"])  # RK4 stays stable through the singularity at every γT …
-        assert np.all(np.asarray(rep[ff]["rk4"]["max_dqd"]) <= np.asarray(rep[ff]["euler"]["max_dqd"]) * (1 + 1e-9))  # … and smoother
+        assert np.all(
+            np.asarray(rep[ff]["rk4"]["max_dqd"]) <= np.asarray(rep[ff]["euler"]["max_dqd"]) * (1 + 1e-9)
+        )  # … and smoother
     assert rep["no_feedforward"]["euler"]["unstable"][g.index(2.0)]  # Euler diverges at γ = 2/T
     assert rep["feedforward"]["rk4"]["min_abs_q4"] < 0.01  # the path goes through the stretched elbow
 
@@ -67,9 +69,16 @@ def check_theorem1(rep):
     assert omega > 0 and omega == pytest.approx(rep["time_varying"]["reference"]["speed"])  # the moving goal's ω
 
 
-CHECKS = {"fig4.24": check_fig4_24, "tab4.7": check_tab4_7, "fig4.26": check_fig4_26, "fig4.29": check_fig4_29,
-          "fig4.30": check_fig4_30_to_32, "fig4.31": check_fig4_30_to_32, "fig4.32": check_fig4_30_to_32,
-          "theorem1": check_theorem1}
+CHECKS = {
+    "fig4.24": check_fig4_24,
+    "tab4.7": check_tab4_7,
+    "fig4.26": check_fig4_26,
+    "fig4.29": check_fig4_29,
+    "fig4.30": check_fig4_30_to_32,
+    "fig4.31": check_fig4_30_to_32,
+    "fig4.32": check_fig4_30_to_32,
+    "theorem1": check_theorem1,
+}
 
 
 def test_every_reproduce_key_has_a_check():

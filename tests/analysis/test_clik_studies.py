@@ -52,7 +52,9 @@ def test_rk4_step_equals_the_hand_written_4_60_with_references_at_half_step():
     h = 1e-6
     J = np.stack([(e(q + h * np.eye(7)[i]) - e(q - h * np.eye(7)[i])) / (2 * h) for i in range(7)], axis=1)
     et = (ev(q, t + h) - ev(q, t - h)) / (2 * h)
-    np.testing.assert_allclose(v(q, t), np.linalg.pinv(J) @ (-et - g * e(q)), atol=1e-6)  # numpy SVD pinv: an independent J^#
+    np.testing.assert_allclose(
+        v(q, t), np.linalg.pinv(J) @ (-et - g * e(q)), atol=1e-6
+    )  # numpy SVD pinv: an independent J^#
 
 
 def test_geometric_law_is_the_pseudo_inverse_of_J_with_the_goal_twist():
@@ -74,7 +76,9 @@ def test_geometric_law_is_the_pseudo_inverse_of_J_with_the_goal_twist():
     q, t, g = jnp.asarray(studies.Q0_CASE1 + 0.05), 0.4, 20.0
     J = np.asarray(kin.jacobian(sys_.robots[0], q, studies.FRAME))
     e = np.asarray(task.evaluate(sys_, cl.constraints, q, t))
-    np.testing.assert_allclose(jax.jit(cl.velocity)(q, t, g), np.linalg.pinv(J) @ (np.concatenate([v, w * a]) - g * e), atol=1e-9)
+    np.testing.assert_allclose(
+        jax.jit(cl.velocity)(q, t, g), np.linalg.pinv(J) @ (np.concatenate([v, w * a]) - g * e), atol=1e-9
+    )
     with pytest.raises(ValueError):
         Clik(sys_, cl.constraints, law="geometric")  # constraints carry no goal twist
     with pytest.raises(ValueError):
@@ -88,7 +92,11 @@ def test_task_variant_drives_the_orientation_twice_as_fast():
     tsk = studies._clik("case1", "euler", law="task").batch(studies.Q0_CASE1, np.array([100.0]), 0.01, steps=20)
     eo_geo, eo_tsk = (np.linalg.norm(np.asarray(x.e)[0, :, 3:], axis=-1) for x in (geo, tsk))
     np.testing.assert_allclose(eo_geo[4:8] / eo_geo[3:7], 0.5, atol=0.01)
-    assert iterations_to_converge(np.asarray(tsk.e_norm), studies.TOL)[0] <= 4 < iterations_to_converge(np.asarray(geo.e_norm), studies.TOL)[0]
+    assert (
+        iterations_to_converge(np.asarray(tsk.e_norm), studies.TOL)[0]
+        <= 4
+        < iterations_to_converge(np.asarray(geo.e_norm), studies.TOL)[0]
+    )
 
 
 def test_stable_gamma_T_of_the_linear_recursion():

@@ -30,10 +30,14 @@ def check_euler_vs_rk4(r):
     eu, rk = r["tab4_7"]["iterations"]["euler"], r["tab4_7"]["iterations"]["rk4"]
     assert all(12 <= e < k <= 40 for e, k in zip(eu, rk))  # Tab. 4.7 (thesis 19–31 / 25–33): Euler fewer
     sig = sorted(r["spread"], key=float)
-    assert r["spread"][sig[0]]["rk4_faster"] == 0 and r["spread"][sig[-1]]["rk4_faster"] >= 1  # RK4 faster only at large spread
+    assert (
+        r["spread"][sig[0]]["rk4_faster"] == 0 and r["spread"][sig[-1]]["rk4_faster"] >= 1
+    )  # RK4 faster only at large spread
     for ff in ("feedforward", "no_feedforward"):  # Fig. 4.29-4.32: RK4 stable and smoother through the singularity
         c = r["case3"][ff]
-        assert not any(c["rk4"]["unstable"]) and all(a <= b * (1 + 1e-9) for a, b in zip(c["rk4"]["max_dqd"], c["euler"]["max_dqd"]))
+        assert not any(c["rk4"]["unstable"]) and all(
+            a <= b * (1 + 1e-9) for a, b in zip(c["rk4"]["max_dqd"], c["euler"]["max_dqd"])
+        )
     assert r["case3"]["no_feedforward"]["euler"]["unstable"][r["case3_gamma_T"].index(2.0)]
 
 
@@ -43,7 +47,12 @@ def check_convergence_bounds(r):
         assert n["converged"] >= n["admissible"], part
         assert r["max_envelope_excess"][part] <= 1e-12, part  # every admitted run stays under (4.72)
     s, c = r["constants"]["sampled"], r["constants"]["certified"]
-    assert 0 < c["sigma_star"] <= s["sigma_star"] and c["delta"] >= s["delta"] and c["mu"] >= s["mu"] and c["nu"] >= s["nu"]
+    assert (
+        0 < c["sigma_star"] <= s["sigma_star"]
+        and c["delta"] >= s["delta"]
+        and c["mu"] >= s["mu"]
+        and c["nu"] >= s["nu"]
+    )
     assert r["counts"]["certified"]["admissible"] <= r["counts"]["sampled"]["admissible"]
     assert r["constants"]["time_varying"]["omega"] > 0 and r["constants"]["sampled"]["omega"] == 0
 
@@ -51,18 +60,28 @@ def check_convergence_bounds(r):
 def check_esns_tour(r):
     small = r["small"]
     for m in ("basic", "fast", "opt"):
-        assert small["scaled"][m]["status"] == ["scaled"] and small["scaled"][m]["scales"][0] == pytest.approx(0.625, abs=1e-9)
+        assert small["scaled"][m]["status"] == ["scaled"] and small["scaled"][m]["scales"][0] == pytest.approx(
+            0.625, abs=1e-9
+        )
         assert small["scaled"][m]["saturated"] == [[0]]
-        assert small["task_dropped"][m]["status"] == ["task dropped, inequalities kept"] and small["task_dropped"][m]["scales"] == [0.0]
+        assert small["task_dropped"][m]["status"] == ["task dropped, inequalities kept"] and small["task_dropped"][m][
+            "scales"
+        ] == [0.0]
         assert small["infeasible"][m]["status"] == ["ok", "infeasible (dropped)", "ok"]
     assert r["max_abs_u_fast_minus_basic"] <= EXACT and r["statuses_equal"]
     assert r["max_abs_batched_minus_single"] <= EXACT and r["max_abs_rollout_minus_batch"] <= EXACT
     assert r["opt_vs_qp_unscaled"]["states"] >= 10 and r["opt_vs_qp_unscaled"]["max_abs_du"] <= 1e-8
     assert r["max_cost_opt_minus_basic"] <= 1e-12  # Opt never costs more than basic
     assert r["scaled_cycles"] > 0 and r["min_scale"] < 1  # the example does scale …
-    assert r["opt_vs_bigM_qp_scaled"]["states"] > 0 and r["opt_vs_bigM_qp_scaled"]["max_abs_ds"] <= 1e-6  # … like the big-M QP
+    assert (
+        r["opt_vs_bigM_qp_scaled"]["states"] > 0 and r["opt_vs_bigM_qp_scaled"]["max_abs_ds"] <= 1e-6
+    )  # … like the big-M QP
     assert r["rows_saturated"]  # and saturates rows
-    assert r["max_velocity_ratio"] <= 1 + 1e-9 and r["max_abs_elbow_vy"] <= 0.35 + 1e-9 and r["max_position_beyond_limits"] == 0
+    assert (
+        r["max_velocity_ratio"] <= 1 + 1e-9
+        and r["max_abs_elbow_vy"] <= 0.35 + 1e-9
+        and r["max_position_beyond_limits"] == 0
+    )
 
 
 def check_gain_tuning(r):
@@ -89,9 +108,13 @@ def check_approach_search(r):
         assert r["path"]["planned"] and r["path"]["min_distance"] > 0 and r["path"]["duration_s"] > 0
 
 
-CHECKS = {"euler_vs_rk4.ipynb": check_euler_vs_rk4, "convergence_bounds.ipynb": check_convergence_bounds,
-          "esns_tour.ipynb": check_esns_tour, "gain_tuning.ipynb": check_gain_tuning,
-          "approach_search.ipynb": check_approach_search}
+CHECKS = {
+    "euler_vs_rk4.ipynb": check_euler_vs_rk4,
+    "convergence_bounds.ipynb": check_convergence_bounds,
+    "esns_tour.ipynb": check_esns_tour,
+    "gain_tuning.ipynb": check_gain_tuning,
+    "approach_search.ipynb": check_approach_search,
+}
 NOTEBOOKS = tuple(CHECKS)
 # the inline PNG figures each notebook must show (at least the one its first cell promises)
 FIGURES = {**dict.fromkeys(NOTEBOOKS, 1), "euler_vs_rk4.ipynb": 5, "convergence_bounds.ipynb": 4}
@@ -99,13 +122,19 @@ FIGURES = {**dict.fromkeys(NOTEBOOKS, 1), "euler_vs_rk4.ipynb": 5, "convergence_
 
 def images(nb) -> int:
     """The image/png outputs of an executed notebook (what a reader sees displayed)."""
-    return sum("image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
+    return sum(
+        "image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+    )
 
 
 def closing_numbers(nb) -> dict:
     """The JSON line the last code cell prints last."""
     last = [c for c in nb.cells if c.cell_type == "code"][-1]
-    text = "".join(o.get("text", "") for o in last.get("outputs", []) if o.get("output_type") == "stream" and o.get("name") == "stdout")
+    text = "".join(
+        o.get("text", "")
+        for o in last.get("outputs", [])
+        if o.get("output_type") == "stream" and o.get("name") == "stdout"
+    )
     lines = [ln for ln in text.splitlines() if ln.startswith("{")]
     assert lines, f"the last cell printed no JSON line: {text[-500:]!r}"
     return json.loads(lines[-1])
@@ -116,7 +145,9 @@ def test_notebook_executes_and_its_closing_numbers_hold(name, monkeypatch):
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, (str(REPO), os.environ.get("PYTHONPATH")))))
     monkeypatch.setenv("XLA_FLAGS", (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip())
     nb = nbformat.read(ROOT / name, as_version=4)
-    assert not any(o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])), "commit notebooks without outputs"
+    assert not any(o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])), (
+        "commit notebooks without outputs"
+    )
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(ROOT)}}).execute()
     outs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not any(o.get("output_type") == "error" for o in outs)

@@ -38,8 +38,13 @@ def test_sweep_matches_single_rollouts_built_directly():
     for i, K in enumerate(grid["K"]):
         for j, K1 in enumerate(grid["K1"]):
             r = sys_.robots[0]
-            direct = sim.Rollout(sys_, [[pose, joints]], T=T, gains=task.Gains(K=K),
-                                 overrides={joints.name: task.Gains(K=K1, v_max=np.asarray(r.qd_max))})
+            direct = sim.Rollout(
+                sys_,
+                [[pose, joints]],
+                T=T,
+                gains=task.Gains(K=K),
+                overrides={joints.name: task.Gains(K=K1, v_max=np.asarray(r.qd_max))},
+            )
             log, _ = direct(Q0 + 0.02, steps=int(round(DUR / T)))
             e = np.asarray(log.e)[:, :6]
             assert out["metrics"]["max_e"][i, j] == pytest.approx(np.abs(e).max(), rel=1e-9)
@@ -56,7 +61,8 @@ def test_with_params_copy_runs_its_own_parameters_when_called():
     log5, _ = r5(Q0 + 0.02, steps=steps)
     log20, _ = ro(Q0 + 0.02, steps=steps)
     direct, _ = sim.Rollout(sys_, [[pose, joints]], T=T, gains=task.Gains(K=5.0), overrides=ro.overrides)(
-        Q0 + 0.02, steps=steps)
+        Q0 + 0.02, steps=steps
+    )
     np.testing.assert_allclose(np.asarray(log5.e), np.asarray(direct.e), rtol=0, atol=1e-12)
     assert np.abs(np.asarray(log5.e) - np.asarray(log20.e)).max() > 1e-4  # not the original K = 20
 

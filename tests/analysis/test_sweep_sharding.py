@@ -62,7 +62,9 @@ def _env(**kw):
 
 def test_sharded_sweep_equals_one_device_sweep_on_four_cpu_devices():
     env = _env(XLA_FLAGS=os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4")
-    out = subprocess.run([sys.executable, "-c", FOUR], check=False, capture_output=True, text=True, env=env, timeout=600)
+    out = subprocess.run(
+        [sys.executable, "-c", FOUR], check=False, capture_output=True, text=True, env=env, timeout=600
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     assert "SWEEP-4-OK" in out.stdout
 
@@ -76,11 +78,20 @@ def _free_port() -> int:
 def test_two_processes_joined_by_jax_distributed_run_one_sweep_with_the_one_process_answer(tmp_path):
     impl = getattr(jax.config, "jax_cpu_collectives_implementation", "gloo")  # the option may go once gloo is fixed
     if impl not in ("gloo", "mpi"):
-        pytest.skip(f"this jaxlib's CPU backend has no cross-process collectives (jax_cpu_collectives_implementation = {impl!r})")
+        pytest.skip(
+            f"this jaxlib's CPU backend has no cross-process collectives (jax_cpu_collectives_implementation = {impl!r})"
+        )
     addr = f"127.0.0.1:{_free_port()}"
-    procs = [subprocess.Popen([sys.executable, "-c", TWO, str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True, env=_env(JAX_COORDINATOR_ADDRESS=addr, JAX_NUM_PROCESSES="2", JAX_PROCESS_ID=str(i)))
-             for i in range(2)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", TWO, str(tmp_path)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=_env(JAX_COORDINATOR_ADDRESS=addr, JAX_NUM_PROCESSES="2", JAX_PROCESS_ID=str(i)),
+        )
+        for i in range(2)
+    ]
     try:
         outs = [p.communicate(timeout=300) for p in procs]
     finally:

@@ -33,7 +33,10 @@ A_TV, P_TV = 0.02, 2.0  # [m], [s]: p_d(t) = p(q0) + A sin(2πt/P) ŷ
 @functools.lru_cache(maxsize=None)
 def tv_task():
     p0, _ = studies.pose0(studies.Q0_CASE1)
-    goal = task.Point(np.zeros(3), motion=lambda t: jnp.asarray(p0) + A_TV * jnp.sin(2 * jnp.pi * t / P_TV) * jnp.array([0.0, 1.0, 0.0]))
+    goal = task.Point(
+        np.zeros(3),
+        motion=lambda t: jnp.asarray(p0) + A_TV * jnp.sin(2 * jnp.pi * t / P_TV) * jnp.array([0.0, 1.0, 0.0]),
+    )
     return (task.coincident(task.Point(np.zeros(3), poc=studies.POC), goal),)
 
 
@@ -74,7 +77,9 @@ def test_pose_task_constants_match_a_brute_force_grid_over_two_joints():
     # sampled σ* is an upper estimate of the true minimum (unsafe side): within 0.5 % of the grid here
     assert brute["sigma"] * 0.98 <= k.sigma_star <= brute["sigma"] * 1.005
     assert brute["delta"] * 0.995 <= k.delta <= brute["delta"] * 1.02
-    assert brute["mu"] * 0.995 <= k.mu <= brute["mu"] * 1.05  # sampled μ: a lower estimate of the true max, 0.12 % below the grid here
+    assert (
+        brute["mu"] * 0.995 <= k.mu <= brute["mu"] * 1.05
+    )  # sampled μ: a lower estimate of the true max, 0.12 % below the grid here
     assert k.omega == 0.0  # constant reference
 
 
@@ -85,8 +90,15 @@ def test_pointwise_hessian_and_jacobian_match_finite_differences():
     h = 1e-4
     d = th.shape[0]
     I = np.eye(d) * h
-    H = np.stack([[(e(th + I[i] + I[j]) - e(th + I[i] - I[j]) - e(th - I[i] + I[j]) + e(th - I[i] - I[j])) / (4 * h * h)
-                   for j in range(d)] for i in range(d)])  # (d, d, m)
+    H = np.stack(
+        [
+            [
+                (e(th + I[i] + I[j]) - e(th + I[i] - I[j]) - e(th - I[i] + I[j]) + e(th - I[i] - I[j])) / (4 * h * h)
+                for j in range(d)
+            ]
+            for i in range(d)
+        ]
+    )  # (d, d, m)
     mu_fd = max(np.abs(np.linalg.eigvalsh(0.5 * (H[..., i] + H[..., i].T))).max() for i in range(6))
     J = np.stack([(e(th + I[i]) - e(th - I[i])) / (2 * h) for i in range(d)], axis=1)[:, :-1]
     v = np.asarray(b._batch(jnp.tile(th, (SAMPLES, 1))))[0]
@@ -145,8 +157,18 @@ def _direction(seed=1):
 def pose_study():
     qs = q_star()
     reg = T1.Region.around(qs, 0.1)
-    return T1.study(studies._clik("case1", "euler", law="task"), pose_bounds(), reg, qs, _direction(), np.geomspace(1e-5, 0.08, 8),
-                    (0.05, 0.2, 0.5, 0.9, 1.5, 2.2), 0.01, 120, samples=SAMPLES)
+    return T1.study(
+        studies._clik("case1", "euler", law="task"),
+        pose_bounds(),
+        reg,
+        qs,
+        _direction(),
+        np.geomspace(1e-5, 0.08, 8),
+        (0.05, 0.2, 0.5, 0.9, 1.5, 2.2),
+        0.01,
+        120,
+        samples=SAMPLES,
+    )
 
 
 def test_bound_is_sound_on_the_iiwa_pose_task(pose_study):
@@ -164,11 +186,21 @@ def tv_clik():
 
 def test_bound_is_sound_on_a_time_varying_position_task():
     reg = T1.Region.around(studies.Q0_CASE1, 0.15, 0.0, 1.0)
-    out = T1.study(tv_clik(), T1.Bounds(studies.system(), tv_task()), reg, studies.Q0_CASE1, _direction(2),
-                   np.geomspace(1e-5, 0.08, 8), (0.05, 0.2, 0.5, 0.9, 1.5, 2.2), 0.01, 100, samples=SAMPLES, abs_tol=1e-4)
+    out = T1.study(
+        tv_clik(),
+        T1.Bounds(studies.system(), tv_task()),
+        reg,
+        studies.Q0_CASE1,
+        _direction(2),
+        np.geomspace(1e-5, 0.08, 8),
+        (0.05, 0.2, 0.5, 0.9, 1.5, 2.2),
+        0.01,
+        100,
+        samples=SAMPLES,
+        abs_tol=1e-4,
+    )
     k = out["constants"]
     assert k.omega == pytest.approx(A_TV * 2 * np.pi / P_TV, rel=1e-3)  # max ‖e_t‖ = A 2π/P
     c = out["counts"]
     assert c["admissible_in_Q"] > 0
     assert c["admitted_but_diverged"] == 0 and c["admitted_above_envelope"] == 0
-

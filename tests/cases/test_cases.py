@@ -70,8 +70,11 @@ def test_435a_velocity_level_keeps_position_and_velocity_limits_at_scale_one(rep
     assert rep["max_abs_e_final"] < 1e-4
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: in simulation the velocity-level star run stays within "
-                                       "the acceleration limits; Fig. 4.3 (real robot) shows them exceeded")
+@pytest.mark.xfail(
+    strict=True,
+    reason="not reproduced: in simulation the velocity-level star run stays within "
+    "the acceleration limits; Fig. 4.3 (real robot) shows them exceeded",
+)
 def test_435a_velocity_level_exceeds_the_acceleration_limits_as_fig_4_3(reports):
     rep, _ = reports("4.3.5-A-velocity")
     assert rep["acceleration_limit_violated"]
@@ -121,7 +124,14 @@ def test_cli_list_and_reproduce(tmp_path, capsys):
     assert cli.main(["reproduce", "no-such-case"]) == 2
     rep = cli.reproduce("3.4.1-A", tmp_path, short=True, quiet=True)
     saved = json.loads((tmp_path / "3.4.1-A.json").read_text())
-    for key in ("max_abs_e_final", "min_scale", "max_limit_violation", "mean_iterations", "solve_us_median", "t_recover"):
+    for key in (
+        "max_abs_e_final",
+        "min_scale",
+        "max_limit_violation",
+        "mean_iterations",
+        "solve_us_median",
+        "t_recover",
+    ):
         assert key in saved
     assert saved["t_recover"] == rep["t_recover"]
     assert all((tmp_path / f.split("/")[-1]).exists() for f in saved["figures"])

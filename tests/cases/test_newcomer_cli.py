@@ -30,8 +30,10 @@ def test_list_names_every_key_reproduce_takes(capsys):
 
 
 def test_the_first_mjx_use_prints_nothing():
-    code = ("import jcbp, numpy as np; from jcbp import kin; "
-            "scene = kin.Scene(kin.System((kin.load('iiwa7'),))); print(len(scene.pairs[1]))")
+    code = (
+        "import jcbp, numpy as np; from jcbp import kin; "
+        "scene = kin.Scene(kin.System((kin.load('iiwa7'),))); print(len(scene.pairs[1]))"
+    )
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (str(REPO), os.environ.get("PYTHONPATH")))))
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert run.returncode == 0, run.stderr

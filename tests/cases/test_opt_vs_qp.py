@@ -20,7 +20,6 @@ LIMIT_TOL = 1e-6  # normalised joint limit violation; elbow [m/s]
 N_STATES = 10
 
 
-
 @pytest.fixture(scope="module")
 def short_run():
     scen = opt_vs_qp.build(short=True, method="opt")
@@ -113,8 +112,12 @@ def test_opt_esns_matches_the_fixed_scale_qp_where_unscaled(full_opt_log):
     sat = ok & log.saturated[:, 0].any(axis=1)
     free = ok & ~log.saturated[:, 0].any(axis=1)
     assert sat.sum() >= N_STATES, "the 8 s run should saturate rows at scale 1"
-    pick = np.concatenate([np.nonzero(sat)[0][np.linspace(0, sat.sum() - 1, N_STATES - 2).astype(int)],
-                           np.nonzero(free)[0][[0, free.sum() // 2]]])
+    pick = np.concatenate(
+        [
+            np.nonzero(sat)[0][np.linspace(0, sat.sum() - 1, N_STATES - 2).astype(int)],
+            np.nonzero(free)[0][[0, free.sum() // 2]],
+        ]
+    )
     make_problem = opt_vs_qp.problem_fn(sys_, levels, overrides)
     qd_prev = np.vstack([np.zeros((1, sys_.dof)), log.u[:-1]])  # the q̇ the controller saw
     for k in pick:
@@ -123,5 +126,6 @@ def test_opt_esns_matches_the_fixed_scale_qp_where_unscaled(full_opt_log):
         prob = dataclasses.replace(prob, metric=np.array(prob.metric))
         u_qp, _ = reference.level_qp(prob, 0, [], scale=1.0, solver="quadprog")
         assert u_qp is not None, f"cycle {k}: the fixed-scale QP is infeasible where Opt-eSNS found s = 1"
-        np.testing.assert_allclose(log.u[k], u_qp, atol=QP_MATCH_TOL, rtol=0,
-                                   err_msg=f"cycle {k}, t = {log.t[k]:.3f} s")
+        np.testing.assert_allclose(
+            log.u[k], u_qp, atol=QP_MATCH_TOL, rtol=0, err_msg=f"cycle {k}, t = {log.t[k]:.3f} s"
+        )

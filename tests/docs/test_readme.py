@@ -55,12 +55,18 @@ def test_the_task_file_block_compiles_to_the_shipped_deburring_task(tmp_path):
 SLOW = {"closed_loop", "scene_search", "ik"}  # ~25 s of CPU each (ik: minutes); covered by tests/sim and tests/search
 
 
-@pytest.mark.parametrize("name", [pytest.param(p.stem, marks=pytest.mark.slow) if p.stem in SLOW else p.stem
-                                  for p in sorted(DOCS.glob("*.py"))])
+@pytest.mark.parametrize(
+    "name",
+    [pytest.param(p.stem, marks=pytest.mark.slow) if p.stem in SLOW else p.stem for p in sorted(DOCS.glob("*.py"))],
+)
 def test_docs_example_runs(name):
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (str(REPO), os.environ.get("PYTHONPATH")))),
-               MPLBACKEND="Agg")
-    run = subprocess.run([sys.executable, str(DOCS / f"{name}.py")], cwd=REPO, env=env, capture_output=True, text=True,
-                         timeout=900)
+    env = dict(
+        os.environ,
+        PYTHONPATH=os.pathsep.join(filter(None, (str(REPO), os.environ.get("PYTHONPATH")))),
+        MPLBACKEND="Agg",
+    )
+    run = subprocess.run(
+        [sys.executable, str(DOCS / f"{name}.py")], cwd=REPO, env=env, capture_output=True, text=True, timeout=900
+    )
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     assert "warp" not in (run.stdout + run.stderr).lower()  # quiet imports

@@ -40,13 +40,21 @@ def specs(draw, max_levels=LEVELS_MAX):
     for _ in range(nl):
         m = draw(st.integers(0, min(M_MAX, n)))
         l = draw(st.integers(0, L_MAX))
-        kinds = tuple(draw(st.sampled_from(CONSTRAINT_KINDS[:5] if draw(st.integers(0, 9)) else CONSTRAINT_KINDS))
-                      for _ in range(l))
+        kinds = tuple(
+            draw(st.sampled_from(CONSTRAINT_KINDS[:5] if draw(st.integers(0, 9)) else CONSTRAINT_KINDS))
+            for _ in range(l)
+        )
         levels.append((m, m > 1 and draw(st.integers(0, 5)) == 0, l, kinds))
     return Spec(
-        n=n, levels=tuple(levels), metric=draw(st.sampled_from(("identity", "spd", "ill"))), u_ref=draw(st.booleans()),
-        b_exponent=draw(st.sampled_from((-9.0, -3.0, 0.0, 0.0, 0.5, 1.0))), drift=draw(st.booleans()),
-        width=draw(st.sampled_from((0.05, 0.3, 1.0, 3.0))), seed=draw(st.integers(0, 2**31 - 1)))
+        n=n,
+        levels=tuple(levels),
+        metric=draw(st.sampled_from(("identity", "spd", "ill"))),
+        u_ref=draw(st.booleans()),
+        b_exponent=draw(st.sampled_from((-9.0, -3.0, 0.0, 0.0, 0.5, 1.0))),
+        drift=draw(st.booleans()),
+        width=draw(st.sampled_from((0.05, 0.3, 1.0, 3.0))),
+        seed=draw(st.integers(0, 2**31 - 1)),
+    )
 
 
 def build(spec: Spec):
@@ -71,7 +79,7 @@ def build(spec: Spec):
                 A = rng.normal(size=(m, r)) @ rng.normal(size=(r, n))
             else:
                 A = rng.normal(size=(m, n))
-            b = 10.0 ** spec.b_exponent * (A @ (3.0 * rng.normal(size=n)))
+            b = 10.0**spec.b_exponent * (A @ (3.0 * rng.normal(size=n)))
             drift = 0.3 * rng.normal(size=m) if spec.drift else np.zeros(m)
         else:
             A, b, drift = np.zeros((0, n)), np.zeros(0), np.zeros(0)
@@ -119,8 +127,13 @@ def padded(spec: Spec):
     u_ref[:n] = raw["u_ref"]
     levels = []
     for k in range(LEVELS_MAX):
-        A = np.zeros((M_MAX, N_MAX)); b = np.zeros(M_MAX); drift = np.zeros(M_MAX); em = np.zeros(M_MAX, bool)
-        C = np.zeros((L_MAX, N_MAX)); lo = np.full(L_MAX, -np.inf); hi = np.full(L_MAX, np.inf)
+        A = np.zeros((M_MAX, N_MAX))
+        b = np.zeros(M_MAX)
+        drift = np.zeros(M_MAX)
+        em = np.zeros(M_MAX, bool)
+        C = np.zeros((L_MAX, N_MAX))
+        lo = np.full(L_MAX, -np.inf)
+        hi = np.full(L_MAX, np.inf)
         im = np.zeros(L_MAX, bool)
         if k < len(raw["levels"]):
             lv = raw["levels"][k]
@@ -140,9 +153,12 @@ def stacked_problem(specs_) -> esns.Problem:
     raws = [padded(s) for s in specs_]
     levels = []
     for k in range(LEVELS_MAX):
-        levels.append(esns.Level(**{key: np.stack([r["levels"][k][key] for r in raws]) for key in raws[0]["levels"][k]}))
-    return esns.Problem(levels=tuple(levels), metric=np.stack([r["H"] for r in raws]),
-                        u_ref=np.stack([r["u_ref"] for r in raws]))
+        levels.append(
+            esns.Level(**{key: np.stack([r["levels"][k][key] for r in raws]) for key in raws[0]["levels"][k]})
+        )
+    return esns.Problem(
+        levels=tuple(levels), metric=np.stack([r["H"] for r in raws]), u_ref=np.stack([r["u_ref"] for r in raws])
+    )
 
 
 def unstack(sol, i):

@@ -13,17 +13,40 @@ from jcbp import esns
 N = 4
 BASE = dict(
     l1=dict(C=np.eye(N), lower=-0.3 * np.ones(N), upper=0.3 * np.ones(N)),
-    l2=dict(A=np.array([[1.0, 2.0, 0.0, -1.0], [0.0, 1.0, 1.0, 0.0]]), b=np.array([1.0, -0.5]),
-            drift=np.array([0.0, 0.1]), C=np.array([[1.0, 1.0, 1.0, 1.0]]), lower=np.array([-0.5]),
-            upper=np.array([0.5])),
+    l2=dict(
+        A=np.array([[1.0, 2.0, 0.0, -1.0], [0.0, 1.0, 1.0, 0.0]]),
+        b=np.array([1.0, -0.5]),
+        drift=np.array([0.0, 0.1]),
+        C=np.array([[1.0, 1.0, 1.0, 1.0]]),
+        lower=np.array([-0.5]),
+        upper=np.array([0.5]),
+    ),
     top=dict(metric=np.diag([1.0, 2.0, 1.0, 0.5]), u_ref=np.array([0.1, 0.0, -0.2, 0.3])),
 )
 
 
 def _bad_value(draw, x):
     x = np.asarray(x)
-    kind = draw(st.sampled_from(("nan", "inf", "huge", "tiny", "complex", "string", "shape", "flat", "ragged",
-                                 "int", "float32", "negate", "zero", "scalar")))
+    kind = draw(
+        st.sampled_from(
+            (
+                "nan",
+                "inf",
+                "huge",
+                "tiny",
+                "complex",
+                "string",
+                "shape",
+                "flat",
+                "ragged",
+                "int",
+                "float32",
+                "negate",
+                "zero",
+                "scalar",
+            )
+        )
+    )
     if kind == "nan":
         return np.where(np.arange(x.size).reshape(x.shape) == 0, np.nan, x)
     if kind == "inf":

@@ -17,8 +17,9 @@ U_REF = np.array([0.5, -0.2, 0.4])
 
 
 def _prob(a=1.0, c=1.0, **kw):
-    return esns.Problem(levels=(esns.Level(C=c * C3, lower=c * LO, upper=c * HI),
-                                esns.Level(A=a * A1, b=a * B1)), u_ref=U_REF, **kw)
+    return esns.Problem(
+        levels=(esns.Level(C=c * C3, lower=c * LO, upper=c * HI), esns.Level(A=a * A1, b=a * B1)), u_ref=U_REF, **kw
+    )
 
 
 @pytest.mark.parametrize("a, c", [(1e200, 1.0), (1e-200, 1.0), (1.0, 1e-12), (1.0, 1e250), (1e-12, 1e-12)])
@@ -31,8 +32,9 @@ def test_badly_scaled_rows_give_the_well_scaled_answer(a, c):
         np.testing.assert_allclose(sol.scales, ref.scales, rtol=1e-9)
 
 
-@pytest.mark.parametrize("A, b", [(np.zeros((1, 3)), np.ones(1)),
-                                  (np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0]]), np.array([0.5, -0.5]))])
+@pytest.mark.parametrize(
+    "A, b", [(np.zeros((1, 3)), np.ones(1)), (np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0]]), np.array([0.5, -0.5]))]
+)
 def test_contradictory_equalities_are_inconsistent_not_ok(A, b):
     for method in esns.METHODS:
         sol = esns.solve(esns.Problem(levels=(esns.Level(A=A, b=b),)), method=method)
@@ -62,24 +64,35 @@ def test_max_iter_out_of_range_is_refused(max_iter):
 
 
 def test_a_float32_metric_in_a_float64_problem_is_promoted_not_the_problem_demoted():
-    p = esns.Problem(levels=(esns.Level(A=A1, b=B1 / 3.0),), metric=np.eye(3, dtype=np.float32),
-                     u_ref=U_REF.astype(np.float32))
+    p = esns.Problem(
+        levels=(esns.Level(A=A1, b=B1 / 3.0),), metric=np.eye(3, dtype=np.float32), u_ref=U_REF.astype(np.float32)
+    )
     sol = esns.solve(p)
     assert sol.u.dtype == jnp.float64
     np.testing.assert_allclose(A1 @ np.asarray(sol.u), B1 / 3.0, rtol=1e-14)
 
 
-@pytest.mark.parametrize("make, exc, match", [
-    (lambda: esns.Problem(levels=(esns.Level(A=A1 + 1j, b=B1),)), TypeError, "Level 1: A is complex"),
-    (lambda: esns.Problem(levels=(esns.Level(A=A1, b=B1),), u_ref=np.ones(3) * 1j), TypeError, "u_ref is complex"),
-    (lambda: esns.Problem(levels=(esns.Level(A=np.array(["a", "b", "c"])[None], b=B1),)), TypeError, "dtype <U1"),
-    (lambda: esns.Problem(levels=(esns.Level(A=np.ones(3), b=B1),)), ValueError, r"Level 1: A has shape \(3,\); it must be a matrix"),
-    (lambda: esns.Problem(levels=(esns.Level(A=A1, b=B1),), u_ref=np.ones(4)), ValueError,
-     r"u_ref has shape \(4,\): its length must be n = 3 \(from Level 1's A\)"),
-    (lambda: esns.Problem(levels=esns.Level(A=A1, b=B1)), TypeError, r"write levels=\(level,\)"),
-    (lambda: esns.Problem(levels=(A1,)), TypeError, r"levels\[0\] is a ndarray, expected an esns.Level"),
-    (lambda: esns.Level(A=[[1.0, 2.0], [3.0]]), ValueError, "Level A is not a rectangular array"),
-])
+@pytest.mark.parametrize(
+    "make, exc, match",
+    [
+        (lambda: esns.Problem(levels=(esns.Level(A=A1 + 1j, b=B1),)), TypeError, "Level 1: A is complex"),
+        (lambda: esns.Problem(levels=(esns.Level(A=A1, b=B1),), u_ref=np.ones(3) * 1j), TypeError, "u_ref is complex"),
+        (lambda: esns.Problem(levels=(esns.Level(A=np.array(["a", "b", "c"])[None], b=B1),)), TypeError, "dtype <U1"),
+        (
+            lambda: esns.Problem(levels=(esns.Level(A=np.ones(3), b=B1),)),
+            ValueError,
+            r"Level 1: A has shape \(3,\); it must be a matrix",
+        ),
+        (
+            lambda: esns.Problem(levels=(esns.Level(A=A1, b=B1),), u_ref=np.ones(4)),
+            ValueError,
+            r"u_ref has shape \(4,\): its length must be n = 3 \(from Level 1's A\)",
+        ),
+        (lambda: esns.Problem(levels=esns.Level(A=A1, b=B1)), TypeError, r"write levels=\(level,\)"),
+        (lambda: esns.Problem(levels=(A1,)), TypeError, r"levels\[0\] is a ndarray, expected an esns.Level"),
+        (lambda: esns.Level(A=[[1.0, 2.0], [3.0]]), ValueError, "Level A is not a rectangular array"),
+    ],
+)
 def test_bad_problems_are_refused_with_the_field_named(make, exc, match):
     with pytest.raises(exc, match=match):
         make()

@@ -84,8 +84,9 @@ def test_cpu_chunking_of_large_batches_gives_the_unchunked_answers(few_specs, me
     assert not bool(jax.jit(lambda p: jnp.asarray(esns.solver._chunked(p)))(batch))  # under jit: one vmapped solve
 
 
-@pytest.mark.parametrize("method", [pytest.param(m, marks=pytest.mark.slow) if m == "fast_opt" else m
-                                    for m in esns.METHODS])  # fast_opt: ~4 min of compiles on 2 cores
+@pytest.mark.parametrize(
+    "method", [pytest.param(m, marks=pytest.mark.slow) if m == "fast_opt" else m for m in esns.METHODS]
+)  # fast_opt: ~4 min of compiles on 2 cores
 def test_vmap_equals_loop_and_second_call_compiles_nothing(few_specs, method):
     batch = pr.stacked_problem(few_specs)
     sol_b = jax.tree.map(np.asarray, esns.solve(batch, method=method))
@@ -150,8 +151,9 @@ def test_nan_in_one_problem_of_a_batch_flags_it_and_changes_no_other():
 
 
 def test_infeasible_level_is_dropped_and_lower_levels_are_still_solved():
-    contradictory = esns.Level(C=np.array([[1.0, 0, 0], [1.0, 0, 0]]), lower=np.array([1.0, -np.inf]),
-                               upper=np.array([np.inf, 0.0]))
+    contradictory = esns.Level(
+        C=np.array([[1.0, 0, 0], [1.0, 0, 0]]), lower=np.array([1.0, -np.inf]), upper=np.array([np.inf, 0.0])
+    )
     task = esns.Level(A=np.array([[0.0, 1.0, 0.0]]), b=np.array([0.5]))
     box = esns.Level(C=np.eye(3), lower=-np.ones(3), upper=np.ones(3))
     sol = esns.solve(esns.Problem(levels=(box, contradictory, task)), method="basic")
@@ -164,8 +166,14 @@ def test_infeasible_level_is_dropped_and_lower_levels_are_still_solved():
 def test_a_task_whose_drift_conflicts_with_the_limits_is_dropped_and_the_limits_kept(method):
     """A u = s b' − b'' with b'' = −1 needs u₀ = 1 at every scale, the level's own row says u₀ ≤ 0.5:
     the task is dropped (TASK_DROPPED, scale 0), the row is kept and u_r pursued within it."""
-    lvl = esns.Level(A=np.array([[1.0, 0.0]]), b=np.array([0.3]), drift=np.array([-1.0]),
-                     C=np.array([[1.0, 0.0]]), lower=np.array([-np.inf]), upper=np.array([0.5]))
+    lvl = esns.Level(
+        A=np.array([[1.0, 0.0]]),
+        b=np.array([0.3]),
+        drift=np.array([-1.0]),
+        C=np.array([[1.0, 0.0]]),
+        lower=np.array([-np.inf]),
+        upper=np.array([0.5]),
+    )
     sol = esns.solve(esns.Problem(levels=(lvl,), u_ref=np.array([2.0, -1.0])), method=method)
     assert int(sol.status[0]) == esns.TASK_DROPPED and float(sol.scales[0]) == 0.0
     np.testing.assert_allclose(sol.u, [0.5, -1.0], atol=1e-12)
@@ -200,8 +208,13 @@ def test_start_outside_the_bounds_is_recovered_by_the_shaped_bounds():
     # q beyond q_max: the (4.9)-shaped velocity bounds exclude 0 and push back; the solver saturates there
     q, q_max, K, v_max = 1.04, 1.0, 10.0, 0.5
     upper = min(-K * (q - q_max), v_max)
-    lvl = esns.Level(A=np.array([[1.0, 1.0]]), b=np.array([0.3]), C=np.array([[1.0, 0.0]]), lower=np.array([-v_max]),
-                     upper=np.array([upper]))
+    lvl = esns.Level(
+        A=np.array([[1.0, 1.0]]),
+        b=np.array([0.3]),
+        C=np.array([[1.0, 0.0]]),
+        lower=np.array([-v_max]),
+        upper=np.array([upper]),
+    )
     for method in esns.METHODS:
         sol = esns.solve(esns.Problem(levels=(lvl,)), method=method)
         u = np.asarray(sol.u)

@@ -81,7 +81,7 @@ def _check_invariants(specs, sol):
     for i, spec in enumerate(specs):
         raw = pr.build(spec)
         u = sol.u[i, : spec.n]
-        assert np.all(sol.u[i, spec.n:] == 0.0), "padded DoFs must stay exactly zero"
+        assert np.all(sol.u[i, spec.n :] == 0.0), "padded DoFs must stay exactly zero"
         A_kept = []
         for k, lv in enumerate(raw["levels"]):
             if sol.status[i, k] == esns.INFEASIBLE:
@@ -91,7 +91,9 @@ def _check_invariants(specs, sol):
                 stacked = np.concatenate(A_kept)
                 if np.linalg.matrix_rank(stacked, tol=1e-8 * np.abs(stacked).max()) == stacked.shape[0]:
                     r = lv["A"] @ u - (sol.scales[i, k] * lv["b"] - lv["drift"])
-                    scale = 1 + np.abs(lv["b"]).max() + np.abs(lv["drift"]).max() + np.abs(lv["A"]).max() * np.abs(u).max()
+                    scale = (
+                        1 + np.abs(lv["b"]).max() + np.abs(lv["drift"]).max() + np.abs(lv["A"]).max() * np.abs(u).max()
+                    )
                     assert np.abs(r).max() <= EQ_RTOL * scale, (i, k)
                     checked_eq += 1
             c = lv["C"] @ u
@@ -165,7 +167,7 @@ def test_dropped_levels_are_rarely_feasible_for_a_qp(specs, solutions):
             if ok:
                 continue
             dropped += 1
-            trial = enabled[:k] + [True] + enabled[k + 1:]
+            trial = enabled[:k] + [True] + enabled[k + 1 :]
             u, _ = ref.level_qp(prob, k, list(sol.scales[i]), big_m=1e6, enabled=trial)
             missed += u is not None
     assert dropped > 0

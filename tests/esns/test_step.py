@@ -24,8 +24,15 @@ def _two_level(A1, b1, C1, lo1, hi1, A2, b2):
 
 def _random_state(seed, n=5):
     rng = np.random.default_rng(seed)
-    return (rng.normal(size=(2, n)), rng.normal(size=2) * 3.0, np.eye(n), -rng.uniform(0.1, 1.0, n),
-            rng.uniform(0.1, 1.0, n), rng.normal(size=(2, n)), rng.normal(size=2))
+    return (
+        rng.normal(size=(2, n)),
+        rng.normal(size=2) * 3.0,
+        np.eye(n),
+        -rng.uniform(0.1, 1.0, n),
+        rng.uniform(0.1, 1.0, n),
+        rng.normal(size=(2, n)),
+        rng.normal(size=2),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -109,8 +116,14 @@ def test_exported_step_reproduces_answers_in_a_fresh_process(iiwa, tmp_path):
     step.export(path, mlir=True)
     X = np.stack([np.concatenate([np.ravel(q), np.ravel(qd), [t]]) for q, qd, t in states])
     np.save(path + ".in.npy", X)
-    out = subprocess.run([sys.executable, "-c", _FRESH, path], capture_output=True, text=True, timeout=600,
-                         env=dict(os.environ, JAX_PLATFORMS="cpu"), check=False)
+    out = subprocess.run(
+        [sys.executable, "-c", _FRESH, path],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=dict(os.environ, JAX_PLATFORMS="cpu"),
+        check=False,
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
     Y = np.load(path + ".out.npy")

@@ -43,8 +43,19 @@ def test_torque_with_inverse_mass_metric_equals_acceleration_with_mass_metric(st
     M = np.asarray(M)
     u_r = np.linspace(-1, 1, 7)
     pa = task.to_problem(sys_, levels, q, qd, t, control="acceleration", overrides=loose, metric=M, u_ref=u_r)
-    pt = task.to_problem(sys_, levels, q, qd, t, control="torque", overrides=loose, metric=np.linalg.inv(M),
-                         u_ref=M @ u_r, torque_limits=False, dynamics=(jnp.asarray(M), h))
+    pt = task.to_problem(
+        sys_,
+        levels,
+        q,
+        qd,
+        t,
+        control="torque",
+        overrides=loose,
+        metric=np.linalg.inv(M),
+        u_ref=M @ u_r,
+        torque_limits=False,
+        dynamics=(jnp.asarray(M), h),
+    )
     sa, st = esns.solve(pa), esns.solve(pt)
     assert int(sa.status[0]) == esns.OK and int(st.status[0]) == esns.OK
     qdd_t = np.linalg.solve(M, np.asarray(st.u))

@@ -35,8 +35,9 @@ URDF = """<robot name="one">
 </robot>
 """
 VALUES = ["nan", "inf", "-inf", "abc", "", "1e400", "-1", "0", "1 2", "0 0 0", "1e-300", "NaN NaN NaN"]
-SETTINGS = settings(max_examples=50, deadline=10_000, database=None, derandomize=True,
-                    suppress_health_check=list(HealthCheck))
+SETTINGS = settings(
+    max_examples=50, deadline=10_000, database=None, derandomize=True, suppress_health_check=list(HealthCheck)
+)
 
 
 @st.composite
@@ -44,7 +45,7 @@ def corrupted(draw, text):
     spans = [m.span(1) for m in re.finditer(r'="([^"]*)"', text)]
     for _ in range(draw(st.integers(1, 2))):
         if draw(st.integers(0, 5)) == 0:
-            text = text[:draw(st.integers(0, len(text)))]
+            text = text[: draw(st.integers(0, len(text)))]
             spans = [m.span(1) for m in re.finditer(r'="([^"]*)"', text)]
         elif spans:
             a, b = draw(st.sampled_from(spans))

@@ -73,7 +73,8 @@ def test_T_maps_world_angular_velocity_to_quaternion_rate():
         R_next = kin.quat_to_mat(quat)
         angle = np.linalg.norm(omega) * dt
         R_step = np.asarray(
-            jnp.eye(3) + np.sin(angle) * kin.skew(omega / np.linalg.norm(omega))
+            jnp.eye(3)
+            + np.sin(angle) * kin.skew(omega / np.linalg.norm(omega))
             + (1 - np.cos(angle)) * kin.skew(omega / np.linalg.norm(omega)) @ kin.skew(omega / np.linalg.norm(omega))
         )
         q_next = np.array(kin.mat_to_quat(R_step @ np.asarray(R_next)))
@@ -96,9 +97,11 @@ def test_jdot_qdot_equals_finite_difference_of_jacobian_along_qdot(name):
         Jm = np.asarray(kin.jacobian(robot, q - H_FD * qd, frame, point))
         ref = (Jp - Jm) / (2 * H_FD) @ qd
         np.testing.assert_allclose(kin.jdot_qdot(robot, q, qd, frame, point), ref, atol=1e-7)
+
         # and it is the second derivative of the point position along q(t) = q + t q̇ (q̈ = 0)
         def pos(t):
             R, p = kin.frame_transform(robot, q + t * qd, frame)
             return p + R @ point
+
         acc = jax.jacfwd(jax.jacfwd(pos))(0.0)
         np.testing.assert_allclose(kin.jdot_qdot(robot, q, qd, frame, point)[:3], acc, atol=1e-10)

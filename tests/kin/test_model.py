@@ -18,7 +18,15 @@ EXPECTED_FRAMES = dict(
     panda=("flange", "tcp", "elbow"),
     dkp400=("table_centre", "flange"),
     omnibase=("base_centre",),
-    mobile_dual_iiwa=("base_centre", "left_flange", "left_tcp", "left_elbow", "right_flange", "right_tcp", "right_elbow"),
+    mobile_dual_iiwa=(
+        "base_centre",
+        "left_flange",
+        "left_tcp",
+        "left_elbow",
+        "right_flange",
+        "right_tcp",
+        "right_elbow",
+    ),
 )
 
 MJCF_TEMPLATE = """<mujoco><worldbody><body name="b1"><joint name="j1" {joint}/>
@@ -85,7 +93,9 @@ def test_inverted_limits_in_a_robot_object_are_rejected():
     with pytest.raises(ValueError, match="inverted"):
         kin.model.check_limits("r", ("j",), np.array([1.0]), np.array([0.0]), np.ones(1), np.ones(1), np.ones(1))
     with pytest.raises(ValueError, match="qd_max"):
-        kin.model.check_limits("r", ("j",), np.array([0.0]), np.array([1.0]), np.array([np.nan]), np.ones(1), np.ones(1))
+        kin.model.check_limits(
+            "r", ("j",), np.array([0.0]), np.array([1.0]), np.array([np.nan]), np.ones(1), np.ones(1)
+        )
 
 
 @pytest.mark.parametrize("joint", ['type="ball"', 'type="free"'])

@@ -7,11 +7,15 @@ import pytest
 
 from jcbp import kin
 
-NAN_MJCF = ('<mujoco><worldbody><body name="b1" pos="nan 0 0"><joint name="j1" type="hinge" range="-1 1" '
-            'limited="true"/><geom size="0.1"/></body></worldbody></mujoco>')
-URDF = ('<robot name="r"><link name="base"/><link name="l1"><inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" '
-        'izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link><joint name="j1" type="revolute"><parent link="base"/>'
-        '<child link="l1"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="{v}"/></joint></robot>')
+NAN_MJCF = (
+    '<mujoco><worldbody><body name="b1" pos="nan 0 0"><joint name="j1" type="hinge" range="-1 1" '
+    'limited="true"/><geom size="0.1"/></body></worldbody></mujoco>'
+)
+URDF = (
+    '<robot name="r"><link name="base"/><link name="l1"><inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" '
+    'izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link><joint name="j1" type="revolute"><parent link="base"/>'
+    '<child link="l1"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="{v}"/></joint></robot>'
+)
 
 
 @pytest.fixture
@@ -49,4 +53,3 @@ def test_a_directory_a_txt_file_or_malformed_xml_is_a_model_file_error(in_tmp):
         kin.from_file("odd.xml")
     with pytest.raises(FileNotFoundError):
         kin.from_file("missing.xml")
-

@@ -8,9 +8,11 @@ from hypothesis import strategies as st
 
 from jcbp import kin
 
-unit_quats = st.lists(st.floats(-1, 1, allow_nan=False), min_size=4, max_size=4).filter(
-    lambda v: np.linalg.norm(v) > 1e-3
-).map(lambda v: np.asarray(v) / np.linalg.norm(v))
+unit_quats = (
+    st.lists(st.floats(-1, 1, allow_nan=False), min_size=4, max_size=4)
+    .filter(lambda v: np.linalg.norm(v) > 1e-3)
+    .map(lambda v: np.asarray(v) / np.linalg.norm(v))
+)
 
 
 @settings(max_examples=200, deadline=None)
@@ -55,6 +57,7 @@ def test_pose_error_sign_makes_clik_converge_and_printed_455_diverges():
             p, quat, J = kin.pose_and_jacobian(robot, q, "flange")
             e = jnp.concatenate([p - p_d, sign * kin.orientation_error(quat, quat_d)])
             return q + T * jnp.linalg.pinv(J) @ (-gamma * e), jnp.linalg.norm(kin.orientation_error(quat, quat_d))
+
         return f
 
     _, err_ours = jax.lax.scan(step(-1.0), jnp.asarray(q0), None, length=1000)

@@ -30,7 +30,9 @@ DIST = jax.jit(jax.vmap(lambda q: kin.scene_distances(SCENE, q)))
 
 
 def _qs(n, seed):
-    return np.concatenate([random_configurations(r, n, seed=seed + i) for i, r in enumerate(SCENE.system.robots)], axis=1)
+    return np.concatenate(
+        [random_configurations(r, n, seed=seed + i) for i, r in enumerate(SCENE.system.robots)], axis=1
+    )
 
 
 def test_scene_model_qpos_is_the_system_q_and_robots_stand_at_their_bases():
@@ -44,7 +46,11 @@ def test_scene_model_qpos_is_the_system_q_and_robots_stand_at_their_bases():
             frame = r.frame_names[-1]
             p, _ = kin.frame_pose(r, qr, frame)
             sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{r.name}/{frame}")
-            ref = d.site_xpos[sid] if sid >= 0 else d.xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{r.name}/{frame}")]
+            ref = (
+                d.site_xpos[sid]
+                if sid >= 0
+                else d.xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{r.name}/{frame}")]
+            )
             np.testing.assert_allclose(p, ref, atol=1e-12)
 
 
@@ -65,7 +71,7 @@ def test_collision_constraint_rows_are_scene_distances_with_jacobians_equal_to_c
     h, E = 1e-6, np.eye(len(q))
     D = np.asarray(DIST(np.concatenate([q + h * E, q - h * E])))
     np.testing.assert_allclose(lin.e, np.asarray(DIST(np.tile(q, (len(D), 1))))[0], atol=1e-12)
-    fd = ((D[: len(q)] - D[len(q):]) / (2 * h)).T
+    fd = ((D[: len(q)] - D[len(q) :]) / (2 * h)).T
     live = np.array(SCENE.pair_kinds) != "contact-only"
     np.testing.assert_allclose(np.asarray(lin.J_c)[live], fd[live], atol=1e-6)
 
@@ -103,9 +109,14 @@ def test_the_static_contact_layout_equals_the_one_mjx_collision_produces():
     (op-by-op MJX, ~1 min); a wrong layout would also fail the MuJoCo C comparisons above."""
     from jcbp.kin import scene as sc
 
-    small = kin.Scene(kin.System((kin.load("dkp400"),)), (kin.Obstacle("b", "box", (0.1, 0.1, 0.1), pos=(0.5, 0, 0.3)),
-                                                           kin.Obstacle("s", "sphere", (0.1,), pos=(0, 0.6, 0.4)),
-                                                           kin.Obstacle("f", "plane", (1.0, 1.0), pos=(0, 0, -0.05))))
+    small = kin.Scene(
+        kin.System((kin.load("dkp400"),)),
+        (
+            kin.Obstacle("b", "box", (0.1, 0.1, 0.1), pos=(0.5, 0, 0.3)),
+            kin.Obstacle("s", "sphere", (0.1,), pos=(0, 0.6, 0.4)),
+            kin.Obstacle("f", "plane", (1.0, 1.0), pos=(0, 0, -0.05)),
+        ),
+    )
     static = sc._static_contact_geoms(sc._compile(small._key, kin.dynamics.DISTANCE_MARGIN))
     assert static is not None and len(static) > 0
     np.testing.assert_array_equal(static, sc._traced_contact_geoms(small._key))
@@ -118,14 +129,19 @@ def test_urdf_geoms_get_stable_names_and_the_root_link_is_excluded_against_its_c
     """Unnamed URDF collision elements are named <robot>/<body>/<k>; the root link (welded to the
     world, which MuJoCo's parent filter skips) does not collide with link1, but still with link2."""
     robot = kin.from_file(THREE_LINK)
-    scene = kin.Scene(kin.System((robot,)), (kin.Obstacle("ball", "sphere", (0.05,), pos=(0.5, 0.0, 0.3)),),
-                      allow=(("three_link/link3/0", "obstacle/ball"),))
+    scene = kin.Scene(
+        kin.System((robot,)),
+        (kin.Obstacle("ball", "sphere", (0.05,), pos=(0.5, 0.0, 0.3)),),
+        allow=(("three_link/link3/0", "obstacle/ball"),),
+    )
     names = {n for pair in scene.pairs[1] for n in pair}
     assert {"three_link/base_link/0", "three_link/link1/0", "three_link/link2/0", "obstacle/ball"} <= names
     pairs = {tuple(sorted(p)) for p in scene.pairs[1]}
     assert ("three_link/base_link/0", "three_link/link1/0") not in pairs
     assert ("three_link/base_link/0", "three_link/link2/0") in pairs
     assert ("obstacle/ball", "three_link/link3/0") not in pairs  # allowed by its stable name
-    assert kin.collision_pairs(robot)[1] == [("three_link/base_link/0", "three_link/link2/0"),
-                                             ("three_link/base_link/0", "three_link/link3/0"),
-                                             ("three_link/link1/0", "three_link/link3/0")]
+    assert kin.collision_pairs(robot)[1] == [
+        ("three_link/base_link/0", "three_link/link2/0"),
+        ("three_link/base_link/0", "three_link/link3/0"),
+        ("three_link/link1/0", "three_link/link3/0"),
+    ]

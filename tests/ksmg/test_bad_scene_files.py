@@ -13,24 +13,70 @@ from jcbp.ksmg.scenefile import SceneFileError, load_scene, scene_from_dict
 
 BASE = {
     "run": {"cycle": 0.005, "max_duration": 10.0, "d_safe": 0.01, "starts": 8, "K": 10.0, "method": "fast"},
-    "robot": [{"model": "iiwa7", "name": "arm", "base_pos": [0.0, 0.0, 0.0], "base_quat": [1.0, 0.0, 0.0, 0.0],
-               "q_start": [0.0, 0.5, 0.0, -1.0, 0.0, 1.0, 0.0]}],
-    "tool": [{"name": "Tool", "robot": "arm", "frame": "flange", "pos": [0, 0, 0.1], "quat": [1, 0, 0, 0],
-              "primitives": {"Tip": {"type": "point", "pos": [0, 0, 0.02]}}}],
-    "object": [{"name": "Block", "pos": [0.6, 0.0, 0.2],
-                "geoms": [{"type": "box", "size": [0.05, 0.05, 0.05], "pos": [0, 0, 0], "rgba": [1, 0, 0, 1]}],
-                "primitives": {"Top": {"type": "plane", "point": [0, 0, 0.05], "normal": [1, 0, 0]},
-                               "Axis": {"type": "cylinder", "base": [0, 0, 0], "axis": [0, 0, 1], "radius": 0.01,
-                                        "height": 0.1}}},
-               {"name": "Carried", "attach": {"robot": "arm", "frame": "flange"},
-                "primitives": {"Edge": {"type": "edge", "start": [0, 0, 0], "end": [0.1, 0, 0],
-                                        "normals": [[0, 0, 1], [0, 1, 0]]}}}],
+    "robot": [
+        {
+            "model": "iiwa7",
+            "name": "arm",
+            "base_pos": [0.0, 0.0, 0.0],
+            "base_quat": [1.0, 0.0, 0.0, 0.0],
+            "q_start": [0.0, 0.5, 0.0, -1.0, 0.0, 1.0, 0.0],
+        }
+    ],
+    "tool": [
+        {
+            "name": "Tool",
+            "robot": "arm",
+            "frame": "flange",
+            "pos": [0, 0, 0.1],
+            "quat": [1, 0, 0, 0],
+            "primitives": {"Tip": {"type": "point", "pos": [0, 0, 0.02]}},
+        }
+    ],
+    "object": [
+        {
+            "name": "Block",
+            "pos": [0.6, 0.0, 0.2],
+            "geoms": [{"type": "box", "size": [0.05, 0.05, 0.05], "pos": [0, 0, 0], "rgba": [1, 0, 0, 1]}],
+            "primitives": {
+                "Top": {"type": "plane", "point": [0, 0, 0.05], "normal": [1, 0, 0]},
+                "Axis": {"type": "cylinder", "base": [0, 0, 0], "axis": [0, 0, 1], "radius": 0.01, "height": 0.1},
+            },
+        },
+        {
+            "name": "Carried",
+            "attach": {"robot": "arm", "frame": "flange"},
+            "primitives": {
+                "Edge": {"type": "edge", "start": [0, 0, 0], "end": [0.1, 0, 0], "normals": [[0, 0, 1], [0, 1, 0]]}
+            },
+        },
+    ],
     "allow": [["arm/tool_col", "Block"]],
 }
-BAD = [float("nan"), float("inf"), -1e308, 1e-300, -1.0, 0.0, 0, 10**30, True, "x", "", [], {}, [1.0], [[1.0]] * 3,
-       {"type": "point"}, [[[[[[[[[[[[[[[[[[[[1.0]]]]]]]]]]]]]]]]]]]], ["arm/tool_col"], "../../../etc/passwd.xml", 10**400]
-SETTINGS = settings(max_examples=150, deadline=20_000, database=None, derandomize=True,
-                    suppress_health_check=list(HealthCheck))
+BAD = [
+    float("nan"),
+    float("inf"),
+    -1e308,
+    1e-300,
+    -1.0,
+    0.0,
+    0,
+    10**30,
+    True,
+    "x",
+    "",
+    [],
+    {},
+    [1.0],
+    [[1.0]] * 3,
+    {"type": "point"},
+    [[[[[[[[[[[[[[[[[[[[1.0]]]]]]]]]]]]]]]]]]]],
+    ["arm/tool_col"],
+    "../../../etc/passwd.xml",
+    10**400,
+]
+SETTINGS = settings(
+    max_examples=150, deadline=20_000, database=None, derandomize=True, suppress_health_check=list(HealthCheck)
+)
 
 
 def _paths(x, prefix=()):

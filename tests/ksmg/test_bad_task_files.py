@@ -47,12 +47,51 @@ P := createPoint('P', x + [0, 0, 0.1 * sin(time)])
 constraints = "Coincident(P, Tool.TCP)"
 stop = "time >= 1"
 """
-TOKENS = ["(", ")", "[", "]", ",", ";", ":=", "'", '"', "#", "**", "^", "1e308", "1e309", "nan", "inf", "-1e-300",
-          "0", "time", "s", "P", "Tool.TCP", "Tool._x", "createPoint(", "Coincident(", "sin(", "[" * 40, "]" * 40,
-          "\u0435", "\x00", "\n", "lambda x: x", "__import__('os')", "priority=0", "K=-1", "K=1e12", "[1, 2][5]",
-          "Task t2\n", "Constraints\n", "Context\n"]
-SETTINGS = settings(max_examples=60, deadline=10_000, database=None, derandomize=True,
-                    suppress_health_check=list(HealthCheck))
+TOKENS = [
+    "(",
+    ")",
+    "[",
+    "]",
+    ",",
+    ";",
+    ":=",
+    "'",
+    '"',
+    "#",
+    "**",
+    "^",
+    "1e308",
+    "1e309",
+    "nan",
+    "inf",
+    "-1e-300",
+    "0",
+    "time",
+    "s",
+    "P",
+    "Tool.TCP",
+    "Tool._x",
+    "createPoint(",
+    "Coincident(",
+    "sin(",
+    "[" * 40,
+    "]" * 40,
+    "\u0435",
+    "\x00",
+    "\n",
+    "lambda x: x",
+    "__import__('os')",
+    "priority=0",
+    "K=-1",
+    "K=1e12",
+    "[1, 2][5]",
+    "Task t2\n",
+    "Constraints\n",
+    "Context\n",
+]
+SETTINGS = settings(
+    max_examples=60, deadline=10_000, database=None, derandomize=True, suppress_health_check=list(HealthCheck)
+)
 
 
 @st.composite
@@ -64,13 +103,13 @@ def corrupted(draw, text):
         if kind == "insert":
             text = text[:i] + draw(st.sampled_from(TOKENS)) + text[i:]
         elif kind == "delete":
-            text = text[:i] + text[i + draw(st.integers(1, 12)):]
+            text = text[:i] + text[i + draw(st.integers(1, 12)) :]
         elif kind == "truncate":
             text = text[:i]
         else:
             lines = text.split("\n")
             k = draw(st.integers(0, len(lines) - 1))
-            lines[k:k + 1] = [] if draw(st.booleans()) else [lines[k]] * 2
+            lines[k : k + 1] = [] if draw(st.booleans()) else [lines[k]] * 2
             text = "\n".join(lines)
     return text
 
@@ -107,8 +146,10 @@ def test_corrupted_toml_task_files_compile_or_give_a_task_file_error(text):
 @pytest.mark.parametrize("depth", [33, 200, 5000])
 def test_deep_nesting_in_either_layout_is_a_task_file_error(depth):
     deep = "[" * depth + "1" + "]" * depth
-    for text, fmt in ((f"Context\nx := {deep}\nConstraints\nCoincident(P, TCP)\n", None),
-                      (f"[[task]]\nconstraints = 'Coincident(P, TCP)'\ncontext = 'x := {deep}'\n", "toml"),
-                      (f"[[task]]\nconstraints = 'x'\ny = {deep}\n", "toml")):
+    for text, fmt in (
+        (f"Context\nx := {deep}\nConstraints\nCoincident(P, TCP)\n", None),
+        (f"[[task]]\nconstraints = 'Coincident(P, TCP)'\ncontext = 'x := {deep}'\n", "toml"),
+        (f"[[task]]\nconstraints = 'x'\ny = {deep}\n", "toml"),
+    ):
         with pytest.raises(TaskFileError):
             parse_tasks(text, NAMES, fmt=fmt)

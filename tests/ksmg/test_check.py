@@ -8,9 +8,13 @@ import pytest
 from jcbp import cli
 
 ROOT = Path(__file__).resolve().parents[2]
-EXAMPLES = [("following_a_line/scene.toml", "following_a_line/task.task"), ("deburring/scene.toml", "deburring/task.task"),
-            ("deburring/scene.toml", "deburring/task_action.task"),
-            ("deburring_cluttered/scene.toml", "deburring/task.task"), ("welding/scene.toml", "welding/task.toml")]
+EXAMPLES = [
+    ("following_a_line/scene.toml", "following_a_line/task.task"),
+    ("deburring/scene.toml", "deburring/task.task"),
+    ("deburring/scene.toml", "deburring/task_action.task"),
+    ("deburring_cluttered/scene.toml", "deburring/task.task"),
+    ("welding/scene.toml", "welding/task.toml"),
+]
 
 
 @pytest.mark.parametrize("scene,taskfile", EXAMPLES)

@@ -84,7 +84,10 @@ def test_welding_action_is_the_thesis_constraint_pair():
     torch, seam, top = (L.primitives[k] for k in ("Torch.Axis", "Plate.Seam", "Plate.Top"))
     path = task.segment_path(seam.start, seam.end, 0.32, 0.16)
     target = task.Point(np.zeros(3), poc=seam.poc, motion=lambda t: path(t)[0])
-    plain = [task.coincident(task.Point(np.zeros(3), poc=torch.poc), target), task.angle_line_plane(torch, top, np.pi / 3)]
+    plain = [
+        task.coincident(task.Point(np.zeros(3), poc=torch.poc), target),
+        task.angle_line_plane(torch, top, np.pi / 3),
+    ]
     _compare(L.system, [plain, tk.levels[0]])
     assert tk.gains["coincident"].K == 5.0 and tk.gains["angle_line_plane"].K == 3.0
     # the second task: the seam's second leg, starting where the first ends
@@ -108,8 +111,12 @@ def test_actions_check_their_elements():
     with pytest.raises(TypeError, match="target must be a Point or a Segment"):
         ksmg.LaserTracing(tool=task.Line(np.zeros(3), [0, 0, 1.0]), target=cyl)
     with pytest.raises(ValueError, match="min_angle"):
-        ksmg.Welding(torch=task.Line(np.zeros(3), [0, 0, 1.0]), seam=task.Point(np.zeros(3)),
-                     plane=task.Plane(np.zeros(3), [0, 0, 1.0]), min_angle=2.0)
+        ksmg.Welding(
+            torch=task.Line(np.zeros(3), [0, 0, 1.0]),
+            seam=task.Point(np.zeros(3)),
+            plane=task.Plane(np.zeros(3), [0, 0, 1.0]),
+            min_angle=2.0,
+        )
     p1, p2, rect = ksmg.deburring_surface(edge, 0.002, np.pi / 4)
     assert rect.width == pytest.approx(0.004) and rect.length == pytest.approx(0.095)
     assert np.linalg.norm(p2 - p1) == pytest.approx(0.004)

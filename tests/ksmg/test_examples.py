@@ -38,7 +38,11 @@ def test_example_runs_end_to_end_and_meets_its_constraints(name, tmp_path, monke
     assert set(phases) == {"approach", "process", "retreat"}
     if name == "welding":  # two tasks in sequence: the second starts where the first ends, no approach
         assert [(ph["task"], ph["phase"]) for ph in rep["phases"]] == [
-            ("weld", "approach"), ("weld", "process"), ("weld2", "process"), ("retreat", "retreat")]
+            ("weld", "approach"),
+            ("weld", "process"),
+            ("weld2", "process"),
+            ("retreat", "retreat"),
+        ]
     proc = phases["process"]
     assert proc["e_eq_final"] < 1e-3
     assert proc.get("e_iq_violation_max_second_half", 0.0) < 1e-6
@@ -63,11 +67,15 @@ def test_example_runs_end_to_end_and_meets_its_constraints(name, tmp_path, monke
 
 def test_run_exits_2_with_a_clear_message_when_no_target_exists(tmp_path, capsys):
     scene = tmp_path / "scene.toml"
-    scene.write_text('[run]\nstarts = 8\n\n[[robot]]\nmodel = "iiwa7"\n\n[[tool]]\nname = "Tool"\nrobot = "iiwa7"\n'
-                     'frame = "tcp"\nprimitives.Tip = { type = "point", pos = [0, 0, 0] }\n')
+    scene.write_text(
+        '[run]\nstarts = 8\n\n[[robot]]\nmodel = "iiwa7"\n\n[[tool]]\nname = "Tool"\nrobot = "iiwa7"\n'
+        'frame = "tcp"\nprimitives.Tip = { type = "point", pos = [0, 0, 0] }\n'
+    )
     far = tmp_path / "far.task"
-    far.write_text("Context\nP := createPoint('P', [3.0, 0.0, 0.5])\nConstraints\nCoincident(P, Tool.Tip)\n"
-                   "Stop Condition\ntime >= 1\n")
+    far.write_text(
+        "Context\nP := createPoint('P', [3.0, 0.0, 0.5])\nConstraints\nCoincident(P, Tool.Tip)\n"
+        "Stop Condition\ntime >= 1\n"
+    )
     assert cli.main(["run", str(scene), str(far), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "no valid approach target among 8 starts" in err

@@ -17,8 +17,11 @@ from jcbp.ksmg.values import Namespace
 TCP = task.Point(np.zeros(3), poc=("iiwa7", "tcp"))
 BEAM = task.Line(np.zeros(3), [0.0, 0.0, 1.0], poc=("kr6r900", "tcp"))
 CYL = task.Cylinder([0.0, 0.0, 0.07], [0.0, 0.0, 1.0], radius=0.006, height=0.024, poc=("iiwa7", "flange"))
-NAMES = {"DeburringTool": Namespace("DeburringTool", {"TCP": TCP, "Cylinder": CYL}),
-         "LaserDevice": Namespace("LaserDevice", {"Beam": BEAM}), "Cylinder": CYL}
+NAMES = {
+    "DeburringTool": Namespace("DeburringTool", {"TCP": TCP, "Cylinder": CYL}),
+    "LaserDevice": Namespace("LaserDevice", {"Beam": BEAM}),
+    "Cylinder": CYL,
+}
 
 FOLLOWING = """\
 Context
@@ -88,9 +91,11 @@ time > 2 and not (time > 3)
 
 def test_toml_task_files_keep_line_and_column_numbers(tmp_path):
     f = tmp_path / "t.toml"
-    f.write_text("[[task]]\nname = \"a\"\nconstraints = '''\nCoincident(P1, DeburringTool.TCP)\n'''\n"
-                 "stop = '''\ntime >= 1\n'''\n\n[[task]]\nname = \"b\"\nconstraints = '''\n\n  Coincident(Nope, P1)\n'''\n"
-                 "stop = 'time > 1'\n")
+    f.write_text(
+        "[[task]]\nname = \"a\"\nconstraints = '''\nCoincident(P1, DeburringTool.TCP)\n'''\n"
+        "stop = '''\ntime >= 1\n'''\n\n[[task]]\nname = \"b\"\nconstraints = '''\n\n  Coincident(Nope, P1)\n'''\n"
+        "stop = 'time > 1'\n"
+    )
     with pytest.raises(TaskFileError) as err:
         ksmg.load_tasks(f, dict(NAMES, P1=task.Point([0.0, 0.0, 1.0])))
     assert (err.value.file, err.value.line, err.value.col) == (str(f), 14, 14)
@@ -100,8 +105,11 @@ def test_toml_task_files_keep_line_and_column_numbers(tmp_path):
 # --- the hostile corpus -----------------------------------------------------------------------
 # (file text, what the message says, line, column); every one must be refused
 def _c(body, field="Constraints"):
-    return f"{field}\n{body}\nStop Condition\ntime > 1\n" if field == "Constraints" else \
-        f"{field}\n{body}\nConstraints\nCoincident(DeburringTool.TCP, LaserDevice.Beam)\nStop Condition\ntime > 1\n"
+    return (
+        f"{field}\n{body}\nStop Condition\ntime > 1\n"
+        if field == "Constraints"
+        else f"{field}\n{body}\nConstraints\nCoincident(DeburringTool.TCP, LaserDevice.Beam)\nStop Condition\ntime > 1\n"
+    )
 
 
 CORPUS = [
@@ -119,14 +127,28 @@ CORPUS = [
     (_c("x := time", "Context"), "'time' is only defined in Motion Description", 2, 6),
     (_c("x := 1", "Constraints"), "holds constraint calls, not assignments", 2, 1),
     (_c("1 + 2"), "expected a constraint such as Coincident", 2, 1),
-    ("Constraints\nCoincident(DeburringTool.TCP, LaserDevice.Beam)\nStop Condition\ntime + 1\n",
-     "expected a boolean", 4, 1),
+    (
+        "Constraints\nCoincident(DeburringTool.TCP, LaserDevice.Beam)\nStop Condition\ntime + 1\n",
+        "expected a boolean",
+        4,
+        1,
+    ),
     # unknown names, wrong arity, primitives a constraint does not apply to
     (_c("Coincident(P9, DeburringTool.TCP)"), "unknown name 'P9'", 2, 12),
-    (_c("Coincident(DeburringTool.Nozzle, LaserDevice.Beam)"), "DeburringTool has no primitive or field 'Nozzle'", 2, 12),
+    (
+        _c("Coincident(DeburringTool.Nozzle, LaserDevice.Beam)"),
+        "DeburringTool has no primitive or field 'Nozzle'",
+        2,
+        12,
+    ),
     (_c("Touch(DeburringTool.TCP, LaserDevice.Beam)"), "unknown function 'Touch'", 2, 1),
     (_c("Coincident(DeburringTool.TCP)"), "Coincident takes 2 primitives", 2, 1),
-    (_c("Tangent(DeburringTool.TCP, LaserDevice.Beam, DeburringTool.TCP)"), "Tangent is not applicable to a Point", 2, 1),
+    (
+        _c("Tangent(DeburringTool.TCP, LaserDevice.Beam, DeburringTool.TCP)"),
+        "Tangent is not applicable to a Point",
+        2,
+        1,
+    ),
     (_c("Angle(LaserDevice.Beam, DeburringTool.TCP, 1)"), "Angle is not applicable", 2, 1),
     (_c("Coincident(DeburringTool.TCP, LaserDevice.Beam, priority=0)"), "priority must be a whole number", 2, 58),
     (_c("Coincident(DeburringTool.TCP, LaserDevice.Beam, gain=3)"), "unknown keyword 'gain'", 2, 54),
@@ -160,9 +182,16 @@ CORPUS = [
     # huge numbers and deep nesting
     (_c("x := 1e400", "Context"), "out of range", 2, 6),
     (_c("x := 99999999999999999999", "Context"), "out of range", 2, 6),
-    (_c("x := 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12"
-        " * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12", "Context"),
-     "not finite", 2, 6),
+    (
+        _c(
+            "x := 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12"
+            " * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12 * 1e12",
+            "Context",
+        ),
+        "not finite",
+        2,
+        6,
+    ),
     (_c("x := 10.0 ** 400", "Context"), "not finite", 2, 6),
     (_c("x := " + "9" * 5000, "Context"), "longer than 4000 characters", 2, 1),
     (_c("x := " + "(" * 200 + "1" + ")" * 200, "Context"), "nested deeper than 32", 2, 38),
@@ -189,13 +218,21 @@ def test_hostile_and_malformed_task_files_are_refused_with_a_position(text, mess
 
 def test_action_calls_check_their_arguments():
     w = "Welding(torch=LaserDevice.Beam, seam=DeburringTool.TCP, plane=LaserDevice.Beam, min_angle=DeburringTool.TCP)"
-    cases = [("Deburring(tool=DeburringTool.TCP, edge=LaserDevice.Beam, depth=0.002, angle=0.5)",
-              "Deburring: tool must be a Cylinder (the drill bit), got Point", 1),
-             (w, "min_angle must be a number, got a Point", w.index("DeburringTool.TCP)") + 1),
-             ("Welding(torch=LaserDevice.Beam, seam=DeburringTool.TCP, plane=LaserDevice.Beam)",
-              "Welding: plane must be a Plane, got Line", 1),
-             ("LaserTracing(LaserDevice.Beam, DeburringTool.TCP)", "LaserTracing takes keyword arguments only", 1),
-             ("LaserTracing(tool=LaserDevice.Beam, target=DeburringTool.TCP, speed=1)", "unknown keyword 'speed'", 69)]
+    cases = [
+        (
+            "Deburring(tool=DeburringTool.TCP, edge=LaserDevice.Beam, depth=0.002, angle=0.5)",
+            "Deburring: tool must be a Cylinder (the drill bit), got Point",
+            1,
+        ),
+        (w, "min_angle must be a number, got a Point", w.index("DeburringTool.TCP)") + 1),
+        (
+            "Welding(torch=LaserDevice.Beam, seam=DeburringTool.TCP, plane=LaserDevice.Beam)",
+            "Welding: plane must be a Plane, got Line",
+            1,
+        ),
+        ("LaserTracing(LaserDevice.Beam, DeburringTool.TCP)", "LaserTracing takes keyword arguments only", 1),
+        ("LaserTracing(tool=LaserDevice.Beam, target=DeburringTool.TCP, speed=1)", "unknown keyword 'speed'", 69),
+    ]
     for src, message, col in cases:
         with pytest.raises(TaskFileError) as err:
             parse_tasks(_c(src), NAMES, file="a.task")
@@ -205,10 +242,12 @@ def test_action_calls_check_their_arguments():
 def test_a_payload_never_runs(tmp_path):
     """Statements that would touch the file system in Python are refused and leave no trace."""
     marker = tmp_path / "pwned"
-    payloads = [f"x := __import__('os').system('touch {marker}')",
-                f"x := open('{marker}', 'w')",
-                "x := [c for c in ().__class__.__base__.__subclasses__()]",
-                "x := getattr(DeburringTool, '_entries')"]
+    payloads = [
+        f"x := __import__('os').system('touch {marker}')",
+        f"x := open('{marker}', 'w')",
+        "x := [c for c in ().__class__.__base__.__subclasses__()]",
+        "x := getattr(DeburringTool, '_entries')",
+    ]
     for p in payloads:
         with pytest.raises(TaskFileError):
             parse_tasks(_c(p, "Context"), NAMES)
@@ -236,9 +275,13 @@ def test_shipped_task_files_compile_against_their_scenes():
     from jcbp.ksmg.scenefile import load_scene
 
     root = Path(__file__).resolve().parents[2] / "examples"
-    pairs = [("following_a_line/scene.toml", "following_a_line/task.task"), ("deburring/scene.toml", "deburring/task.task"),
-             ("deburring/scene.toml", "deburring/task_action.task"),
-             ("deburring_cluttered/scene.toml", "deburring/task.task"), ("welding/scene.toml", "welding/task.toml")]
+    pairs = [
+        ("following_a_line/scene.toml", "following_a_line/task.task"),
+        ("deburring/scene.toml", "deburring/task.task"),
+        ("deburring/scene.toml", "deburring/task_action.task"),
+        ("deburring_cluttered/scene.toml", "deburring/task.task"),
+        ("welding/scene.toml", "welding/task.toml"),
+    ]
     for scene, taskfile in pairs:
         loaded = load_scene(root / scene)
         tasks = ksmg.load_tasks(root / taskfile, loaded.names, start_poses=loaded.start_poses)

@@ -12,8 +12,12 @@ from jcbp.ksmg import pipeline
 from jcbp.ksmg.pipeline import PipelineError, check_motion
 from jcbp.ksmg.scenefile import scene_from_dict
 
-SCENE = {"robot": [{"model": "iiwa7"}],
-         "tool": [{"name": "Tool", "robot": "iiwa7", "frame": "tcp", "primitives": {"TCP": {"type": "point", "pos": [0, 0, 0]}}}]}
+SCENE = {
+    "robot": [{"model": "iiwa7"}],
+    "tool": [
+        {"name": "Tool", "robot": "iiwa7", "frame": "tcp", "primitives": {"TCP": {"type": "point", "pos": [0, 0, 0]}}}
+    ],
+}
 CYCLE = 0.01
 
 
@@ -30,9 +34,11 @@ def _process(loaded, text, seconds):
 
 
 def test_a_target_that_becomes_infinite_at_run_time_fails_with_time_and_quantity(loaded):
-    text = ("Context\np0 := getWorldPosition(Tool.TCP)\nMotion Description\n"
-            "P := createPoint('P', p0 + [0, 0.002 / (0.3 - time) - 0.002 / 0.3, 0])\n"
-            "Constraints\nCoincident(P, Tool.TCP)\nStop Condition\ntime >= 0.5\n")
+    text = (
+        "Context\np0 := getWorldPosition(Tool.TCP)\nMotion Description\n"
+        "P := createPoint('P', p0 + [0, 0.002 / (0.3 - time) - 0.002 / 0.3, 0])\n"
+        "Constraints\nCoincident(P, Tool.TCP)\nStop Condition\ntime >= 0.5\n"
+    )
     ph = _process(loaded, text, 0.5)
     assert not np.isnan(ph.log.q).any()  # the old check (NaN in q) passed this run
     with pytest.raises(PipelineError, match=r"task task1 process: .* at t = 0\.\d+ s"):
@@ -44,8 +50,13 @@ def _fake(loaded, **logs):
     n = loaded.system.dof
     cons = [task.joint_position_limits(loaded.system, "iiwa7")]
     ro = sim.Rollout(loaded.system, [cons], T=CYCLE)
-    base = dict(t=np.arange(3) * CYCLE, q=np.tile(loaded.q_start, (3, 1)), qd=np.zeros((3, n)), qdd=np.zeros((3, n)),
-                e=np.zeros((3, cons[0].dim)))
+    base = dict(
+        t=np.arange(3) * CYCLE,
+        q=np.tile(loaded.q_start, (3, 1)),
+        qd=np.zeros((3, n)),
+        qdd=np.zeros((3, n)),
+        e=np.zeros((3, cons[0].dim)),
+    )
     log = type("Log", (), dict(base, **logs))
     return pipeline.Phase("t", "process", ro, log, {}, (np.array([0.5, 0.5, 0.5]), {}))
 

@@ -12,13 +12,28 @@ from jcbp.ksmg.scenefile import SceneFileError, scene_from_dict
 
 BASE = {
     "robot": [{"model": "iiwa7"}],
-    "tool": [{"name": "Tool", "robot": "iiwa7", "frame": "flange", "pos": [0, 0, 0.1],
-              "primitives": {"Tip": {"type": "point", "pos": [0, 0, 0.02]}}}],
-    "object": [{"name": "Block", "pos": [0.6, 0.0, 0.2], "quat": [0.7071067811865476, 0, 0, 0.7071067811865476],
-                "geoms": [{"type": "box", "size": [0.05, 0.05, 0.05]}],
-                "primitives": {"Corner": {"type": "point", "pos": [0.05, 0.0, 0.05]},
-                               "Top": {"type": "plane", "point": [0, 0, 0.05], "normal": [1, 0, 0]},
-                               "Tip": {"type": "point", "pos": [0, 0, 0]}}}],
+    "tool": [
+        {
+            "name": "Tool",
+            "robot": "iiwa7",
+            "frame": "flange",
+            "pos": [0, 0, 0.1],
+            "primitives": {"Tip": {"type": "point", "pos": [0, 0, 0.02]}},
+        }
+    ],
+    "object": [
+        {
+            "name": "Block",
+            "pos": [0.6, 0.0, 0.2],
+            "quat": [0.7071067811865476, 0, 0, 0.7071067811865476],
+            "geoms": [{"type": "box", "size": [0.05, 0.05, 0.05]}],
+            "primitives": {
+                "Corner": {"type": "point", "pos": [0.05, 0.0, 0.05]},
+                "Top": {"type": "plane", "point": [0, 0, 0.05], "normal": [1, 0, 0]},
+                "Tip": {"type": "point", "pos": [0, 0, 0]},
+            },
+        }
+    ],
     "allow": [["iiwa7/tool_col", "Block"]],
 }
 
@@ -37,8 +52,12 @@ def test_primitives_are_placed_in_the_world_or_their_robot_frame():
     with pytest.raises(ksmg.TaskFileError, match="'Tip' is ambiguous: write one of Tool.Tip, Block.Tip"):
         ksmg.parse_tasks("Constraints\nCoincident(Tip, Corner)\nStop Condition\ntime > 1\n", L.names)
     pos, _ = kin.system_frame_pose(L.system, L.q_start, "iiwa7", "flange")
-    (tk,) = ksmg.parse_tasks("Context\np := getWorldPosition(Tool.Tip)\nConstraints\nCoincident(Tool.Tip, Corner)\n"
-                             "Stop Condition\ntime > 1\n", L.names, start_poses=L.start_poses)
+    (tk,) = ksmg.parse_tasks(
+        "Context\np := getWorldPosition(Tool.Tip)\nConstraints\nCoincident(Tool.Tip, Corner)\n"
+        "Stop Condition\ntime > 1\n",
+        L.names,
+        start_poses=L.start_poses,
+    )
     assert np.linalg.norm(tk.variables["p"] - np.asarray(pos)) == pytest.approx(0.12)
 
 
@@ -54,28 +73,31 @@ def _broken(path, value):
     return d
 
 
-@pytest.mark.parametrize("path,value,message", [
-    (("robot",), [], "at least one [[robot]]"),
-    (("robot", 0, "model"), "robbie", "model must be a zoo robot"),
-    (("robot", 0, "base_pos"), [0, 0], "expected 3 finite numbers"),
-    (("robot", 0, "q_start"), [9.0] * 7, "outside the joint limits"),
-    (("robot", 0, "colour"), "red", "unknown keys ['colour']"),
-    (("tool", 0, "frame"), "wrist", "has no frame 'wrist'"),
-    (("tool", 0, "robot"), "ur5", "no robot 'ur5'"),
-    (("object", 0, "name"), "1block", "name must be an identifier"),
-    (("object", 0, "primitives", "Corner", "type"), "blob", "unknown primitive type 'blob'"),
-    (("object", 0, "primitives", "Corner", "pos"), [0, "a", 0], "expected 3 numbers"),
-    (("object", 0, "primitives", "Top", "normal"), [0, 0, 0], "a direction must be non-zero"),
-    (("object", 0, "primitives", "Top", "point"), KeyError, "missing keys ['point']"),
-    (("object", 0, "geoms", 0, "type"), "cone", "type must be one of"),
-    (("object", 0, "geoms", 0, "size"), [0.05, -1, 0.05], "positive finite"),
-    (("object", 0, "attach"), {"robot": "iiwa7", "frame": "flange"}, "attached object cannot have geoms"),
-    (("allow",), [["iiwa7/tool_col", "nothing/here"]], "unknown geoms ['nothing/here']"),
-    (("run",), {"cycle": -1.0}, "expected a positive finite number"),
-    (("run",), {"method": "newton"}, "method must be basic, fast or opt"),
-    (("run",), {"starts": 10**9}, "starts must be a whole number"),
-    (("extra",), 1, "unknown keys ['extra']"),
-])
+@pytest.mark.parametrize(
+    "path,value,message",
+    [
+        (("robot",), [], "at least one [[robot]]"),
+        (("robot", 0, "model"), "robbie", "model must be a zoo robot"),
+        (("robot", 0, "base_pos"), [0, 0], "expected 3 finite numbers"),
+        (("robot", 0, "q_start"), [9.0] * 7, "outside the joint limits"),
+        (("robot", 0, "colour"), "red", "unknown keys ['colour']"),
+        (("tool", 0, "frame"), "wrist", "has no frame 'wrist'"),
+        (("tool", 0, "robot"), "ur5", "no robot 'ur5'"),
+        (("object", 0, "name"), "1block", "name must be an identifier"),
+        (("object", 0, "primitives", "Corner", "type"), "blob", "unknown primitive type 'blob'"),
+        (("object", 0, "primitives", "Corner", "pos"), [0, "a", 0], "expected 3 numbers"),
+        (("object", 0, "primitives", "Top", "normal"), [0, 0, 0], "a direction must be non-zero"),
+        (("object", 0, "primitives", "Top", "point"), KeyError, "missing keys ['point']"),
+        (("object", 0, "geoms", 0, "type"), "cone", "type must be one of"),
+        (("object", 0, "geoms", 0, "size"), [0.05, -1, 0.05], "positive finite"),
+        (("object", 0, "attach"), {"robot": "iiwa7", "frame": "flange"}, "attached object cannot have geoms"),
+        (("allow",), [["iiwa7/tool_col", "nothing/here"]], "unknown geoms ['nothing/here']"),
+        (("run",), {"cycle": -1.0}, "expected a positive finite number"),
+        (("run",), {"method": "newton"}, "method must be basic, fast or opt"),
+        (("run",), {"starts": 10**9}, "starts must be a whole number"),
+        (("extra",), 1, "unknown keys ['extra']"),
+    ],
+)
 def test_scene_schema_errors_say_where(path, value, message):
     with pytest.raises(SceneFileError) as err:
         scene_from_dict(_broken(path, value), file="s.toml")

@@ -95,7 +95,9 @@ def test_lyapunov_bounds_follow_87():
     np.testing.assert_allclose(lo, [0.3, 2.0])
     np.testing.assert_allclose(hi, [0.5, 5.0])
     # b = 0: whole box; empty (87) (h below u_min with b > 0): the nearest point u_min
-    lo, hi = sontag.lyapunov_bounds(jnp.array([0.0, 2.0]), jnp.array([9.0, -4.0]), jnp.array([0.3, 0.1]), jnp.array([0.7, 5.0]))
+    lo, hi = sontag.lyapunov_bounds(
+        jnp.array([0.0, 2.0]), jnp.array([9.0, -4.0]), jnp.array([0.3, 0.1]), jnp.array([0.7, 5.0])
+    )
     np.testing.assert_allclose(lo, [0.3, 0.1])
     np.testing.assert_allclose(hi, [0.7, 0.1])
 
@@ -109,13 +111,22 @@ def test_cem_finds_the_minimum_of_a_known_quadratic():
     center = jnp.array([[0.45, 2.0], [0.6, 1.0], [0.35, 4.0]])
     w = jnp.array([[100.0, 1.0]])
     lo, hi = jnp.array([0.3, 0.1]), jnp.array([0.7, 5.0])
-    best, cost, _ = cem.cem(_quadratic(center, w), jnp.full((3, 2), 0.5) * jnp.array([1.0, 5.0]),
-                            jnp.full((3, 2), 1.0) * jnp.array([0.2, 2.5]), lo, hi, jax.random.PRNGKey(0), cfg)
+    best, cost, _ = cem.cem(
+        _quadratic(center, w),
+        jnp.full((3, 2), 0.5) * jnp.array([1.0, 5.0]),
+        jnp.full((3, 2), 1.0) * jnp.array([0.2, 2.5]),
+        lo,
+        hi,
+        jax.random.PRNGKey(0),
+        cfg,
+    )
     np.testing.assert_allclose(best, center, atol=2e-3)
     assert float(cost) < 1e-4
     # minimum outside the box: the box's nearest corner
     far = jnp.array([[0.9, -1.0]] * 3)
-    best, _, _ = cem.cem(_quadratic(far, w), jnp.full((3, 2), 0.5), jnp.full((3, 2), 0.2), lo, hi, jax.random.PRNGKey(1), cfg)
+    best, _, _ = cem.cem(
+        _quadratic(far, w), jnp.full((3, 2), 0.5), jnp.full((3, 2), 0.2), lo, hi, jax.random.PRNGKey(1), cfg
+    )
     np.testing.assert_allclose(best, [[0.7, 0.1]] * 3, atol=1e-6)
 
 
@@ -137,8 +148,10 @@ def test_cem_config_rejects_bad_values():
 
 def _independent_bounds(agent, z, cfg):
     """(87) recomputed without jcbp.phrc.sontag: split at true inputs, Lie derivatives, Sontag, cases."""
+
     def d(u):
         return np.asarray(qlmpvic.mean_delta(agent, z, jnp.asarray(u, z.dtype))) / cfg.dt_hl
+
     f, g1, g2 = d([0, 0]), d([1, 0]) - d([0, 0]), d([0, 1]) - d([0, 0])
     zz = np.asarray(z)
     grad = np.array([cfg.p1 * zz[0], 0.0, cfg.p2 * zz[2]])

@@ -37,8 +37,15 @@ def _moving_states():
         vr = float(human.reference(H, t + 1e-4) - human.reference(H, t - 1e-4)) / 2e-4
         for f in (5.0, 10.0, 15.0):
             x = xr - f / float(H.stiffness)
-            out.append(testbed.LowLevel(jnp.array(t), jnp.array(x), jnp.array(0.8 * vr), jnp.array(0.0),
-                                        jnp.array(f - float(H.damping) * 0.8 * vr)))
+            out.append(
+                testbed.LowLevel(
+                    jnp.array(t),
+                    jnp.array(x),
+                    jnp.array(0.8 * vr),
+                    jnp.array(0.0),
+                    jnp.array(f - float(H.damping) * 0.8 * vr),
+                )
+            )
     return out
 
 

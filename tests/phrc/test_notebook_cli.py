@@ -33,14 +33,18 @@ def test_notebook_executes_at_small_size(tmp_path):
     # small sizes: compile time dominates, so the kernel's XLA skips LLVM's backend optimisation
     os.environ["XLA_FLAGS"] = ((saved["XLA_FLAGS"] or "") + " --xla_backend_optimization_level=0").strip()
     try:
-        nbclient.NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
+        nbclient.NotebookClient(
+            nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+        ).execute()
     finally:
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-    shown = sum("image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
+    shown = sum(
+        "image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+    )
     assert shown >= 3  # the Sontag fields, the model fit and one user's session (Fig. 10), displayed
     res = json.loads((tmp_path / "qlmpvic_out" / "notebook.json").read_text())
     cmp = res["compare"]
@@ -51,6 +55,7 @@ def test_notebook_executes_at_small_size(tmp_path):
             assert row["mean"] > 0 and row["ci95"] >= 0 and len(row["per_seed"]) == 2
         assert 0.0 <= cmp["stats"][scen]["qlmpvic"]["mean_abs_force"]["win_frac_vs_mbrlc"]["mean"] <= 1.0
     # the notebook displays its figures (not only saves them): one image/png output per figure
-    pngs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
-            if "image/png" in o.get("data", {})]
+    pngs = [
+        o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if "image/png" in o.get("data", {})
+    ]
     assert len(pngs) == 5, len(pngs)  # Sontag fields, model fit, indicators (Fig. 8/11), session (Fig. 10), learning

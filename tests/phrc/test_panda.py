@@ -10,8 +10,6 @@ import numpy as np
 from jcbp.phrc import human, panda, session, testbed
 
 
-
-
 def test_panda_z_motion_matches_the_1dof_testbed_and_limits_hold():
     q0 = panda.initial_configuration()
     # force feedback without deadband and filter: then the force the impedance does not see (which the
@@ -21,7 +19,9 @@ def test_panda_z_motion_matches_the_1dof_testbed_and_limits_hold():
     h = human.make(noise_std=0.0)
     ctrl = session.fixed_controller()
     n_hl = 12  # 2 s: dwell and most of the first up stroke
-    z, u, log = jax.jit(lambda k: panda.run(ptb, ctrl.act, ctrl.impedance, None, h, k, n_hl, q0, 1))(jax.random.PRNGKey(0))
+    z, u, log = jax.jit(lambda k: panda.run(ptb, ctrl.act, ctrl.impedance, None, h, k, n_hl, q0, 1))(
+        jax.random.PRNGKey(0)
+    )
     _, log1, _ = session.run(tb, ctrl, None, h, jax.random.PRNGKey(0), n_hl // 5 + 1, learn=False, n_motions=1)
     n = n_hl * ptb.base.substeps
     z_panda = np.asarray(log["z"])[:n]

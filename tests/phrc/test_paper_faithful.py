@@ -46,7 +46,13 @@ def test_default_config_is_the_papers():
     assert (c.cem.samples, c.cem.iterations, c.cem.elites, c.cem.horizon, c.cem.smoothing) == (16, 3, 4, 7, 0.9)
     assert c.gamma == 1.0 and c.cem_gamma == 0.9
     assert c.lyapunov and not c.project_applied and c.sontag_band is None
-    assert (c.model_hidden, c.ensemble, c.actor_hidden, c.critic_hidden, c.n_h) == ((512,) * 5, 2, (64, 64), (128, 128), 5)
+    assert (c.model_hidden, c.ensemble, c.actor_hidden, c.critic_hidden, c.n_h) == (
+        (512,) * 5,
+        2,
+        (64, 64),
+        (128, 128),
+        5,
+    )
     with pytest.raises(ValueError):
         qlmpvic.QConfig(sontag_band=((0.5, 3.0), (0.4, 2.0)))  # lo > hi
 
@@ -79,9 +85,12 @@ def test_sarsa_target_uses_the_applied_projected_action():
     PROJECTED = _projected()
     z1 = _active_projection_state(agent, PROJECTED)
     u_applied = qlmpvic.act(agent, z1, PROJECTED)
-    expect = qlmpvic.stage_cost(z1, PROJECTED) + qlmpvic.critic_value(agent.critic, agent.norm, z1, u_applied, PROJECTED)
-    raw = qlmpvic.stage_cost(z1, PROJECTED) + qlmpvic.critic_value(agent.critic, agent.norm, z1,
-                                                                   qlmpvic.actor(agent, z1, PROJECTED), PROJECTED)
+    expect = qlmpvic.stage_cost(z1, PROJECTED) + qlmpvic.critic_value(
+        agent.critic, agent.norm, z1, u_applied, PROJECTED
+    )
+    raw = qlmpvic.stage_cost(z1, PROJECTED) + qlmpvic.critic_value(
+        agent.critic, agent.norm, z1, qlmpvic.actor(agent, z1, PROJECTED), PROJECTED
+    )
     got = qlmpvic.critic_target(agent, agent.critic, z1, PROJECTED)
     np.testing.assert_allclose(got, expect, rtol=1e-12)
     assert abs(float(got - raw)) > 1e-9
@@ -110,7 +119,9 @@ def test_sontag_band_clips_h_before_the_bounds():
 def test_fused_rollout_equals_each_member_alone():
     """models.ensemble_rollout (members × samples in one product) = each member's own rollout."""
     agent = _agent()
-    seqs = jax.random.uniform(jax.random.PRNGKey(1), (6, 3, 2), minval=jnp.array([0.3, 0.1]), maxval=jnp.array([0.7, 5.0]))
+    seqs = jax.random.uniform(
+        jax.random.PRNGKey(1), (6, 3, 2), minval=jnp.array([0.3, 0.1]), maxval=jnp.array([0.7, 5.0])
+    )
     z0 = jnp.array([0.1, 0.45, 4.0])
     zs = models.ensemble_rollout(agent.model, agent.norm, z0, seqs)
     for e in range(SMALL.ensemble):
@@ -156,7 +167,9 @@ def test_session_logs_the_box_from_the_model_in_use():
     cfg = dataclasses.replace(SMALL, lyapunov=False)  # the ablation logs its own model's box too
     ctrl = session.qlmpvic_controller(cfg)
     agent = _agent()
-    _, log, _ = jax.jit(lambda a, k: session.run(tb, ctrl, a, human.nominal(), k, 3, True, 1))(agent, jax.random.PRNGKey(0))
+    _, log, _ = jax.jit(lambda a, k: session.run(tb, ctrl, a, human.nominal(), k, 3, True, 1))(
+        agent, jax.random.PRNGKey(0)
+    )
     box = jax.vmap(lambda a, z: jnp.concatenate(qlmpvic.lyapunov_box(a, z, cfg)[:2]), in_axes=(None, 0))
     n_h = cfg.n_h
     np.testing.assert_allclose(log.box[:n_h], box(agent, log.z[:n_h]), atol=1e-9)
@@ -165,14 +178,21 @@ def test_session_logs_the_box_from_the_model_in_use():
     agent1, _ = qlmpvic.train(agent, qlmpvic.Batch(log.z[:n_h], log.u[:n_h], log.z_next[:n_h]), k2, cfg)
     np.testing.assert_allclose(log.box[n_h : 2 * n_h], box(agent1, log.z[n_h : 2 * n_h]), atol=1e-9)
     assert experiments.box_collapsed_fraction(log.box)[0] == pytest.approx(
-        float(np.mean(np.isclose(log.box[:, 0], log.box[:, 2]))))
+        float(np.mean(np.isclose(log.box[:, 0], log.box[:, 2])))
+    )
 
 
 def test_ci95_and_win_fraction():
     ci = experiments._ci95([1.0, 2.0, 3.0])
     assert ci["mean"] == pytest.approx(2.0) and ci["ci95"] == pytest.approx(4.302652729911275 / np.sqrt(3))
-    seed = lambda a, b: {"scenarios": {"s": {"mbrlc": {i: {"per_user": b} for i in experiments.INDICATORS},
-                                             "q": {i: {"per_user": a} for i in experiments.INDICATORS}}}}
+    seed = lambda a, b: {
+        "scenarios": {
+            "s": {
+                "mbrlc": {i: {"per_user": b} for i in experiments.INDICATORS},
+                "q": {i: {"per_user": a} for i in experiments.INDICATORS},
+            }
+        }
+    }
     st = experiments.statistics([seed([1.0, 5.0], [2.0, 2.0]), seed([1.0, 1.0], [2.0, 2.0])])
     w = st["s"]["q"]["mean_abs_force"]["win_frac_vs_mbrlc"]
     assert w["per_seed"] == [0.5, 1.0]
@@ -183,7 +203,9 @@ def test_sontag_h_depends_on_the_ratio_p2_over_p1_not_on_their_scale():
     """At the published P₁, P₂ the term β² q(β) of (31) is negligible against a², so h ≈ −2ab/β for
     a > 0 (0 for a < 0): unchanged when P₁ and P₂ are scaled together, changed when their ratio is."""
     rng = np.random.default_rng(0)
-    z = jnp.asarray(np.stack([rng.uniform(-0.6, 0.6, 200), rng.uniform(-0.05, 0.05, 200), rng.uniform(-20, 20, 200)], -1))
+    z = jnp.asarray(
+        np.stack([rng.uniform(-0.6, 0.6, 200), rng.uniform(-0.05, 0.05, 200), rng.uniform(-20, 20, 200)], -1)
+    )
     f, g1, g2 = experiments.analytic_fields(z, 300.0, 15.0, 1.5)
 
     def h(p1, p2):

@@ -52,7 +52,13 @@ def test_valid_targets_satisfy_the_pose_to_tolerance_and_the_limits_exactly():
             q = np.asarray(r.q[k, i])
             p, qu = kin.frame_pose(ROBOT, q, TCP)
             assert np.linalg.norm(np.asarray(p) - np.asarray(pos[k])) < 2 * TOL
-            assert min(np.linalg.norm(np.asarray(qu) - np.asarray(quat[k])), np.linalg.norm(np.asarray(qu) + np.asarray(quat[k]))) < 4 * TOL
+            assert (
+                min(
+                    np.linalg.norm(np.asarray(qu) - np.asarray(quat[k])),
+                    np.linalg.norm(np.asarray(qu) + np.asarray(quat[k])),
+                )
+                < 4 * TOL
+            )
     assert np.all(np.asarray(r.q) >= ROBOT.q_min) and np.all(np.asarray(r.q) <= ROBOT.q_max)
     assert np.all(np.asarray(r.in_limits)) and np.all(np.asarray(r.limit_margin) >= 0)
     conv = np.asarray(r.converged)
@@ -98,8 +104,9 @@ def test_starts_are_deterministic_for_a_key_inside_the_box_and_low_discrepancy()
         assert not np.array_equal(a, c) and np.all(a >= lo) and np.all(a <= hi)
     # quasi-random starts cover the box more evenly than uniform ones (1-D bin counts of 2000 starts)
     spread = lambda x: np.std(np.histogram(x[:, 0], bins=20, range=(lo[0], hi[0]))[0])  # noqa: E731
-    assert spread(np.asarray(search.starts(SYSTEM, 2000, jax.random.key(0), "halton"))) < \
-        spread(np.asarray(search.starts(SYSTEM, 2000, jax.random.key(0), "uniform")))
+    assert spread(np.asarray(search.starts(SYSTEM, 2000, jax.random.key(0), "halton"))) < spread(
+        np.asarray(search.starts(SYSTEM, 2000, jax.random.key(0), "uniform"))
+    )
 
 
 def test_bad_input_is_rejected():
@@ -121,11 +128,20 @@ def test_bad_input_is_rejected():
 def _fake(q, valid, distance, margin=None):
     n = len(valid)
     z = np.zeros(n)
-    return search.ApproachResult(q=np.asarray(q, float), start=np.asarray(q, float), converged=np.asarray(valid),
-                                 error=z, iterations=z, in_limits=np.ones(n, bool),
-                                 limit_margin=np.asarray(margin if margin is not None else z), manipulability=z,
-                                 distance=np.asarray(distance, float), min_distance=z + 1, collision_free=np.ones(n, bool),
-                                 valid=np.asarray(valid))
+    return search.ApproachResult(
+        q=np.asarray(q, float),
+        start=np.asarray(q, float),
+        converged=np.asarray(valid),
+        error=z,
+        iterations=z,
+        in_limits=np.ones(n, bool),
+        limit_margin=np.asarray(margin if margin is not None else z),
+        manipulability=z,
+        distance=np.asarray(distance, float),
+        min_distance=z + 1,
+        collision_free=np.ones(n, bool),
+        valid=np.asarray(valid),
+    )
 
 
 def test_selection_ranks_valid_targets_counts_near_duplicates_once_and_retries_planning():

@@ -173,7 +173,16 @@ def test_bad_input_is_refused_at_the_boundary():
         ik(pos, quat, q0=np.zeros((P, 4, 3)))
     with pytest.raises(ValueError, match="fewer than keep"):
         ik(pos, quat, q0=np.zeros((1, robot.dof)))
-    for bad in (dict(starts=0), dict(keep=100), dict(tol_pos=-1.0), dict(up=0.5), dict(backend="cuda"),
-                dict(block=100), dict(first_iters=100), dict(lam0=1e9), dict(starts=True)):
+    for bad in (
+        dict(starts=0),
+        dict(keep=100),
+        dict(tol_pos=-1.0),
+        dict(up=0.5),
+        dict(backend="cuda"),
+        dict(block=100),
+        dict(first_iters=100),
+        dict(lam0=1e9),
+        dict(starts=True),
+    ):
         with pytest.raises(ValueError):
             search.IKOptions(**bad)

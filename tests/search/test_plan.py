@@ -19,10 +19,13 @@ RESOLUTION = 0.01  # [rad] checking resolution
 BATCH = 256  # scene_distances is compiled once for this batch size
 
 IIWA = kin.load("iiwa7")
-SCENE = kin.Scene(kin.System((IIWA,)), (
-    kin.Obstacle("ball", "sphere", (0.12,), pos=(0.5, 0.0, 0.6)),
-    kin.Obstacle("pole", "capsule", (0.06, 0.25), pos=(-0.45, 0.0, 0.35)),
-))
+SCENE = kin.Scene(
+    kin.System((IIWA,)),
+    (
+        kin.Obstacle("ball", "sphere", (0.12,), pos=(0.5, 0.0, 0.6)),
+        kin.Obstacle("pole", "capsule", (0.06, 0.25), pos=(-0.45, 0.0, 0.35)),
+    ),
+)
 HOME = np.asarray(kin.home(IIWA))
 Q_START = HOME + np.array([-1.2, 0, 0, 0, 0, 0, 0])  # the arm turned to the right of the ball …
 Q_GOAL = HOME + np.array([1.2, 0, 0, 0, 0, 0, 0])  # … and to its left; halfway it passes through it
@@ -37,9 +40,9 @@ def scene_distances(q):
     q = np.atleast_2d(q)
     out = []
     for i in range(0, len(q), BATCH):
-        chunk = q[i:i + BATCH]
+        chunk = q[i : i + BATCH]
         pad = np.concatenate([chunk, np.repeat(chunk[-1:], BATCH - len(chunk), axis=0)])
-        out.append(np.asarray(_batched(pad))[:len(chunk)])
+        out.append(np.asarray(_batched(pad))[: len(chunk)])
     return np.concatenate(out)
 
 
@@ -106,8 +109,14 @@ def test_time_parameterisation_respects_robot_limits_and_reaches_goal(path):
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.integers(2, 6), st.integers(1, 4), st.floats(0.05, 3.0), st.floats(0.2, 20.0), st.integers(0, 2**31),
-       st.sampled_from([0.004, 0.01, 0.05]))
+@given(
+    st.integers(2, 6),
+    st.integers(1, 4),
+    st.floats(0.05, 3.0),
+    st.floats(0.2, 20.0),
+    st.integers(0, 2**31),
+    st.sampled_from([0.004, 0.01, 0.05]),
+)
 def test_time_parameterisation_stays_within_limits_for_trapezoids_and_triangles(k, dof, v, a, seed, dt):
     rng = np.random.default_rng(seed)
     q = np.cumsum(rng.normal(0, 0.5, (k, dof)) * (rng.random((k, dof)) < 0.8), axis=0)
@@ -152,11 +161,13 @@ def cage_scene():
     r, gap, cx, cy, z = 0.02, 0.02, 0.0, 0.75, 0.23
     hx, hy = 0.45 + gap + r, 0.32 + gap + r
     along_x, along_y = (0.7071068, 0.0, 0.7071068, 0.0), (0.7071068, 0.7071068, 0.0, 0.0)
-    ring = (kin.Obstacle("south", "capsule", (r, hx), pos=(cx, cy - hy, z), quat=along_x),
-            kin.Obstacle("north", "capsule", (r, hx), pos=(cx, cy + hy, z), quat=along_x),
-            kin.Obstacle("west", "capsule", (r, hy), pos=(cx - hx, cy, z), quat=along_y),
-            kin.Obstacle("east", "capsule", (r, hy), pos=(cx + hx, cy, z), quat=along_y),
-            kin.Obstacle("crate", "box", (0.2, 0.1, 0.1), pos=(0.0, -0.55, z)))
+    ring = (
+        kin.Obstacle("south", "capsule", (r, hx), pos=(cx, cy - hy, z), quat=along_x),
+        kin.Obstacle("north", "capsule", (r, hx), pos=(cx, cy + hy, z), quat=along_x),
+        kin.Obstacle("west", "capsule", (r, hy), pos=(cx - hx, cy, z), quat=along_y),
+        kin.Obstacle("east", "capsule", (r, hy), pos=(cx + hx, cy, z), quat=along_y),
+        kin.Obstacle("crate", "box", (0.2, 0.1, 0.1), pos=(0.0, -0.55, z)),
+    )
     return kin.Scene(kin.System((base,)), ring), np.zeros(3), np.array([cx, cy, 0.0])
 
 

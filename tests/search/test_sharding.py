@@ -62,7 +62,9 @@ APPROACH = HEAD + textwrap.dedent("""
 def _run(script, *args):
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
     env["JAX_PLATFORMS"] = "cpu"
-    out = subprocess.run([sys.executable, "-c", script, *args], check=False, capture_output=True, text=True, env=env, timeout=900)
+    out = subprocess.run(
+        [sys.executable, "-c", script, *args], check=False, capture_output=True, text=True, env=env, timeout=900
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     return out.stdout
 

@@ -47,8 +47,9 @@ def _log(system, e=None):
     t = np.arange(S) * T
     q = 0.3 * np.sin(np.outer(t, np.arange(1, n + 1))) + 0.01 * np.arange(n)  # every joint its own curve
     qd = np.gradient(q, T, axis=0)
-    return SimpleNamespace(t=t, q=q, qd=qd, qdd=np.gradient(qd, T, axis=0),
-                           e=rng.normal(size=(S, 1)) if e is None else e)
+    return SimpleNamespace(
+        t=t, q=q, qd=qd, qdd=np.gradient(qd, T, axis=0), e=rng.normal(size=(S, 1)) if e is None else e
+    )
 
 
 def test_joints_figure_legend_names_each_curve_and_the_curve_plots_that_joint():
@@ -78,8 +79,10 @@ def task_fig():
     target = Point(np.array([0.5, 0.0, 0.6]))
     tcp = Point(np.zeros(3), poc=("iiwa7", "tcp"))
     elbow_v = task.link_velocity(("iiwa7", "elbow"), [0, 1, 0], upper=0.3, lower=-0.3)
-    levels = [[task.self_collision(system, "iiwa7"), task.joint_velocity_limits(system, "iiwa7"), elbow_v],
-              [task.coincident(tcp, target)]]
+    levels = [
+        [task.self_collision(system, "iiwa7"), task.joint_velocity_limits(system, "iiwa7"), elbow_v],
+        [task.coincident(tcp, target)],
+    ]
     ro = sim.Rollout(system, levels, T=T)
     m = sum(c.dim for c in ro.constraints)
     rng = np.random.default_rng(1)

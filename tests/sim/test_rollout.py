@@ -62,10 +62,25 @@ def test_torque_level_with_the_exact_plant_equals_acceleration_level_and_a_heavi
     u_r = −k q̇ (Tab. 4.1); a plant 10 % heavier than the model accelerates 1/1.1 as much."""
     system, target, q_d, q0 = setup
     g = task.Gains(K=100.0, D=20.0)
-    acc = sim.Rollout(system, [[target]], T=T, control="acceleration", gains=g, metric="mass",
-                      u_ref=sim.damping_reference(20.0, "acceleration"))
-    tor = sim.Rollout(system, [[target]], T=T, control="torque", gains=g, metric="inverse_mass",
-                      u_ref=sim.damping_reference(20.0, "torque"), torque_limits=False)
+    acc = sim.Rollout(
+        system,
+        [[target]],
+        T=T,
+        control="acceleration",
+        gains=g,
+        metric="mass",
+        u_ref=sim.damping_reference(20.0, "acceleration"),
+    )
+    tor = sim.Rollout(
+        system,
+        [[target]],
+        T=T,
+        control="torque",
+        gains=g,
+        metric="inverse_mass",
+        u_ref=sim.damping_reference(20.0, "torque"),
+        torque_limits=False,
+    )
     la, _ = acc(q0, steps=STEPS)
     lt, _ = tor(q0, steps=STEPS)
     np.testing.assert_allclose(lt.q, la.q, atol=1e-9)
@@ -73,12 +88,23 @@ def test_torque_level_with_the_exact_plant_equals_acceleration_level_and_a_heavi
     M0, h0 = kin.mass_matrix_and_bias(system.robots[0], lt.q[3], lt.qd[3])
     np.testing.assert_allclose(lt.tau[3], np.asarray(M0) @ lt.qdd[3] + np.asarray(h0), atol=1e-8)
     heavy = kin.System((system.robots[0].with_mass_scale(1.1),))
-    plant = sim.Rollout(system, [[target]], T=T, control="torque", gains=g, metric="inverse_mass",
-                        u_ref=sim.damping_reference(20.0, "torque"), torque_limits=False, plant=heavy)
+    plant = sim.Rollout(
+        system,
+        [[target]],
+        T=T,
+        control="torque",
+        gains=g,
+        metric="inverse_mass",
+        u_ref=sim.damping_reference(20.0, "torque"),
+        torque_limits=False,
+        plant=heavy,
+    )
     lp, _ = plant(q0, steps=2)
     # first cycle from rest: M_p = 1.1 M and h_p = 1.1 h, so q̈_p = (τ − 1.1 h)/(1.1 M) = (u − 0.1 h)/1.1 M
     M, h = kin.mass_matrix_and_bias(system.robots[0], q0, np.zeros(6))
-    np.testing.assert_allclose(lp.qdd[0], np.linalg.solve(1.1 * np.asarray(M), lp.u[0] - 0.1 * np.asarray(h)), atol=1e-9)
+    np.testing.assert_allclose(
+        lp.qdd[0], np.linalg.solve(1.1 * np.asarray(M), lp.u[0] - 0.1 * np.asarray(h)), atol=1e-9
+    )
 
 
 def test_mass_scale_scales_mass_matrix_and_bias_forces():

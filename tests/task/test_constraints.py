@@ -32,73 +32,137 @@ def _cases():
     beam = task.Line([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], poc=("iiwa7", "flange"))
     moving = task.Point(np.zeros(3), motion=_circle)
     plane = task.Plane([0.4, 0.0, 0.3], [0.2, 0.1, 1.0])
-    yield "iiwa7", iiwa, [
-        task.coincident(tcp, moving),
-        task.point_on_line(moving, beam),
-        task.signed_distance(tcp, plane, 0.0, 0.5),
-        task.signed_distance(tcp, plane, 0.1, 0.1),
-        task.inside_sphere(tcp, task.Sphere(np.zeros(3), 0.1, motion=_circle), radius=lambda t: 0.1 + 0.05 * jnp.sin(t)),
-        task.angle_line_plane(beam, plane, np.pi / 3),
-        task.cartesian_pose(("iiwa7", "flange"), lambda t: jnp.array([0.5, 0.0, 0.5 + 0.1 * t]),
-                            lambda t: jnp.array([jnp.cos(0.3 * t), jnp.sin(0.3 * t), 0.0, 0.0])),
-        task.joint_target(iiwa, "iiwa7", lambda t: jnp.sin(t) * jnp.ones(7)),
-        task.link_position(("iiwa7", "elbow"), [0, 1, 0], -0.5, 0.5),
-    ]
+    yield (
+        "iiwa7",
+        iiwa,
+        [
+            task.coincident(tcp, moving),
+            task.point_on_line(moving, beam),
+            task.signed_distance(tcp, plane, 0.0, 0.5),
+            task.signed_distance(tcp, plane, 0.1, 0.1),
+            task.inside_sphere(
+                tcp, task.Sphere(np.zeros(3), 0.1, motion=_circle), radius=lambda t: 0.1 + 0.05 * jnp.sin(t)
+            ),
+            task.angle_line_plane(beam, plane, np.pi / 3),
+            task.cartesian_pose(
+                ("iiwa7", "flange"),
+                lambda t: jnp.array([0.5, 0.0, 0.5 + 0.1 * t]),
+                lambda t: jnp.array([jnp.cos(0.3 * t), jnp.sin(0.3 * t), 0.0, 0.0]),
+            ),
+            task.joint_target(iiwa, "iiwa7", lambda t: jnp.sin(t) * jnp.ones(7)),
+            task.link_position(("iiwa7", "elbow"), [0, 1, 0], -0.5, 0.5),
+        ],
+    )
     drill = task.Cylinder([0, 0, 0.02], [0, 0, 1], radius=0.005, height=0.04, poc=("iiwa7", "flange"))
     edge = task.Segment([0.5, -0.01, 0.3], [0.5, 0.01, 0.3])
     surface = task.Plane([0.5, 0.0, 0.3], [1.0, 0.0, 0.0])
-    yield "deburring", iiwa, [
-        *task.tangent(drill, surface, edge),
-        task.parallel(beam, task.Segment(np.zeros(3), np.ones(3), motion=lambda t: (jnp.zeros(3), jnp.array([1.0, t, 0.5])))),
-        task.link_velocity(("iiwa7", "elbow"), [0, 1, 0], 0.35),
-        task.joint_velocity_limits(iiwa, "iiwa7"),
-    ]
+    yield (
+        "deburring",
+        iiwa,
+        [
+            *task.tangent(drill, surface, edge),
+            task.parallel(
+                beam, task.Segment(np.zeros(3), np.ones(3), motion=lambda t: (jnp.zeros(3), jnp.array([1.0, t, 0.5])))
+            ),
+            task.link_velocity(("iiwa7", "elbow"), [0, 1, 0], 0.35),
+            task.joint_velocity_limits(iiwa, "iiwa7"),
+        ],
+    )
     weld = _welding_system()
     torch_axis = task.Line([0, 0, 0], [0, 0, 1], poc=("kr6r900", "tcp"))
     seam_plane = task.Plane([0, 0, 0], [0, 0, 1], poc=("dkp400", "table_centre"))
     seam_point = task.Point(np.zeros(3), poc=("dkp400", "table_centre"))
-    yield "welding", weld, [
-        task.coincident(task.Point([0, 0, 0], poc=("kr6r900", "tcp")), seam_point),
-        task.angle_line_plane(torch_axis, seam_plane, np.pi / 3),
-        task.joint_position_limits(weld, "dkp400"),
-    ]
+    yield (
+        "welding",
+        weld,
+        [
+            task.coincident(task.Point([0, 0, 0], poc=("kr6r900", "tcp")), seam_point),
+            task.angle_line_plane(torch_axis, seam_plane, np.pi / 3),
+            task.joint_position_limits(weld, "dkp400"),
+        ],
+    )
     agilus = kin.System((kin.load("kr6r900"),))
     laser = task.Line([0, 0, 0], [0, 0, 1], poc=("kr6r900", "tcp"))
-    yield "kr6r900", agilus, [
-        task.point_on_line(task.Point([0.6, 0.1, 0.2]), laser),
-        task.coincident_frames(task.Frame([0.0, 0.0, 0.05], [0.9, 0.1, -0.2, 0.3], poc=("kr6r900", "flange")),
-                               task.Frame(np.zeros(3), np.array([1.0, 0, 0, 0]),
-                                          motion=lambda t: (_circle(t), jnp.array([jnp.cos(t), 0.0, jnp.sin(t), 0.0])))),
-        task.link_velocity(("kr6r900", "elbow"), [1, 0, 0], 0.5, -0.5),
-        task.joint_acceleration_limits(agilus, "kr6r900"),
-    ]
+    yield (
+        "kr6r900",
+        agilus,
+        [
+            task.point_on_line(task.Point([0.6, 0.1, 0.2]), laser),
+            task.coincident_frames(
+                task.Frame([0.0, 0.0, 0.05], [0.9, 0.1, -0.2, 0.3], poc=("kr6r900", "flange")),
+                task.Frame(
+                    np.zeros(3),
+                    np.array([1.0, 0, 0, 0]),
+                    motion=lambda t: (_circle(t), jnp.array([jnp.cos(t), 0.0, jnp.sin(t), 0.0])),
+                ),
+            ),
+            task.link_velocity(("kr6r900", "elbow"), [1, 0, 0], 0.5, -0.5),
+            task.joint_acceleration_limits(agilus, "kr6r900"),
+        ],
+    )
     multi = cases.equal_distances.system()  # 3.4.1-B: 17 + 2 + 6 DoF
-    yield "3.4.1-B", multi, [
-        *cases.equal_distances.constraints(multi),
-        task.coincident_frames(task.Frame(np.zeros(3), [1.0, 0, 0, 0], poc=("mobile_dual_iiwa", "left_tcp")),
-                               task.Frame([0.0, 0.1, 0.0], [0.0, 1.0, 0, 0], poc=("kr6r900", "tcp"))),
-        task.joint_target(multi, "mobile_dual_iiwa", lambda t: jnp.full(17, jnp.sin(t))),
-    ]
+    yield (
+        "3.4.1-B",
+        multi,
+        [
+            *cases.equal_distances.constraints(multi),
+            task.coincident_frames(
+                task.Frame(np.zeros(3), [1.0, 0, 0, 0], poc=("mobile_dual_iiwa", "left_tcp")),
+                task.Frame([0.0, 0.1, 0.0], [0.0, 1.0, 0, 0], poc=("kr6r900", "tcp")),
+            ),
+            task.joint_target(multi, "mobile_dual_iiwa", lambda t: jnp.full(17, jnp.sin(t))),
+        ],
+    )
     dual = kin.System((kin.load("mobile_dual_iiwa"), kin.load("dkp400", base_pos=[1.5, 0, 0]).renamed("table")))
     centre = task.Point(np.zeros(3), poc=("table", "table_centre"))
-    yield "mobile_dual", dual, [
-        task.equal_distances([task.Point(np.zeros(3), poc=("mobile_dual_iiwa", "left_tcp")),
-                              task.Point(np.zeros(3), poc=("mobile_dual_iiwa", "right_tcp"))], centre),
-        task.link_position(("mobile_dual_iiwa", "left_elbow"), [0, 1, 0], 0.6, 0.85),
-    ]
+    yield (
+        "mobile_dual",
+        dual,
+        [
+            task.equal_distances(
+                [
+                    task.Point(np.zeros(3), poc=("mobile_dual_iiwa", "left_tcp")),
+                    task.Point(np.zeros(3), poc=("mobile_dual_iiwa", "right_tcp")),
+                ],
+                centre,
+            ),
+            task.link_position(("mobile_dual_iiwa", "left_elbow"), [0, 1, 0], 0.6, 0.85),
+        ],
+    )
 
 
 CASES = list(_cases())
 
 
-BUILT_INS = {"coincident", "point_on_line", "signed_distance", "point_on_plane", "inside_sphere", "angle_line_plane",
-             "equal_distances", "cartesian_pose", "coincident_frames", "joint_target", "joint_position_limits",
-             "joint_velocity_limits", "joint_acceleration_limits", "link_velocity", "link_position", "parallel",
-             "tangent_eq", "tangent_iq", "self_collision", "collision"}
+BUILT_INS = {
+    "coincident",
+    "point_on_line",
+    "signed_distance",
+    "point_on_plane",
+    "inside_sphere",
+    "angle_line_plane",
+    "equal_distances",
+    "cartesian_pose",
+    "coincident_frames",
+    "joint_target",
+    "joint_position_limits",
+    "joint_velocity_limits",
+    "joint_acceleration_limits",
+    "link_velocity",
+    "link_position",
+    "parallel",
+    "tangent_eq",
+    "tangent_iq",
+    "self_collision",
+    "collision",
+}
 
 
 def test_the_finite_difference_cases_cover_every_built_in_constraint():
-    covered = {c.name for _, _, cons in CASES for c in cons} | {"self_collision", "collision"}  # own tests (collision: tests/kin/test_scene.py)
+    covered = {c.name for _, _, cons in CASES for c in cons} | {
+        "self_collision",
+        "collision",
+    }  # own tests (collision: tests/kin/test_scene.py)
     assert BUILT_INS <= covered, BUILT_INS - covered
     systems = {label: sys_.dof for label, sys_, _ in CASES}
     assert {"iiwa7": 7, "kr6r900": 6, "welding": 8, "3.4.1-B": 25}.items() <= systems.items()
@@ -144,15 +208,20 @@ def test_self_collision_rows_are_mjx_distances_with_autodiff_jacobians():
     ev = jax.jit(lambda x: task.evaluate(system, [c], x, 0.0))
     fd = np.stack([(ev(q + H_Q * e) - ev(q - H_Q * e)) / (2 * H_Q) for e in np.eye(7)], axis=1)
     np.testing.assert_allclose(lin.J_c, fd, atol=TOL_FD)
-    assert c.kind == task.INEQUALITY and np.all(c.lower == 0.02) and c.dim == len(kin.collision_pairs(system.robots[0])[0])
+    assert (
+        c.kind == task.INEQUALITY and np.all(c.lower == 0.02) and c.dim == len(kin.collision_pairs(system.robots[0])[0])
+    )
 
 
 def test_sphere_distance_matches_the_analytic_jacobian_341():
     """(3.41): J_c = (P − P_d)ᵀ/‖P − P_d‖ J_v and e_t = −(P − P_d)ᵀ Ṗ_d/‖P − P_d‖ − ḋ_d."""
     system = _iiwa_system()
     robot = system.robots[0]
-    c = task.inside_sphere(task.Point(np.zeros(3), poc=("iiwa7", "tcp")),
-                           task.Sphere(np.zeros(3), 0.1, motion=_circle), radius=lambda t: 0.1 + 0.05 * jnp.sin(t))
+    c = task.inside_sphere(
+        task.Point(np.zeros(3), poc=("iiwa7", "tcp")),
+        task.Sphere(np.zeros(3), 0.1, motion=_circle),
+        radius=lambda t: 0.1 + 0.05 * jnp.sin(t),
+    )
     q, t = np.linspace(-0.3, 0.9, 7), 0.5
     lin = task.linearise(system, [c], q, t)
     P, _ = kin.frame_pose(robot, q, "tcp")
@@ -184,8 +253,10 @@ def test_multi_robot_equal_distances_match_the_analytic_terms_of_341b():
     E_q = np.zeros((3, system.dof))
     E_q[0, i_table] = 1.0
     np.testing.assert_allclose(lin.E_q, E_q, atol=1e-15)
-    P = {f: np.asarray(kin.system_frame_pose(system, q, r, f)[0])
-         for r, f in [("mobile_dual_iiwa", "left_tcp"), ("mobile_dual_iiwa", "right_tcp"), ("dkp400", "table_centre")]}
+    P = {
+        f: np.asarray(kin.system_frame_pose(system, q, r, f)[0])
+        for r, f in [("mobile_dual_iiwa", "left_tcp"), ("mobile_dual_iiwa", "right_tcp"), ("dkp400", "table_centre")]
+    }
     d11, d12 = P["left_tcp"] - P["table_centre"], P["right_tcp"] - P["table_centre"]
     Ep11 = np.zeros((3, 6))
     Ep11[1, :3] = d11 / np.linalg.norm(d11)
@@ -205,7 +276,10 @@ def test_frame_on_a_poc_composes_offset_and_rotation_and_rejects_bad_quaternions
     system = _iiwa_system()
     robot = system.robots[0]
     q = np.linspace(-0.4, 0.7, 7)
-    local_pos, local_quat = np.array([0.01, -0.02, 0.1]), np.array([0.8, 0.2, -0.3, 0.1]) / np.linalg.norm([0.8, 0.2, -0.3, 0.1])
+    local_pos, local_quat = (
+        np.array([0.01, -0.02, 0.1]),
+        np.array([0.8, 0.2, -0.3, 0.1]) / np.linalg.norm([0.8, 0.2, -0.3, 0.1]),
+    )
     pos, quat = kin.frame_pose(robot, q, "flange")
     R = np.asarray(kin.quat_to_mat(quat))
     want_pos = np.asarray(pos) + R @ local_pos
@@ -298,8 +372,11 @@ def test_bounds_on_velocity_need_an_inequality():
     with pytest.raises(TypeError, match="Sphere"):
         task.tangent(task.Cylinder(np.zeros(3), [0, 0, 1], 0.01, 0.1), task.Sphere(np.zeros(3), 1.0), None)
     with pytest.raises(ValueError, match="longer than the cylinder"):
-        task.tangent(task.Cylinder(np.zeros(3), [0, 0, 1], 0.01, 0.1), task.Plane(np.zeros(3), [1, 0, 0]),
-                     task.Segment(np.zeros(3), [0, 0.2, 0]))
+        task.tangent(
+            task.Cylinder(np.zeros(3), [0, 0, 1], 0.01, 0.1),
+            task.Plane(np.zeros(3), [1, 0, 0]),
+            task.Segment(np.zeros(3), [0, 0.2, 0]),
+        )
     with pytest.raises(ValueError, match="zero length"):
         task.Segment(np.ones(3), np.ones(3))
 

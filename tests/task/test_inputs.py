@@ -11,11 +11,18 @@ Q0 = np.asarray(kin.home(SYSTEM.robots[0]))
 LEVELS = [[task.joint_position_limits(SYSTEM, "iiwa7")]]
 
 
-@pytest.mark.parametrize("kw, match", [
-    (dict(K=-10.0), r"Gains.K must be finite and ≥ 0"), (dict(K=np.nan), "Gains.K"), (dict(K=np.inf), "Gains.K"),
-    (dict(D=-1.0), "Gains.D"), (dict(v_max=0.0), r"Gains.v_max must be > 0 \(inf for no limit\)"),
-    (dict(a_max=-np.inf), "Gains.a_max"), (dict(K=np.array([1.0, -2.0])), "Gains.K"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(K=-10.0), r"Gains.K must be finite and ≥ 0"),
+        (dict(K=np.nan), "Gains.K"),
+        (dict(K=np.inf), "Gains.K"),
+        (dict(D=-1.0), "Gains.D"),
+        (dict(v_max=0.0), r"Gains.v_max must be > 0 \(inf for no limit\)"),
+        (dict(a_max=-np.inf), "Gains.a_max"),
+        (dict(K=np.array([1.0, -2.0])), "Gains.K"),
+    ],
+)
 def test_gains_out_of_range_are_refused(kw, match):
     with pytest.raises(ValueError, match=match):
         task.Gains(**kw)
@@ -29,12 +36,15 @@ def test_gains_that_are_not_real_numbers_are_type_errors():
     task.Gains(K=0.0, v_max=np.inf)  # the edges of the ranges are fine
 
 
-@pytest.mark.parametrize("q, qd, exc, match", [
-    (["a"] * 7, None, TypeError, "q must hold real numbers"),
-    (np.full(7, np.nan), None, ValueError, r"q has non-finite entries at \[0, 1, 2, 3, 4, 5, 6\]"),
-    (np.zeros(6), None, ValueError, r"q has shape \(6,\); the system has 7 DoF"),
-    (None, np.zeros(3), ValueError, r"qd has shape \(3,\); the system has 7 DoF"),
-])
+@pytest.mark.parametrize(
+    "q, qd, exc, match",
+    [
+        (["a"] * 7, None, TypeError, "q must hold real numbers"),
+        (np.full(7, np.nan), None, ValueError, r"q has non-finite entries at \[0, 1, 2, 3, 4, 5, 6\]"),
+        (np.zeros(6), None, ValueError, r"q has shape \(6,\); the system has 7 DoF"),
+        (None, np.zeros(3), ValueError, r"qd has shape \(3,\); the system has 7 DoF"),
+    ],
+)
 def test_to_problem_names_a_bad_state(q, qd, exc, match):
     q = Q0 if q is None else q
     qd = np.zeros(7) if qd is None else qd
@@ -42,14 +52,20 @@ def test_to_problem_names_a_bad_state(q, qd, exc, match):
         task.to_problem(SYSTEM, LEVELS, q, qd, 0.0, control="acceleration")
 
 
-@pytest.mark.parametrize("kw, exc, match", [
-    (dict(iters="many"), ValueError, "iters must be a whole number"), (dict(iters=0), ValueError, "iters"),
-    (dict(d_safe=-1000.0), ValueError, r"d_safe = -1000.0 is out of range: d_safe ≥ 0"),
-    (dict(gain=np.nan), ValueError, "gain = nan"), (dict(step="x"), TypeError, "step must be a number"),
-    (dict(centring=-1.0), ValueError, "centring"), (dict(max_iter=2**31), ValueError, "max_iter must be"),
-    (dict(q_current=["a"] * 7), TypeError, "q_current must be 7 numbers"),
-    (dict(q_current=np.full(7, np.inf)), ValueError, "non-finite"),
-])
+@pytest.mark.parametrize(
+    "kw, exc, match",
+    [
+        (dict(iters="many"), ValueError, "iters must be a whole number"),
+        (dict(iters=0), ValueError, "iters"),
+        (dict(d_safe=-1000.0), ValueError, r"d_safe = -1000.0 is out of range: d_safe ≥ 0"),
+        (dict(gain=np.nan), ValueError, "gain = nan"),
+        (dict(step="x"), TypeError, "step must be a number"),
+        (dict(centring=-1.0), ValueError, "centring"),
+        (dict(max_iter=2**31), ValueError, "max_iter must be"),
+        (dict(q_current=["a"] * 7), TypeError, "q_current must be 7 numbers"),
+        (dict(q_current=np.full(7, np.inf)), ValueError, "non-finite"),
+    ],
+)
 def test_approach_constructor_refuses_bad_options(kw, exc, match):
     with pytest.raises(exc, match=match):
         search.Approach(SYSTEM, LEVELS, check_collision=False, **kw)

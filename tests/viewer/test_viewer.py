@@ -14,13 +14,23 @@ import pytest
 
 DATA = Path(__file__).resolve().parents[2] / "examples" / "own_robot"
 CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
-FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--enable-unsafe-swiftshader", "--window-size=1100,800")  # WebGL on SwiftShader (no GPU)
+FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--enable-unsafe-swiftshader",
+    "--window-size=1100,800",
+)  # WebGL on SwiftShader (no GPU)
 TIP = "three_link/link3/0"
 
-pytestmark = pytest.mark.skipif(CHROMIUM is None or DRIVER is None,
-                                reason="Debian's chromium and chromium-driver (make test installs them)")
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None or DRIVER is None, reason="Debian's chromium and chromium-driver (make test installs them)"
+)
 
 
 def _free_port():
@@ -35,8 +45,15 @@ def _motion(tmp_path, loaded):
     q = np.linspace(q0, q0 + np.array([1.2, -0.5, 0.8]), 40)
     t = np.arange(40) * 0.05
     joints = [f"{r.name}/{j}" for r in loaded.system.robots for j in r.joint_names]
-    np.savez(tmp_path / "motion.npz", t=t, q=q, qd=np.gradient(q, 0.05, axis=0), phase=np.zeros(40, int),
-             labels=np.asarray(["task1:process"]), joints=np.asarray(joints))
+    np.savez(
+        tmp_path / "motion.npz",
+        t=t,
+        q=q,
+        qd=np.gradient(q, 0.05, axis=0),
+        phase=np.zeros(40, int),
+        labels=np.asarray(["task1:process"]),
+        joints=np.asarray(joints),
+    )
     return tmp_path / "motion.npz"
 
 
@@ -46,8 +63,13 @@ def viewer(tmp_path_factory):
     from jcbp.viewer import view
 
     tmp = tmp_path_factory.mktemp("view")
-    v = view(DATA / "scene.toml", DATA / "task.task", _motion(tmp, load_scene(DATA / "scene.toml")),
-             port=_free_port(), targets=2)
+    v = view(
+        DATA / "scene.toml",
+        DATA / "task.task",
+        _motion(tmp, load_scene(DATA / "scene.toml")),
+        port=_free_port(),
+        targets=2,
+    )
     yield v
     v.stop()
 
@@ -87,15 +109,18 @@ def test_the_page_renders_webgl_and_the_slider_moves_the_robot(viewer, browser):
     from selenium.webdriver.common.by import By
 
     browser.get(viewer.url)
-    _wait(lambda: browser.execute_script(
-        "const c = document.querySelector('canvas'); return !!(c && (c.getContext('webgl2') || c.getContext('webgl')))"),
-        what="a WebGL canvas")
+    _wait(
+        lambda: browser.execute_script(
+            "const c = document.querySelector('canvas'); return !!(c && (c.getContext('webgl2') || c.getContext('webgl')))"
+        ),
+        what="a WebGL canvas",
+    )
     _wait(lambda: len(viewer.server.get_clients()) > 0, what="the browser's websocket")
     time.sleep(3.0)  # the scene's meshes arrive and are drawn
     before = _screenshot(browser)
     canvas = browser.find_element(By.CSS_SELECTOR, "canvas")
     r = canvas.rect
-    view_px = before[int(r["y"]):int(r["y"] + r["height"]), int(r["x"]):int(r["x"] + r["width"])]
+    view_px = before[int(r["y"]) : int(r["y"] + r["height"]), int(r["x"]) : int(r["x"] + r["width"])]
     colours = len(np.unique(view_px.reshape(-1, 3) // 8, axis=0))
     assert view_px.std() > 5 and colours > 20, f"flat canvas: std {view_px.std():.1f}, {colours} colours"
 
@@ -107,7 +132,7 @@ def test_the_page_renders_webgl_and_the_slider_moves_the_robot(viewer, browser):
     tip_after = viewer.geom_pose(TIP)[0]
     assert np.linalg.norm(tip_after - tip_before) > 0.05  # the robot moved in the scene …
     time.sleep(2.0)
-    after = _screenshot(browser)[int(r["y"]):int(r["y"] + r["height"]), int(r["x"]):int(r["x"] + r["width"])]
+    after = _screenshot(browser)[int(r["y"]) : int(r["y"] + r["height"]), int(r["x"]) : int(r["x"] + r["width"])]
     changed = np.mean(np.abs(after - view_px).sum(axis=-1) > 30)
     assert changed > 0.002, f"the rendered view did not change ({changed:.4f} of the pixels)"  # … and on the screen
 
@@ -128,8 +153,16 @@ def test_the_page_shows_constraint_values_scales_and_approach_targets(viewer, br
 def test_jcbp_view_refuses_a_motion_of_other_joints(tmp_path, capsys):
     from jcbp import cli
 
-    np.savez(tmp_path / "motion.npz", t=np.zeros(2), q=np.zeros((2, 3)), phase=np.zeros(2, int),
-             labels=np.asarray(["task1:process"]), joints=np.asarray(["a/j1", "a/j2", "a/j3"]))
+    np.savez(
+        tmp_path / "motion.npz",
+        t=np.zeros(2),
+        q=np.zeros((2, 3)),
+        phase=np.zeros(2, int),
+        labels=np.asarray(["task1:process"]),
+        joints=np.asarray(["a/j1", "a/j2", "a/j3"]),
+    )
     argv = ["view", str(DATA / "scene.toml"), str(DATA / "task.task"), "--motion", str(tmp_path / "motion.npz")]
     assert cli.main(argv) == 2
-    assert "are not the scene's ['three_link/yaw', 'three_link/shoulder', 'three_link/elbow']" in capsys.readouterr().err
+    assert (
+        "are not the scene's ['three_link/yaw', 'three_link/shoulder', 'three_link/elbow']" in capsys.readouterr().err
+    )
