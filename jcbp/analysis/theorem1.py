@@ -286,6 +286,21 @@ class Bounds:
 
 
 # Lemma 2 and the admissible sets ----------------------------------------------------------------
+
+
+def _counts(grid, adm, applies, emp, under) -> dict:
+    """The summary counts of a study: grid points, admitted (and admitted inside Q), converged, and
+    the admitted points that diverged or left the envelope (both must be 0 for a sound condition)."""
+    return dict(
+        grid=int(grid),
+        admissible=int(adm["any"].sum()),
+        admissible_in_Q=int(applies.sum()),
+        converged=int(emp["converged"].sum()),
+        admitted_but_diverged=int((applies & ~emp["converged"]).sum()),
+        admitted_above_envelope=int((applies & ~under).sum()),
+    )
+
+
 def lemma2_roots(gamma, T, nu, delta_p, omega):
     """Roots (α₁ ≤ α₂) of (4.67) for γ (any shape); NaN-free: complex pairs give (nan-free) inf."""
     g = np.asarray(gamma, float)
@@ -442,14 +457,7 @@ def study(
         e_norm=emp["e_norm"],
         e=emp["e"],
         envelope=env,
-        counts=dict(
-            grid=int(G * E),
-            admissible=int(adm["any"].sum()),
-            admissible_in_Q=int(applies.sum()),
-            converged=int(emp["converged"].sum()),
-            admitted_but_diverged=int((applies & ~emp["converged"]).sum()),
-            admitted_above_envelope=int((applies & ~under).sum()),
-        ),
+        counts=_counts(G * E, adm, applies, emp, under),
         gamma_max_469=gamma_max_469(T, c.nu, c.delta_prime, c.omega) if c.status == OK else 0.0,
     )
 
@@ -530,14 +538,7 @@ def study_levels(
         s=s,
         e=emp["e"],
         envelope=env,
-        counts=dict(
-            grid=int(G * E),
-            admissible=int(adm["any"].sum()),
-            admissible_in_Q=int(applies.sum()),
-            converged=int(emp["converged"].sum()),
-            admitted_but_diverged=int((applies & ~emp["converged"]).sum()),
-            admitted_above_envelope=int((applies & ~under).sum()),
-        ),
+        counts=_counts(G * E, adm, applies, emp, under),
     )
 
 
