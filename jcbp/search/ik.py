@@ -256,18 +256,11 @@ EPS_PIVOT = 1e-30  # floor of the Cholesky pivots and of ‖Δq‖∞ (λ ≥ la
 
 
 def _dot(spec, subscripts, a, b):
-    """The small contractions of the damped step as products and sums over one axis: with the batch
-    in the trailing axes, XLA's CPU dot runs one tiny matrix product per start; this is one
-    vectorised loop (and exact in float32 on any backend)."""
-    if subscripts == "ij...,j...->i...":
-        return jnp.sum(a * b[None], axis=1)
-    if subscripts == "ik...,jk...->ij...":
-        return jnp.sum(a[:, None] * b[None, :], axis=2)
-    if subscripts == "ij...,i...->j...":
-        return jnp.sum(a * b[:, None], axis=0)
-    if subscripts == "k...,k...->...":
-        return jnp.sum(a * b, axis=0)
-    raise ValueError(subscripts)
+    """The small contractions of the damped step, as dots (which XLA materialises) at full precision.
+    Not as products summed over one axis: that form returned wrong steps on XLA's CPU backend once
+    the batch grew (jaxlib 0.10.2: Panda, 64 starts, 50 targets 100 % converged, 400 targets 97.8 %,
+    2000 targets 3.8 %; with these dots 99.9 % at 2000 and 99.97 % at 10,000)."""
+    return jnp.einsum(subscripts, a, b, precision=jax.lax.Precision.HIGHEST)
 
 
 def _step_arrays(spec: _Spec, q, e, J, lam):
