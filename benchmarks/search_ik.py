@@ -26,7 +26,16 @@ accuracy of jcbp (kin.frame_pose and the IK kernel's SoA FK) and PyRoki against 
 BENCHMARKS.md.
 
 PyRoki is not on PyPI: put chungmin99/pyroki's and brentyi/jaxls's src/ folders on PYTHONPATH
-(jaxls at commit e43d482) with their wheels installed (see BENCHMARKS.md for the list).
+(jaxls at commit e43d482; it needs Python ≥ 3.12). On a GPU machine without network, carry cp312
+wheels (git-ignored folders, e.g. .peers/ for the two src/ folders and .whl/ for the wheels) of:
+jaxlie jax_dataclasses yourdfpy trimesh viser tyro loguru termcolor msgspec websockets<17
+zstandard docstring_parser typeguard rich markdown-it-py mdurl pygments shtab lxml imageio six
+pytorch_kinematics arm_pytorch_utilities pytorch_seed mujoco mujoco-core mujoco-studio
+mujoco-mjx pyopengl glfw etils absl-py optax chex toolz tqdm (≈ 47 MB), then
+
+    pip install --no-index --no-deps --target /tmp/site .whl/*.whl
+    PYTHONPATH=/tmp/site:$PWD:$PWD/.peers/pyroki_src:$PWD/.peers/jaxls_src \
+        python benchmarks/search_ik.py --robots panda --jcbp pallas --peers pyroki,pk --append
 """
 
 from __future__ import annotations
