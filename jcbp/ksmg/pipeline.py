@@ -159,6 +159,17 @@ def process_rollout(loaded, tk) -> sim.Rollout:
     )
 
 
+def _tracking_rollout(loaded, traj) -> sim.Rollout:
+    """The approach/retreat closed loop: the planned, time-parameterised path tracked by eSNS."""
+    return sim.Rollout(
+        loaded.system,
+        search.tracking_levels(loaded.system, traj),
+        T=float(loaded.run["cycle"]),
+        method=loaded.run["method"],
+        gains=task.Gains(K=APPROACH_K),
+    )
+
+
 def check_gains(tk, cycle: float):
     """PipelineError for a task gain the Euler step cannot follow: K · T ≥ 2 makes e ← (1 − K T) e
     grow each cycle (the process would fail later with no word of why)."""
@@ -270,13 +281,7 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0, ret
                 path_min_distance=round(float(search.check_path(scene, path.q)), 4),
                 process_failed_from=[int(ranks[f]) for f in failed],
             )
-            ro = sim.Rollout(
-                system,
-                search.tracking_levels(system, traj),
-                T=cycle,
-                method=cfg["method"],
-                gains=task.Gains(K=APPROACH_K),
-            )
+            ro = _tracking_rollout(loaded, traj)
             ap, q_target = _rollout_phase(
                 loaded, tk.name, "approach", ro, q, int(round((float(traj.t[-1]) + 0.5) / cycle)), dict(info)
             )
@@ -322,13 +327,7 @@ def run(loaded, tasks, *, short: bool = False, progress=None, seed: int = 0, ret
             note("retreat: no path found; the motion ends at the last task")
         else:
             _, traj, path = found
-            ro = sim.Rollout(
-                system,
-                search.tracking_levels(system, traj),
-                T=cycle,
-                method=cfg["method"],
-                gains=task.Gains(K=APPROACH_K),
-            )
+            ro = _tracking_rollout(loaded, traj)
             ph, q = _rollout_phase(
                 loaded,
                 "retreat",

@@ -259,40 +259,33 @@ def joint_position_limits(system: kin.System, robot: str) -> Constraint:
     )
 
 
-def joint_velocity_limits(system: kin.System, robot: str) -> Constraint:
-    """−q̇_max ≤ q̇_r ≤ q̇_max as rows on e = q_r with bound_on="velocity"."""
+def _joint_rate_limits(system: kin.System, robot: str, bound_on: str) -> Constraint:
+    """±(q̇_max | q̈_max) as rows on e = q_r, bounding its velocity or acceleration."""
     sl, r = system.slice(robot), system.robot(robot)
+    lim = r.qd_max if bound_on == "velocity" else r.qdd_max
     return Constraint(
         lambda poses, q, t: q[sl],
         r.dof,
         (),
         INEQUALITY,
-        -r.qd_max,
-        r.qd_max,
-        name="joint_velocity_limits",
+        -lim,
+        lim,
+        name=f"joint_{bound_on}_limits",
         robots=(robot,),
-        bound_on="velocity",
+        bound_on=bound_on,
         unit=_joint_unit(r),
         row_names=r.joint_names,
     )
+
+
+def joint_velocity_limits(system: kin.System, robot: str) -> Constraint:
+    """−q̇_max ≤ q̇_r ≤ q̇_max as rows on e = q_r with bound_on="velocity"."""
+    return _joint_rate_limits(system, robot, "velocity")
 
 
 def joint_acceleration_limits(system: kin.System, robot: str) -> Constraint:
     """−q̈_max ≤ q̈_r ≤ q̈_max as rows on e = q_r with bound_on="acceleration"."""
-    sl, r = system.slice(robot), system.robot(robot)
-    return Constraint(
-        lambda poses, q, t: q[sl],
-        r.dof,
-        (),
-        INEQUALITY,
-        -r.qdd_max,
-        r.qdd_max,
-        name="joint_acceleration_limits",
-        robots=(robot,),
-        bound_on="acceleration",
-        unit=_joint_unit(r),
-        row_names=r.joint_names,
-    )
+    return _joint_rate_limits(system, robot, "acceleration")
 
 
 def self_collision(system: kin.System, robot: str, d_min: float = 0.01) -> Constraint:
