@@ -44,12 +44,20 @@ def build(case, S):
 
 
 def time_scan(problems, method, repeats):
-    def run(ps):
-        def step(carry, p):
-            sol = esns.solve(p, method=method)
-            return carry + sol.iterations.sum().astype(carry.dtype), (sol.u, sol.scales)
+    """method "<m>" or "<m>+warm" (each solve warm-started from the previous problem's solution)."""
+    method, _, warm = method.partition("+")
 
-        return jax.lax.scan(step, jnp.zeros((), jnp.int32), ps)
+    def run(ps):
+        first = jax.tree.map(lambda x: x[0], ps)
+        w0 = jax.tree.map(jnp.zeros_like, esns.solve(first, method=method).warm) if warm else None
+
+        def step(carry, p):
+            its, w = carry
+            sol = esns.solve(p, method=method, warm=w)
+            return (its + sol.iterations.sum().astype(its.dtype), sol.warm if warm else None), (sol.u, sol.scales)
+
+        (its, _), out = jax.lax.scan(step, (jnp.zeros((), jnp.int32), w0), ps)
+        return its, out
 
     f = jax.jit(run)
     t0 = time.perf_counter()
@@ -84,18 +92,28 @@ def main():
     ap.add_argument("--states", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--qp-count", type=int, default=300)
+    ap.add_argument("--methods", default=",".join(esns.METHODS + ("opt+warm", "fast_opt+warm")))
+    ap.add_argument("--cases", default="a,b")
     ap.add_argument("--no-append", action="store_true")
     args = ap.parse_args()
+    methods = args.methods.split(",")
+    for needed in ("fast", "opt"):  # the rows below compare against them
+        if needed not in methods:
+            methods.insert(0, needed)
     rows = []
-    for name, case in (("(a) iiwa7 star, 1 level", iiwa_star), ("(b) mobile dual arm, 3 levels", mobile_dual)):
+    cases = {"a": ("(a) iiwa7 star, 1 level", iiwa_star), "b": ("(b) mobile dual arm, 3 levels", mobile_dual)}
+    for name, case in (cases[c] for c in args.cases.split(",")):
         probs = build(case, args.states)
-        res = {m: time_scan(probs, m, args.repeats) for m in esns.METHODS}
+        res = {m: time_scan(probs, m, args.repeats) for m in methods}
         qp = {s: time_qp(probs, s, args.qp_count) for s in ("quadprog", "proxqp")}
         u_fast = res["fast"][3][0]
         _, idx, qp_out = qp["quadprog"]
         scale_gap = np.mean([np.mean(o[1]) for o in qp_out]) - np.mean(res["opt"][3][1][idx])
-        for m in esns.METHODS:
-            us, comp, its, _ = res[m]
+        for m in methods:
+            us, comp, its, (u_m, _) = res[m]
+            if m != "fast":
+                du = np.abs(u_m - res["opt" if "opt" in m else "fast"][3][0]).max()
+                print(f"{name}: {m}: max |u − u_{'opt' if 'opt' in m else 'fast'}| = {du:.2g}", flush=True)
             rows.append((name, m, us, comp, its, qp["quadprog"][0] / us, qp["proxqp"][0] / us))
         print(f"{name}: mean scale QP(4.38) − Opt-eSNS = {scale_gap:+.3g}; |u_fast| max {np.abs(u_fast).max():.3g}")
         rows.append((name, "QP quadprog", qp["quadprog"][0], 0.0, 0.0, 1.0, np.nan))
@@ -103,7 +121,8 @@ def main():
     dev = jax.devices()[0]
     head = (
         f"## esns_solve — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores visible, "
-        f"{dev.platform}: {dev.device_kind}), float64, {args.states} states per scan, jax {jax.__version__}\n\n"
+        f"{dev.platform}: {dev.device_kind}), float64, {args.states} states per scan, jax {jax.__version__}; "
+        "+warm: each solve warm-started from the previous state's solution\n\n"
         "| case | solver | µs / solve | compile [s] | iterations / solve | quadprog / this | proxsuite / this |\n"
         "|---|---|---|---|---|---|---|\n"
     )

@@ -75,35 +75,49 @@ def main():
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--qp-count", type=int, default=200)
     ap.add_argument("--dtypes", default="float64,float32")
+    ap.add_argument("--reduce", default="gs", help="comma list of level starts: gs (no LAPACK), svd (reference)")
     ap.add_argument("--append", action="store_true")
     args = ap.parse_args()
     base = build(iiwa_star, 1000)
     qp_us, _, _ = time_qp(base, "quadprog", args.qp_count)
     qp_rate = 1e6 / qp_us
     rows = []
-    solve = jax.jit(lambda p: esns.solve(p, method="fast"))
+    reduces = args.reduce.split(",")
+    solvers = {r: jax.jit(lambda p, r=r: esns.solve(p, method="fast", reduce=r)) for r in reduces}
     for dt in args.dtypes.split(","):
         dtype = jnp.dtype(dt)
         for B in (int(x) for x in args.batches.split(",")):
             p = tile(base, B, dtype)
-            t, sol = timed(solve, p, repeats=args.repeats)
-            its = float(np.mean(np.asarray(sol.iterations)))
-            nan = int(np.isnan(np.asarray(sol.u)).any(axis=-1).sum())
             td, _ = timed(dense_equality, p, repeats=args.repeats)
-            rows.append((dt, B, B / t, its, nan, B / td, B / t / qp_rate))
-            print(rows[-1], flush=True)
-            del p, sol
+            first = None
+            for red, solve in solvers.items():
+                t, sol = timed(solve, p, repeats=args.repeats)
+                its = float(np.mean(np.asarray(sol.iterations)))
+                nan = int(np.isnan(np.asarray(sol.u)).any(axis=-1).sum())
+                same = "–"
+                if first is None:
+                    first = jax.tree.map(np.asarray, sol)
+                else:  # against the first variant: statuses, and u relative to 1 + |u|
+                    du = np.abs(np.asarray(sol.u) - first.u).max() / (1 + np.abs(first.u).max())
+                    st = "same statuses" if np.array_equal(np.asarray(sol.status), first.status) else "STATUSES DIFFER"
+                    same = f"{st}, Δu {du:.1g}"
+                rows.append((dt, B, red, B / t, its, nan, B / td, B / t / qp_rate, same))
+                print(rows[-1], flush=True)
+                del sol
+            del p, first
     dev = jax.devices()[0]
     head = (
         f"## esns_throughput — {datetime.date.today()} — {platform.node()} ({dev.platform}: {dev.device_kind}), "
-        f"jax {jax.__version__}, case (a) iiwa7 star, Fast-eSNS, batch of tiled distinct states\n\n"
+        f"jax {jax.__version__}, case (a) iiwa7 star, Fast-eSNS, batch of tiled distinct states; "
+        "level start gs = Gram-Schmidt only (no LAPACK), svd = the SVD reference\n\n"
         f"quadprog QP route (4.38) on this host's CPU, one core: {qp_rate:.3g} solves/s\n\n"
-        "| dtype | batch | eSNS solves/s | iterations / solve | NaN rows | dense equality-only solves/s | eSNS / quadprog |\n"
-        "|---|---|---|---|---|---|---|\n"
+        "| dtype | batch | level start | eSNS solves/s | iterations / solve | NaN rows | dense equality-only solves/s "
+        "| eSNS / quadprog | vs the first row |\n"
+        "|---|---|---|---|---|---|---|---|---|\n"
     )
     body = "".join(
-        f"| {dt} | {B:,} | {r:.3g} | {its:.2f} | {nan} | {rd:.3g} | {ratio:.3g} |\n"
-        for dt, B, r, its, nan, rd, ratio in rows
+        f"| {dt} | {B:,} | {red} | {r:.3g} | {its:.2f} | {nan} | {rd:.3g} | {ratio:.3g} | {same} |\n"
+        for dt, B, red, r, its, nan, rd, ratio, same in rows
     )
     publish(head + body, "esns_throughput.md", append=args.append)
 

@@ -23,7 +23,7 @@ from .problem import (
     WarmStart,
 )
 from .sns import sns_problem
-from .solver import MAX_ITER, METHODS, SolveError, Tolerances, solve, tolerances
+from .solver import MAX_ITER, METHODS, REDUCTIONS, WARM_METHODS, SolveError, Tolerances, solve, tolerances
 from .step import ControlStep, Layout, LoadedStep, StepResult, compile_step, load_step
 
 __all__ = [name for name in dir() if not name.startswith("_")]

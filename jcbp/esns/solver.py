@@ -43,11 +43,18 @@ projector becomes an orthogonal one; the update vector χ of (4.36) is then r/�
 r = P̂_k c_j, and (4.37) is a rank-one downdate of P̂_k. Since u_sat, u'' and u''' follow the same
 downdate, Fast carries their sum and the scaled part u' only.
 
-Cost (one core, small problems): the XLA CPU runtime spends most of a solve on per-op overhead,
-so the code avoids LAPACK where it can. Each level starts from the pseudo-inverse of A_k P_{k-1}
-by Gram-Schmidt in plain array ops, and calls the SVD (through `lax.cond`, so only when needed)
-when that task is rank-deficient or nearly so. A problem built without a metric
-(`Problem.metric_is_identity`) skips the Cholesky factor and every whitening product.
+Cost: no LAPACK call in the default path of a problem without a metric. Each level starts from
+the pseudo-inverse of A_k P_{k-1} by rank-revealing Gram-Schmidt in plain array ops, the
+rank-deficient case included (`_level_reduce`, reduce="gs"): a batch then runs as fused array
+ops on a GPU, where cuSOLVER's batched SVD was 81 % of the time (under vmap a `lax.cond` runs
+both branches, so an SVD kept for the rare rank-deficient level ran for every problem).
+reduce="svd" keeps the SVD there as the reference; both agree on the hypothesis suite. A problem
+built without a metric (`Problem.metric_is_identity`) skips the Cholesky factor and every
+whitening product; with a metric (acceleration/torque level), its Cholesky factor is LAPACK's.
+
+The saturation loop's state is one `_LevelState` (typed, a `lax.while_loop` carry); the
+method-specific parts are `add` (Fast's rank-one update or basic/Opt's recomputation),
+`opt_removal` and `fast_opt_removal` (the multiplier check (4.47)/(4.49)).
 """
 
 from __future__ import annotations
@@ -74,6 +81,8 @@ from .problem import (
 )
 
 METHODS = ("basic", "fast", "opt", "fast_opt")
+WARM_METHODS = ("opt", "fast_opt")  # the methods that take warm= (they can remove a wrong guess)
+REDUCTIONS = ("gs", "svd")  # how a level starts: Gram-Schmidt only (no LAPACK), or the SVD where GS cannot certify
 
 
 class Tolerances(NamedTuple):
@@ -113,25 +122,43 @@ def _svd_reduce(X, D, rank_tol):
     return Vt.T @ W, W, keep[: min(X.shape)]
 
 
-def _level_reduce(X, D, rank_tol):
-    """X⁺, W and kept rows as `_svd_reduce` returns them, by Gram-Schmidt where that gives the same.
+def _level_reduce(X, D, rank_tol, reduce="gs"):
+    """X⁺, W and kept rows (as `_svd_reduce` returns them) of the row-equilibrated D X, D X = L Q by CGS2.
 
-    D X = L Q by CGS2 (`_gs`, rows with D = 0 left out): when σ_min(D X) ≥ 1/‖L⁻¹‖_F is above
-    twice rank_tol, the thresholded SVD would keep every row, X⁺ = Qᵀ L⁻¹ D is the same
-    pseudo-inverse to rounding and W = L⁻¹ D maps the rows onto another orthonormal basis of the
-    same row space (which is all its users need). Otherwise (rank-deficient or nearly so, or more
-    rows than columns) the SVD decides; `lax.cond` runs it only then (under vmap both run).
+    reduce="gs" (the default; no LAPACK call, so a batch of problems runs as fused array ops on
+    any device): `_gs` keeps the rows whose residual against the rows before them exceeds
+    rank_tol (rows are unit after D) and writes every other row as its coefficients on the kept
+    ones, so L (r, r) has full column rank on the kept columns. Then X⁺ = Qᵀ L⁺ D is the
+    pseudo-inverse of the rank-revealed D X (least squares over all rows, minimum norm: the SVD's
+    answer when the dropped rows are dependent to rounding), and W = L⁺ D maps the rows of X onto
+    the orthonormal rows Q (zero rows for the dropped ones). L⁺ comes from a second `_gs`, of Lᵀ.
+    Where the rows are independent, L⁺ = L⁻¹ to rounding.
+
+    reduce="svd" (the reference): as "gs" when every row is independent with σ_min(D X) ≥
+    1/‖L⁻¹‖_F above twice rank_tol; otherwise (rank-deficient or nearly so, or more rows than
+    columns) the thresholded SVD decides, through `lax.cond` (under vmap both branches run).
     """
     r, n = X.shape
     if r == 0:
         return jnp.zeros((n, 0), X.dtype), jnp.zeros((0, 0), X.dtype), jnp.zeros((0,), bool)
-    if r > n:
-        return _svd_reduce(X, D, rank_tol)
     on = D > 0
-    Q, G, ok = _gs(D[:, None] * X, on, jnp.ones((r,), X.dtype), rank_tol)
-    full = ok & (jnp.sum(G * G) * (2.0 * rank_tol) ** 2 < 1.0)
-    W = G * D[None, :]
-    return jax.lax.cond(full, lambda: (Q.T @ W, W, on), lambda: _svd_reduce(X, D, rank_tol))
+    if reduce == "svd":
+        if r > n:
+            return _svd_reduce(X, D, rank_tol)
+        Q, G, ok = _gs(D[:, None] * X, on, jnp.ones((r,), X.dtype), rank_tol)
+        full = ok & (jnp.sum(G * G) * (2.0 * rank_tol) ** 2 < 1.0)
+        W = G * D[None, :]
+        return jax.lax.cond(full, lambda: (Q.T @ W, W, on), lambda: _svd_reduce(X, D, rank_tol))
+    Q, G, Lf, kept, all_ok = _gs_factor(D[:, None] * X, on, jnp.ones((r,), X.dtype), rank_tol)
+
+    def l_pinv():  # L⁺ by `_gs` of Lᵀ, whose row i is column i of L (zero unless row i was kept)
+        Lt = Lf.T
+        Q2, G2, _, _, _ = _gs_factor(Lt, kept, jnp.linalg.norm(Lt, axis=-1), rank_tol)
+        return G2.T @ Q2
+
+    # every active row kept: L⁺ = L⁻¹ = G (lax.cond: one branch alone, except under vmap)
+    W = jax.lax.cond(all_ok, lambda: G, l_pinv) * D[None, :]  # L⁺ D
+    return Q.T @ W, W, kept
 
 
 def _gs(X, on, ref, rank_tol):
@@ -142,13 +169,21 @@ def _gs(X, on, ref, rank_tol):
     has nearly annihilated is not blown up). Dependent or switched-off rows get zero rows in Q
     (r, n) and G = L⁻¹ (r, r). Returns Q, G and whether every `on` row is independent.
     """
+    Q, G, _, _, all_ok = _gs_factor(X, on, ref, rank_tol)
+    return Q, G, all_ok
+
+
+def _gs_factor(X, on, ref, rank_tol):
+    """`_gs`, also returning L (r, r: X_on = L Q, a dependent row's coefficients on the kept rows
+    and no diagonal) and which rows were kept: (Q, G, L, kept, all_ok)."""
     r, n = X.shape
     if r == 0:  # (fori_loop traces its body even for zero trips)
-        return jnp.zeros((0, n), X.dtype), jnp.zeros((0, 0), X.dtype), jnp.ones((), bool)
+        z = jnp.zeros((0, 0), X.dtype)
+        return jnp.zeros((0, n), X.dtype), z, z, jnp.zeros((0,), bool), jnp.ones((), bool)
     eye_r = jnp.eye(r, dtype=X.dtype)
 
     def step(i, carry):
-        Q, G, all_ok = carry
+        Q, G, Lf, kept, all_ok = carry
         x = jnp.where(on[i], X[i], 0.0)
         c1 = Q @ x
         y = x - c1 @ Q
@@ -160,9 +195,12 @@ def _gs(X, on, ref, rank_tol):
         inv = jnp.where(ok, 1.0 / jnp.where(ok, nrm, 1.0), 0.0)
         Q = Q.at[i].set(y * inv)
         G = G.at[i].set(jnp.where(ok, (eye_r[i] - coeff @ G) * inv, 0.0))  # rows of L⁻¹, X = L Q
-        return Q, G, all_ok & (ok | ~on[i])
+        Lf = Lf.at[i].set(jnp.where(on[i], coeff + jnp.where(ok, nrm, 0.0) * eye_r[i], 0.0))
+        return Q, G, Lf, kept.at[i].set(ok), all_ok & (ok | ~on[i])
 
-    return jax.lax.fori_loop(0, r, step, (jnp.zeros((r, n), X.dtype), jnp.zeros((r, r), X.dtype), jnp.ones((), bool)))
+    z = jnp.zeros((r, r), X.dtype)
+    init = (jnp.zeros((r, n), X.dtype), z, z, jnp.zeros((r,), bool), jnp.ones((), bool))
+    return jax.lax.fori_loop(0, r, step, init)
 
 
 def _cgs2(x, Q):
@@ -237,12 +275,58 @@ class _Terms(NamedTuple):
         return self.fixed + scale * self.task
 
 
+class _LevelState(NamedTuple):
+    """The saturation loop's state at one level (Alg. 4.1 / 4.3): the saturation set and its
+    terms, the method's carried factors, the best scaled solution so far, and how the level
+    ends (the outputs are formed after the loop from the last iteration's input)."""
+
+    it: jax.Array  # iterations so far
+    done: jax.Array
+    sat: jax.Array  # (L,) saturated rows
+    sat_d: jax.Array  # (L,) the bound each saturated row is held at
+    side: jax.Array  # (L,) −1 lower, +1 upper, 0 free
+    terms: _Terms
+    Qs: jax.Array  # fast/fast_opt: orthonormal saturated rows (whitened), else empty
+    Qt: jax.Array  # fast/fast_opt: the task's rows in their null space, else empty
+    Ahp: jax.Array  # opt: the task's pinv under the saturation set, else empty
+    Csp: jax.Array  # opt: the saturated rows' pinv, else empty
+    best_s: jax.Array
+    have_best: jax.Array
+    best_terms: _Terms
+    best_sat: jax.Array
+    best_side: jax.Array
+    u_last: jax.Array
+    sat_last: jax.Array
+    side_last: jax.Array
+    cur_ok: jax.Array  # the last iterate is admissible (status OK)
+    use_best: jax.Array  # the level ends on the best scaled solution
+    cap_hit: jax.Array
+
+
+class _LevelOut(NamedTuple):
+    """What a level reports: its scale, status, saturation set and side, iterations, cap hit."""
+
+    s: jax.Array
+    status: jax.Array
+    sat: jax.Array
+    side: jax.Array
+    it: jax.Array
+    cap_hit: jax.Array
+
+
 def _select(pred, a, b):
     return jax.tree.map(lambda x, y: jnp.where(pred, x, y), a, b)
 
 
-@functools.partial(jax.jit, static_argnames=("method", "max_iter"))
-def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int | None) -> Solution:
+@functools.partial(jax.jit, static_argnames=("method", "max_iter", "reduce", "pass_saturation"))
+def _solve(
+    problem: Problem,
+    warm: WarmStart | None,
+    method: str,
+    max_iter: int | None,
+    reduce: str = "gs",
+    pass_saturation: bool = False,
+) -> Solution:
     n = problem.n
     levels = problem.levels
     N = len(levels)
@@ -340,10 +424,10 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
         return from_w(Xp), ok
 
     # --- one priority level ------------------------------------------------------------------
-    def run_level(k, u_prev, P, enabled, task_on=True, warm_on=True):
+    def run_level(k, u_prev, P, enabled, guess=None, task_on=True):
         """P: P_{k-1} in the method's space, None for the identity (first level). task_on=False:
-        the level's inequality rows alone (its equality task dropped). warm_on=False: a cold start
-        even when a warm start was given."""
+        the level's inequality rows alone (its equality task dropped). guess: (saturated, side) over
+        the L rows to start from (a warm start's, or the level above's), None for a cold start."""
         Ak, bk, dk, DAk = Am[k], bp[k], bpp[k], D_A[k]
         if not task_on:
             Ak, bk, dk, DAk = jnp.zeros_like(Ak), jnp.zeros_like(bk), jnp.zeros_like(dk), jnp.zeros_like(DAk)
@@ -352,7 +436,7 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
         urk = jnp.where(last_active == k, ur_m, 0.0)
         P_in = eye if P is None else P
         At = Ak if P is None else Ak @ P
-        Xp, W, keep = _level_reduce(to_w(At), DAk, tol.rank)
+        Xp, W, keep = _level_reduce(to_w(At), DAk, tol.rank, reduce)
         Atp = from_w(Xp)
         P_k = P_in - Atp @ At  # (4.25)
         # the level's task reduced to orthonormal rows (same solutions while rank(A P̂) = rank(A P))
@@ -381,6 +465,13 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
             return _Terms(fixed, Tp @ bT), ok_s & ok_t, Tp, Csp
 
         TP0 = Tk if P is None else Tk @ P_in  # the task in the null space of the levels above
+
+        def bases(sat):
+            """Fast-eSNS's whitened bases for a saturation set, from scratch: Qs (the saturated rows
+            projected by P_{k-1}, orthonormal, row j at index j) and Qt (the task in their null space)."""
+            Qs, _, _ = _gs(jnp.where(sat[:, None], Cm, 0.0) @ P_in, sat, C_ref, tol.rank)
+            Qt, _, _ = _gs(_cgs2_rows(TP0, Qs), keep, T_ref, tol.rank)
+            return Qs, Qt
 
         def rank_one(terms, Qs, Qt, j, d_j, sigma_j, rho_j):
             """Fast-eSNS: append row j to the augmented task by (4.36)-(4.37), whitened. With
@@ -429,37 +520,46 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
         else:
             terms0, _, Ahp0, Csp0 = scratch(empty, jnp.zeros((L,), dtype))
         sat0, satd0, side0 = empty, jnp.zeros((L,), dtype), jnp.zeros((L,), jnp.int32)
-        if warm is not None and warm_on:
-            w_sat = jnp.asarray(warm.saturated[k], bool) & active
-            w_side = jnp.where(w_sat, jnp.sign(jnp.asarray(warm.side[k])).astype(jnp.int32), 0)
+        Qs0 = jnp.zeros((L, n), dtype) if whitened else jnp.zeros((0,), dtype)
+        Qt0 = TP0 if whitened else jnp.zeros((0,), dtype)  # W A P: orthonormal rows already (_level_reduce)
+        if guess is not None:
+            # Alg. 4.3 lines 3-4: start from a guessed saturation set (the previous solve's, or the
+            # level above's) where it passes the rank test (the terms (4.31) formed for it at once;
+            # whitened bases rebuilt for it); its active rows only
+            w_sat = jnp.asarray(guess[0], bool) & active
+            w_side = jnp.where(w_sat, jnp.sign(jnp.asarray(guess[1])).astype(jnp.int32), 0)
             w_sat = w_sat & (w_side != 0)
             w_d = jnp.where(w_side > 0, hi, lo)
             w_d = jnp.where(w_sat, w_d, 0.0)
             w_terms, w_ok, w_Ahp, w_Csp = scratch(w_sat, w_d)
             use = w_ok & jnp.any(w_sat)
-            terms0, Ahp0, Csp0 = _select(use, (w_terms, w_Ahp, w_Csp), (terms0, Ahp0, Csp0))
+            terms0 = _select(use, w_terms, terms0)
+            if method == "opt":
+                Ahp0, Csp0 = _select(use, (w_Ahp, w_Csp), (Ahp0, Csp0))
+            if whitened:
+                Qs0, Qt0 = _select(use, bases(w_sat), (Qs0, Qt0))
             sat0, satd0, side0 = _select(use, (w_sat, w_d, w_side), (sat0, satd0, side0))
 
         if L == 0:  # equalities only: (4.26) in one step
-            st = dict(
+            out = _LevelOut(
+                s=jnp.ones((), dtype),
+                status=jnp.asarray(OK, jnp.int32),
+                sat=empty,
+                side=side0,
                 it=jnp.zeros((), jnp.int32),
-                out_s=jnp.ones((), dtype),
-                out_status=jnp.asarray(OK, jnp.int32),
-                out_sat=empty,
-                out_side=side0,
                 cap_hit=jnp.zeros((), bool),
             )
-            return u_prev + terms0.total(), P_k, enabled, st
+            return u_prev + terms0.total(), P_k, enabled, out
 
-        state = dict(
+        state = _LevelState(
             it=jnp.zeros((), jnp.int32),
             done=jnp.zeros((), bool),
             sat=sat0,
             sat_d=satd0,
             side=side0,
             terms=terms0,
-            Qs=jnp.zeros((L, n), dtype) if whitened else jnp.zeros((0,), dtype),
-            Qt=TP0 if whitened else jnp.zeros((0,), dtype),  # W A P: orthonormal rows already (_level_reduce)
+            Qs=Qs0,
+            Qt=Qt0,
             Ahp=Ahp0 if method == "opt" else jnp.zeros((0,), dtype),
             Csp=Csp0 if method == "opt" else jnp.zeros((0,), dtype),
             best_s=jnp.zeros((), dtype),
@@ -467,7 +567,6 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
             best_terms=terms0,
             best_sat=sat0,
             best_side=side0,
-            # the last iteration's input, and how the level ends: the outputs are formed after the loop
             u_last=u_prev,
             sat_last=sat0,
             side_last=side0,
@@ -476,25 +575,70 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
             cap_hit=jnp.zeros((), bool),
         )
 
-        def body(st):
-            terms = st["terms"]
+        def add(st: _LevelState, terms, j, d_j, sigma, rho):
+            """Saturate row j at d_j: the new terms, whether the rank test admits it, and the
+            method's own carried factors (whitened bases for fast/fast_opt, pinvs for opt)."""
+            sat_add = st.sat.at[j].set(True)
+            if whitened:
+                new_terms, Qs, Qt, ok = rank_one(terms, st.Qs, st.Qt, j, d_j, sigma[j], rho[j])
+                return new_terms, ok, dict(Qs=Qs, Qt=Qt)
+            new_terms, ok, Ahp, Csp = scratch(sat_add, st.sat_d.at[j].set(d_j))
+            return new_terms, ok, (dict(Ahp=Ahp, Csp=Csp) if method == "opt" else {})
+
+        def wrong_signed(st: _LevelState, mu_t):
+            """(4.49): the saturated row whose multiplier has the most wrong sign, and whether it is
+            beyond the tolerance. μ = −μ̃ at a lower bound, +μ̃ at an upper one."""
+            wrong = jnp.where(st.sat, jnp.where(st.side < 0, mu_t, -mu_t), -jnp.inf)
+            mu_tol = tol.mu * (1.0 + jnp.max(jnp.where(st.sat, jnp.abs(mu_t), 0.0), initial=0.0))
+            j_rm = jnp.argmax(wrong)
+            return j_rm, wrong[j_rm] > mu_tol
+
+        def opt_removal(st: _LevelState, u_k, admissible):
+            """Opt-eSNS (Alg. 4.3): at an admissible point, the multipliers (4.47) of the saturated
+            rows from the carried pinvs; returns (remove, j_rm, the terms and factors without it)."""
+            grad = H @ (u_k - urk)
+            proj = grad - Tk.T @ (st.Ahp.T @ grad)  # (I − Â†A)ᵀ H (u − u_r)
+            j_rm, beyond = wrong_signed(st, -(st.Csp.T @ proj))
+            sat_rm = st.sat.at[j_rm].set(False)
+            rm_terms, _, Ahp_rm, Csp_rm = scratch(sat_rm, st.sat_d)
+            return admissible & beyond, j_rm, rm_terms, dict(Ahp=Ahp_rm, Csp=Csp_rm)
+
+        def fast_opt_removal(st: _LevelState, u_k, admissible, next_terms, factors):
+            """Fast-Opt: Opt-eSNS's check (4.47)/(4.49) on Fast-eSNS's whitened iteration (H = I
+            there): the pinvs it needs are formed only at an admissible point with a saturated row
+            (lax.cond), and a removal rebuilds the CGS2 bases of the rows left."""
+            check = admissible & jnp.any(st.sat)
+
+            def multipliers():
+                _, _, Ahp, Csp = scratch(st.sat, st.sat_d)
+                grad = u_k - urk
+                return -(Csp.T @ (grad - Tk.T @ (Ahp.T @ grad)))
+
+            mu_t = jax.lax.cond(check, multipliers, lambda: jnp.zeros((L,), dtype))
+            j_rm, beyond = wrong_signed(st, mu_t)
+            remove = check & beyond
+            sat_rm = st.sat.at[j_rm].set(False)
+
+            def rebuilt():
+                return (scratch(sat_rm, st.sat_d)[0], *bases(sat_rm))
+
+            rm_terms, Qs_rm, Qt_rm = jax.lax.cond(remove, rebuilt, lambda: (next_terms, factors["Qs"], factors["Qt"]))
+            return remove, j_rm, rm_terms, dict(Qs=Qs_rm, Qt=Qt_rm)
+
+        def body(st: _LevelState) -> _LevelState:
+            terms = st.terms
             u_fixed = u_prev + terms.fixed
             u_k = u_fixed + terms.task
             rho = Cm @ terms.task
             sigma = Cm @ u_fixed
             phi = sigma + rho
-            cand = active & ~st["sat"]
+            cand = active & ~st.sat
             v_lo = cand & (phi < lo_t)
             v_hi = cand & (phi > hi_t)
             viol = v_lo | v_hi
             any_v = jnp.any(viol)
             scale, feasible, s_lo, s_hi = alg42(rho, sigma, cand)
-            better = any_v & feasible & ((scale > st["best_s"]) | ~st["have_best"])
-            best_s = jnp.where(better, scale, st["best_s"])
-            have_best = st["have_best"] | better
-            best_terms = _select(better, terms, st["best_terms"])
-            best_sat = jnp.where(better, st["sat"], st["best_sat"])
-            best_side = jnp.where(better, st["side"], st["best_side"])
+            better = any_v & feasible & ((scale > st.best_s) | ~st.have_best)
 
             # most critical: argmin s̄ of Alg. 4.2 over the violated rows; rows that no scale can
             # move (s̄ = −∞) first, the largest violation among them first
@@ -507,119 +651,72 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
             at_lo = v_lo[j]
             d_j = jnp.where(at_lo, lo[j], hi[j])
             side_j = jnp.where(at_lo, -1, 1).astype(jnp.int32)
-            sat_add = st["sat"].at[j].set(True)
-            satd_add = st["sat_d"].at[j].set(d_j)
-            side_add = st["side"].at[j].set(side_j)
 
-            new = dict(st)
-            if whitened:
-                add_terms, Qs_add, Qt_add, ok = rank_one(terms, st["Qs"], st["Qt"], j, d_j, sigma[j], rho[j])
-                new["Qs"] = jnp.where(any_v & ok, Qs_add, st["Qs"])
-                new["Qt"] = jnp.where(any_v & ok, Qt_add, st["Qt"])
-            else:
-                add_terms, ok, Ahp_add, Csp_add = scratch(sat_add, satd_add)
-
+            add_terms, ok, add_factors = add(st, terms, j, d_j, sigma, rho)
             commit_add = any_v & ok
             finish_scaled = any_v & ~ok
-            next_terms = _select(commit_add, add_terms, terms)
-            next_sat = jnp.where(commit_add, sat_add, st["sat"])
-            next_satd = jnp.where(commit_add, satd_add, st["sat_d"])
-            next_side = jnp.where(commit_add, side_add, st["side"])
             finish_ok = ~any_v
+            next_terms = _select(commit_add, add_terms, terms)
+            next_sat = jnp.where(commit_add, st.sat.at[j].set(True), st.sat)
+            next_satd = jnp.where(commit_add, st.sat_d.at[j].set(d_j), st.sat_d)
+            next_side = jnp.where(commit_add, st.side.at[j].set(side_j), st.side)
+            factors = {name: jnp.where(commit_add, x, getattr(st, name)) for name, x in add_factors.items()}
 
-            if method == "opt":
-                new["Ahp"] = jnp.where(commit_add, Ahp_add, st["Ahp"])
-                new["Csp"] = jnp.where(commit_add, Csp_add, st["Csp"])
-                # multipliers (4.47) of the saturated rows; μ = −μ̃ at a lower bound, +μ̃ at an upper one (4.49)
-                grad = H @ (u_k - urk)
-                proj = grad - Tk.T @ (st["Ahp"].T @ grad)  # (I − Â†A)ᵀ H (u − u_r)
-                mu_t = -(st["Csp"].T @ proj)
-                wrong = jnp.where(st["sat"], jnp.where(st["side"] < 0, mu_t, -mu_t), -jnp.inf)
-                mu_tol = tol.mu * (1.0 + jnp.max(jnp.where(st["sat"], jnp.abs(mu_t), 0.0), initial=0.0))
-                j_rm = jnp.argmax(wrong)
-                remove = finish_ok & (wrong[j_rm] > mu_tol)
-                sat_rm = st["sat"].at[j_rm].set(False)
-                rm_terms, _, Ahp_rm, Csp_rm = scratch(sat_rm, st["sat_d"])
+            if method in ("opt", "fast_opt"):
+                if method == "opt":
+                    remove, j_rm, rm_terms, rm_factors = opt_removal(st, u_k, finish_ok)
+                else:
+                    remove, j_rm, rm_terms, rm_factors = fast_opt_removal(st, u_k, finish_ok, next_terms, factors)
                 next_terms = _select(remove, rm_terms, next_terms)
-                next_sat = jnp.where(remove, sat_rm, next_sat)
-                next_side = jnp.where(remove, st["side"].at[j_rm].set(0), next_side)
-                new["Ahp"] = jnp.where(remove, Ahp_rm, new["Ahp"])
-                new["Csp"] = jnp.where(remove, Csp_rm, new["Csp"])
-                finish_ok = finish_ok & ~remove
-            elif method == "fast_opt":
-                # Opt-eSNS's check (4.47)/(4.49) on Fast-eSNS's whitened iteration (H = I there):
-                # the pseudo-inverses it needs are formed only at an admissible point with a
-                # saturated row (lax.cond), and a removal rebuilds the CGS2 bases of the rows left
-                check = finish_ok & jnp.any(st["sat"])
-
-                def multipliers():
-                    _, _, Ahp, Csp = scratch(st["sat"], st["sat_d"])
-                    grad = u_k - urk
-                    return -(Csp.T @ (grad - Tk.T @ (Ahp.T @ grad)))
-
-                mu_t = jax.lax.cond(check, multipliers, lambda: jnp.zeros((L,), dtype))
-                wrong = jnp.where(st["sat"], jnp.where(st["side"] < 0, mu_t, -mu_t), -jnp.inf)
-                mu_tol = tol.mu * (1.0 + jnp.max(jnp.where(st["sat"], jnp.abs(mu_t), 0.0), initial=0.0))
-                j_rm = jnp.argmax(wrong)
-                remove = check & (wrong[j_rm] > mu_tol)
-                sat_rm = st["sat"].at[j_rm].set(False)
-
-                def rebuilt():
-                    rm_terms = scratch(sat_rm, st["sat_d"])[0]
-                    Qs, _, _ = _gs(jnp.where(sat_rm[:, None], Cm, 0.0) @ P_in, sat_rm, C_ref, tol.rank)
-                    Qt, _, _ = _gs(_cgs2_rows(TP0, Qs), keep, T_ref, tol.rank)
-                    return rm_terms, Qs, Qt
-
-                rm_terms, Qs_rm, Qt_rm = jax.lax.cond(remove, rebuilt, lambda: (next_terms, new["Qs"], new["Qt"]))
-                next_terms = _select(remove, rm_terms, next_terms)
-                next_sat = jnp.where(remove, sat_rm, next_sat)
-                next_side = jnp.where(remove, st["side"].at[j_rm].set(0), next_side)
-                new["Qs"] = jnp.where(remove, Qs_rm, new["Qs"])
-                new["Qt"] = jnp.where(remove, Qt_rm, new["Qt"])
+                next_sat = jnp.where(remove, st.sat.at[j_rm].set(False), next_sat)
+                next_side = jnp.where(remove, st.side.at[j_rm].set(0), next_side)
+                factors = {name: jnp.where(remove, x, factors[name]) for name, x in rm_factors.items()}
                 finish_ok = finish_ok & ~remove
 
-            it = st["it"] + 1
+            it = st.it + 1
             finished = finish_ok | finish_scaled
             at_cap = ~finished & (it >= cap)
             # at the cap: keep an admissible current solution, else the best scaled one, else drop
             cur_ok = finish_ok | (at_cap & ~any_v)
-            use_best = ~cur_ok & (finish_scaled | at_cap) & have_best
-            new.update(
+            have_best = st.have_best | better
+            return st._replace(
                 it=it,
                 done=finished | at_cap,
                 sat=next_sat,
                 sat_d=next_satd,
                 side=next_side,
                 terms=next_terms,
-                best_s=best_s,
+                best_s=jnp.where(better, scale, st.best_s),
                 have_best=have_best,
-                best_terms=best_terms,
-                best_sat=best_sat,
-                best_side=best_side,
+                best_terms=_select(better, terms, st.best_terms),
+                best_sat=jnp.where(better, st.sat, st.best_sat),
+                best_side=jnp.where(better, st.side, st.best_side),
                 u_last=u_k,
-                sat_last=st["sat"],
-                side_last=st["side"],
+                sat_last=st.sat,
+                side_last=st.side,
                 cur_ok=cur_ok,
-                use_best=use_best,
+                use_best=~cur_ok & (finish_scaled | at_cap) & have_best,
                 cap_hit=at_cap,
+                **factors,
             )
-            return new
 
-        st = jax.lax.while_loop(lambda s: ~s["done"], body, state)
-        cur_ok, use_best, best_s = st["cur_ok"], st["use_best"], st["best_s"]
-        st.update(
-            out_s=jnp.where(cur_ok, 1.0, jnp.where(use_best, best_s, 0.0)).astype(dtype),
-            out_status=jnp.where(cur_ok, OK, jnp.where(use_best, jnp.where(best_s < 1, SCALED, OK), INFEASIBLE)).astype(
+        st = jax.lax.while_loop(lambda s: ~s.done, body, state)
+        cur_ok, use_best, best_s = st.cur_ok, st.use_best, st.best_s
+        out = _LevelOut(
+            s=jnp.where(cur_ok, 1.0, jnp.where(use_best, best_s, 0.0)).astype(dtype),
+            status=jnp.where(cur_ok, OK, jnp.where(use_best, jnp.where(best_s < 1, SCALED, OK), INFEASIBLE)).astype(
                 jnp.int32
             ),
-            out_sat=jnp.where(cur_ok, st["sat_last"], use_best & st["best_sat"]),
-            out_side=jnp.where(cur_ok, st["side_last"], jnp.where(use_best, st["best_side"], 0)).astype(jnp.int32),
+            sat=jnp.where(cur_ok, st.sat_last, use_best & st.best_sat),
+            side=jnp.where(cur_ok, st.side_last, jnp.where(use_best, st.best_side, 0)).astype(jnp.int32),
+            it=st.it,
+            cap_hit=st.cap_hit,
         )
         dropped = ~cur_ok & ~use_best
-        u_k = jnp.where(cur_ok, st["u_last"], jnp.where(use_best, u_prev + st["best_terms"].total(best_s), u_prev))
+        u_k = jnp.where(cur_ok, st.u_last, jnp.where(use_best, u_prev + st.best_terms.total(best_s), u_prev))
         P_next = jnp.where(dropped, P_in, P_k)
         enabled = jnp.where(dropped & (jnp.asarray(row_level) == k), False, enabled)
-        return u_k, P_next, enabled, st
+        return u_k, P_next, enabled, out
 
     u = jnp.zeros((n,), dtype)
     P = None
@@ -629,63 +726,64 @@ def _solve(problem: Problem, warm: WarmStart | None, method: str, max_iter: int 
     def rerun_if_infeasible(k, u, P, enabled, first, **kw):
         """Run level k again with `kw` where `first` (its result) ended INFEASIBLE; lax.cond skips
         the pass otherwise (under vmap both branches run). Returns (tried, second result)."""
-        tried = first[3]["out_status"] == INFEASIBLE
+        tried = first[3].status == INFEASIBLE
         return tried, jax.lax.cond(tried, lambda: run_level(k, u, P, enabled, **kw), lambda: first)
 
     for k in range(N):
-        first = run_level(k, u, P, enabled)
-        if warm is not None and l_sizes[k]:
-            # a warm start whose saturation set admits no scale is retried cold: the previous
-            # cycle's set can be wrong for this one (seen on 4.3.5-B: warm → no scale, cold → s = 1)
-            tried, cold = rerun_if_infeasible(k, u, P, enabled, first, warm_on=False)
-            st = dict(
-                cold[3],
-                it=first[3]["it"] + jnp.where(tried, cold[3]["it"], 0),
-                cap_hit=first[3]["cap_hit"] | cold[3]["cap_hit"],
+        if warm is not None:
+            guess = (warm.saturated[k], warm.side[k])
+        elif pass_saturation and k and L:
+            guess = (outs[-1].sat, outs[-1].side)  # the level above's set (its rows are in this level's)
+        else:
+            guess = None
+        first = run_level(k, u, P, enabled, guess)
+        if guess is not None and L:
+            # a guess whose saturation set admits no scale is retried cold: the previous cycle's set
+            # can be wrong for this one (seen on 4.3.5-B: warm → no scale, cold → s = 1)
+            tried, cold = rerun_if_infeasible(k, u, P, enabled, first)
+            out = cold[3]._replace(
+                it=first[3].it + jnp.where(tried, cold[3].it, 0), cap_hit=first[3].cap_hit | cold[3].cap_hit
             )
-            first = (*cold[:3], st)
-        u1, P1, en1, st = first
+            first = (*cold[:3], out)
+        u1, P1, en1, out = first
         if levels[k].A.shape[0] and l_sizes[k]:
             # the task could not be met at any scale (the unscaled drift b'' conflicts with the
             # inequalities): drop the task only and keep the level's inequality rows, if they hold
             # without it (TASK_DROPPED); only when they do not is the whole level dropped
-            tried, (u2, P2, en2, st2) = rerun_if_infeasible(k, u, P, enabled, first, task_on=False, warm_on=False)
-            use2 = tried & (st2["out_status"] != INFEASIBLE)
+            tried, (u2, P2, en2, out2) = rerun_if_infeasible(k, u, P, enabled, first, task_on=False)
+            use2 = tried & (out2.status != INFEASIBLE)
             u1, P1, en1 = _select(use2, (u2, P2, en2), (u1, P1, en1))
-            st = dict(
-                st,
-                out_sat=jnp.where(use2, st2["out_sat"], st["out_sat"]),
-                out_side=jnp.where(use2, st2["out_side"], st["out_side"]),
-                out_s=jnp.where(use2, 0.0, st["out_s"]).astype(dtype),
-                out_status=jnp.where(use2, TASK_DROPPED, st["out_status"]).astype(jnp.int32),
-                it=st["it"] + jnp.where(tried, st2["it"], 0),
-                cap_hit=st["cap_hit"] | (tried & st2["cap_hit"]),
+            out = _LevelOut(
+                sat=jnp.where(use2, out2.sat, out.sat),
+                side=jnp.where(use2, out2.side, out.side),
+                s=jnp.where(use2, 0.0, out.s).astype(dtype),
+                status=jnp.where(use2, TASK_DROPPED, out.status).astype(jnp.int32),
+                it=out.it + jnp.where(tried, out2.it, 0),
+                cap_hit=out.cap_hit | (tried & out2.cap_hit),
             )
         u, P, enabled = u1, P1, en1
-        outs.append(st)
+        outs.append(out)
 
     if whitened and not ident:
         u = LinvT @ u
-    stack = lambda key: jnp.stack([o[key] for o in outs])  # noqa: E731
-    status = stack("out_status")
+    outs = jax.tree.map(lambda *xs: jnp.stack(xs), *outs)  # one _LevelOut, levels stacked
     # a level met (OK or SCALED) whose own equalities contradict each other is INCONSISTENT
     incons = jnp.stack(
-        [_inconsistent(A[k], outs[k]["out_s"] * bp[k] - bpp[k], eq_on[k], tol.rank, tol.consistent) for k in range(N)]
+        [_inconsistent(A[k], outs.s[k] * bp[k] - bpp[k], eq_on[k], tol.rank, tol.consistent) for k in range(N)]
     )
-    incons = incons & ((status == OK) | (status == SCALED))
-    status = jnp.where(valid, jnp.where(incons, INCONSISTENT, status), INVALID).astype(jnp.int32)
-    cap_hit = stack("cap_hit")
+    incons = incons & ((outs.status == OK) | (outs.status == SCALED))
+    status = jnp.where(valid, jnp.where(incons, INCONSISTENT, outs.status), INVALID).astype(jnp.int32)
     u = jnp.where(valid, u, jnp.nan)
     du = u - problem.u_ref.astype(dtype)
     return Solution(
         u=u,
-        scales=jnp.where(valid, stack("out_s"), 0.0),
+        scales=jnp.where(valid, outs.s, 0.0),
         status=status,
-        saturated=stack("out_sat") & valid,
-        side=jnp.where(valid, stack("out_side"), 0).astype(jnp.int32),
-        iterations=stack("it"),
-        cap_hit=cap_hit,
-        converged=valid & ~jnp.any(cap_hit) & ~jnp.any(incons),
+        saturated=outs.sat & valid,
+        side=jnp.where(valid, outs.side, 0).astype(jnp.int32),
+        iterations=outs.it,
+        cap_hit=outs.cap_hit,
+        converged=valid & ~jnp.any(outs.cap_hit) & ~jnp.any(incons),
         cost=0.5 * du @ (problem.metric.astype(dtype) @ du),
     )
 
@@ -704,13 +802,15 @@ def solve(
     max_iter: int | None = None,
     warm: WarmStart | None = None,
     throw: bool = False,
+    reduce: str = "gs",
+    pass_saturation: bool = False,
 ) -> Solution:
     """Solve the prioritised problem (4.22)-(4.23) with eSNS.
 
     method: "basic" (Alg. 4.1 + 4.2), "fast" (QR/rank-one Fast-eSNS, same result to rounding) or
     "opt" (Opt-eSNS, Alg. 4.3, optimal when no scaling occurs; accepts `warm=` from a previous
     solution's `.warm`, of a problem of the same shape); "fast_opt" (Opt-eSNS's multiplier check on
-    Fast-eSNS's whitened iteration: Opt's saturation path and answer, no warm start). max_iter:
+    Fast-eSNS's whitened iteration: Opt's answer, also with `warm=`). max_iter:
     per-level iteration cap, a whole number in 1..2³¹−1 (default: stacked inequality rows + 1, three
     times that for opt and fast_opt); `Solution.cap_hit` says where it ended a level. A problem with
     leading batch dimensions is solved for every element (vmap); each gets the answer it gets alone.
@@ -720,9 +820,25 @@ def solve(
     throw=True (eager calls only): raise `SolveError` when a level's status `failed`
     (INFEASIBLE, INVALID, INCONSISTENT) or a cap ended a level; SCALED and TASK_DROPPED are
     answers, not failures.
+    reduce: how each level starts (the pseudo-inverse, rank test and projector of A_k P_{k-1}):
+    "gs" (default) by rank-revealing Gram-Schmidt in plain array ops, no LAPACK call, so a batch
+    runs as fused array ops on a GPU; "svd" (the reference) calls the thresholded SVD where
+    Gram-Schmidt cannot certify full rank. Both give the same answers to rounding on the
+    hypothesis suite (tests/esns/test_random_problems.py).
+    pass_saturation (opt and fast_opt; thesis 4.3.6's open question): each level after the first
+    starts from the saturation set the level above ended with (its rows are all in this level's
+    cumulative set), where that set passes this level's rank test, instead of from the empty set;
+    a row the new task no longer needs is removed by the multiplier check. Without a warm start
+    only (a warm start's own set for this level is the better guess).
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if reduce not in REDUCTIONS:
+        raise ValueError(f"reduce must be one of {REDUCTIONS}, got {reduce!r}")
+    if pass_saturation and method not in WARM_METHODS:
+        raise ValueError(
+            f"pass_saturation is for the methods that can remove a wrong guess, {WARM_METHODS}; got {method!r}"
+        )
     if max_iter is not None:
         if (
             isinstance(max_iter, (bool, np.bool_))
@@ -735,8 +851,11 @@ def solve(
         raise TypeError(f"solve expects an esns.Problem, got {type(problem).__name__}")
     nb = len(problem.batch_shape)
     if warm is not None:
-        if method != "opt":
-            raise ValueError("warm= is only used by method='opt' (Opt-eSNS, Alg. 4.3)")
+        if method not in WARM_METHODS:
+            raise ValueError(
+                "warm= is used by method='opt' and 'fast_opt' (Alg. 4.3's warm start; basic and fast "
+                "never remove a saturated row, so a wrong guess could not be undone)"
+            )
         if not isinstance(warm, WarmStart):
             raise TypeError(f"warm= expects an esns.WarmStart (a solution's .warm), got {type(warm).__name__}")
         shape = problem.batch_shape + (len(problem.levels), problem.n_inequalities)
@@ -748,11 +867,11 @@ def solve(
                     f"inequality rows)); it comes from a problem of another shape"
                 )
     if nb == 0:
-        sol = _solve(problem, warm, method=method, max_iter=max_iter)
+        sol = _solve(problem, warm, method=method, max_iter=max_iter, reduce=reduce, pass_saturation=pass_saturation)
     elif _chunked(problem):
-        sol = _solve_in_chunks(problem, warm, method, max_iter)
+        sol = _solve_in_chunks(problem, warm, method, max_iter, reduce, pass_saturation)
     else:
-        sol = _batched(nb, method, max_iter, warm is not None)(problem, warm)
+        sol = _batched(nb, method, max_iter, warm is not None, reduce, pass_saturation)(problem, warm)
     if throw:
         _throw(sol)
     return sol
@@ -791,7 +910,7 @@ def _chunked(problem) -> bool:
     return not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(problem))
 
 
-def _solve_in_chunks(problem, warm, method, max_iter):
+def _solve_in_chunks(problem, warm, method, max_iter, reduce, pass_saturation):
     shape = problem.batch_shape
     size = int(np.prod(shape))
     nchunks = -(-size // CPU_CHUNK)
@@ -803,7 +922,7 @@ def _solve_in_chunks(problem, warm, method, max_iter):
 
     flat_p = jax.tree.map(prepare, problem)
     flat_w = None if warm is None else jax.tree.map(prepare, warm)
-    run = _batched(1, method, max_iter, warm is not None)
+    run = _batched(1, method, max_iter, warm is not None, reduce, pass_saturation)
     outs = [
         run(
             *(
@@ -817,8 +936,10 @@ def _solve_in_chunks(problem, warm, method, max_iter):
 
 
 @functools.lru_cache(maxsize=None)
-def _batched(nb, method, max_iter, has_warm):
-    fn = lambda p, w: _solve(p, w, method=method, max_iter=max_iter)  # noqa: E731
+def _batched(nb, method, max_iter, has_warm, reduce, pass_saturation):
+    fn = lambda p, w: _solve(  # noqa: E731
+        p, w, method=method, max_iter=max_iter, reduce=reduce, pass_saturation=pass_saturation
+    )
     for _ in range(nb):
         fn = jax.vmap(fn, in_axes=(0, 0 if has_warm else None))
     return jax.jit(fn)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import weakref
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -468,6 +469,9 @@ class IK:
             hi = np.where(np.isfinite(hi), hi, home + np.pi)
         self.box = (lo, hi)
         self._run = jax.jit(self._solve)
+        self._run_key = jax.jit(self._solve_from_key)
+        self._run_seed = jax.jit(lambda p, r, seed: self._solve_from_key(p, r, jax.random.key(seed)))
+        self._first = jax.jit(lambda out: jax.tree.map(lambda x: x[0], out))
         self._sharded = {}  # mesh → the compiled shard_map of _solve
 
     def _spec(self, dtype) -> _Spec:
@@ -602,6 +606,18 @@ class IK:
             quat = quat / nrm[:, None]
         if not np.all(np.isfinite(pos)):
             raise ValueError("pos must be finite")
+        mesh = _shard.mesh_of(devices)
+        pos_d, quat_d = pos.astype(dtype), quat.astype(dtype)
+        if q0 is None and mesh is None:
+            # the starts and the restart keys are drawn inside the one jitted call (eager random
+            # ops and conversions cost ~1 ms of dispatch per call, more than a small batch's solve)
+            if key is None or (isinstance(key, (int, np.integer)) and 0 <= key < 2**32):
+                out = self._run_seed(pos_d, quat_d, np.uint32(0 if key is None else key))  # = jax.random.key(key)
+            elif not isinstance(key, (int, np.integer)):
+                out = self._run_key(pos_d, quat_d, key)
+            else:
+                out = self._run_key(pos_d, quat_d, jax.random.key(key))
+            return self._first(out) if single else out
         key = jax.random.key(0) if key is None else (jax.random.key(key) if isinstance(key, int) else key)
         if q0 is None:
             q0 = self.starts_for(P, key, dtype)
@@ -618,17 +634,26 @@ class IK:
             if not bool(jnp.all(jnp.isfinite(q0))):
                 raise ValueError("q0 must be finite")
         # one key per problem for the restarts, so a problem's answer does not depend on the sharding
-        keys = jax.random.key_data(jax.random.split(jax.random.fold_in(key, 1), P))
-        mesh = _shard.mesh_of(devices)
+        keys = _problem_keys(key, P)
         if mesh is None:
-            out = self._run(jnp.asarray(pos, dtype), jnp.asarray(quat, dtype), q0, keys)
+            out = self._run(pos_d, quat_d, q0, keys)
         else:
             if mesh not in self._sharded:
                 self._sharded[mesh] = _shard.sharded(self._solve, mesh, 4)
             out = _shard.run(
                 self._sharded[mesh], mesh, (pos.astype(dtype), quat.astype(dtype), np.asarray(q0), np.asarray(keys))
             )
-        return jax.tree.map(lambda x: x[0], out) if single else out
+        return self._first(out) if single else out
+
+    def _solve_from_key(self, pos, quat, key):
+        """`_solve` from a typed PRNG key: the uniform starts and the per-problem restart keys drawn here."""
+        P = pos.shape[0]
+        return self._solve(pos, quat, self.starts_for(P, key, pos.dtype), _problem_keys(key, P))
+
+
+def _problem_keys(key, P):
+    """One restart key per problem (P, 2) uint32, so a problem's answer does not depend on the sharding."""
+    return jax.random.key_data(jax.random.split(jax.random.fold_in(key, 1), P))
 
 
 def _quat_rows_to_mat(q):
@@ -656,7 +681,22 @@ def _inward(lo, hi, dtype):
 _CACHE: dict = {}
 
 
+_FINGERPRINTS: dict = {}  # id(robot) → (weak reference, fingerprint): hashing reads every leaf back
+
+
 def _fingerprint(robot: kin.Robot) -> str:
+    hit = _FINGERPRINTS.get(id(robot))
+    if hit is not None and hit[0]() is robot:
+        return hit[1]
+    fp = _hash_robot(robot)
+    try:
+        _FINGERPRINTS[id(robot)] = (weakref.ref(robot), fp)
+    except TypeError:  # not weakly referenceable: hash every call
+        pass
+    return fp
+
+
+def _hash_robot(robot: kin.Robot) -> str:
     h = hashlib.sha1()
     for leaf in jax.tree.leaves(robot):
         h.update(np.ascontiguousarray(np.asarray(leaf, np.float64)).tobytes())

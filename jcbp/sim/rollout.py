@@ -1,7 +1,7 @@
 """Closed-loop rollouts: one jitted `lax.scan` over the horizon (thesis Sec. 3.4, 4.3.5, 4.4.1).
 
 Each control cycle builds the Tab. 4.1 problem of the task at the current state (`task.to_problem`),
-solves it with eSNS (warm start carried across cycles for Opt-eSNS) and integrates:
+solves it with eSNS (warm start carried across cycles for Opt-eSNS and Fast-Opt) and integrates:
 
 | control | state x | u | ẋ |
 |---|---|---|---|
@@ -185,7 +185,9 @@ class Rollout:
             torque_limits=self.torque_limits,
             dynamics=None if M is None else (M, h),
         )
-        sol = esns.solve(prob, method=self.method, max_iter=self.max_iter, warm=warm if self.method == "opt" else None)
+        sol = esns.solve(
+            prob, method=self.method, max_iter=self.max_iter, warm=warm if self.method in esns.WARM_METHODS else None
+        )
         u = sol.u
         if self.control == "velocity":
             return u, jnp.zeros_like(u), jnp.zeros_like(u), sol

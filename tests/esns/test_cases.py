@@ -70,17 +70,22 @@ def few_specs():
 @pytest.mark.parametrize("method", ["fast", "opt"])
 def test_cpu_chunking_of_large_batches_gives_the_unchunked_answers(few_specs, method, monkeypatch):
     """Batches above esns.solver.CPU_CHUNK are solved chunk by chunk on the CPU (the last chunk
-    padded): same u, scales and statuses as one vmapped call, for a 2-D batch too."""
+    padded): the same statuses, saturation sets and iteration counts as one vmapped call, u,
+    scales and costs to rounding, for a 2-D batch too. (Not bit for bit: XLA's CPU code for a
+    batch of 5 and one of 24 can order the small sums differently, seen ≤ 1e-15.)"""
     batch = pr.stacked_problem(few_specs)
     whole = jax.tree.map(np.asarray, esns.solve(batch, method=method))
     monkeypatch.setattr(esns.solver, "CPU_CHUNK", 5)  # 24 problems: 4 full chunks and a padded one
     assert esns.solver._chunked(batch)
     chunked = jax.tree.map(np.asarray, esns.solve(batch, method=method))
-    for a, b in zip(jax.tree.leaves(whole), jax.tree.leaves(chunked)):
-        np.testing.assert_array_equal(a, b)
     grid = jax.tree.map(lambda x: x.reshape((4, 6) + x.shape[1:]), batch)
-    sol2 = jax.tree.map(np.asarray, esns.solve(grid, method=method))
-    np.testing.assert_array_equal(sol2.u.reshape(whole.u.shape), whole.u)
+    sol2 = jax.tree.map(lambda x: np.asarray(x).reshape((24,) + x.shape[2:]), esns.solve(grid, method=method))
+    for other in (chunked, sol2):
+        for a, b in zip(jax.tree.leaves(whole), jax.tree.leaves(other)):
+            if np.issubdtype(a.dtype, np.floating):
+                np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
+            else:
+                np.testing.assert_array_equal(b, a)
     assert not bool(jax.jit(lambda p: jnp.asarray(esns.solver._chunked(p)))(batch))  # under jit: one vmapped solve
 
 
@@ -98,7 +103,7 @@ def test_vmap_equals_loop_and_second_call_compiles_nothing(few_specs, method):
         np.testing.assert_array_equal(sol.status, sol_b.status[i])
         np.testing.assert_allclose(sol.u, sol_b.u[i], rtol=0, atol=1e-12 * (1 + np.abs(sol.u).max()))
     assert esns.solver._solve._cache_size() == size
-    batched = esns.solver._batched(1, method, None, False)
+    batched = esns.solver._batched(1, method, None, False, "gs", False)  # the one solve() uses
     before = batched._cache_size()
     esns.solve(batch, method=method)
     assert batched._cache_size() == before

@@ -172,3 +172,18 @@ def test_dropped_levels_are_rarely_feasible_for_a_qp(specs, solutions):
             missed += u is not None
     assert dropped > 0
     assert missed / levels < 0.04, (missed, dropped, levels)
+
+
+def test_gram_schmidt_level_start_equals_the_svd_reference(specs, solutions):
+    """reduce="gs" (the default: no LAPACK call, for batches on a GPU) against reduce="svd" (the SVD
+    wherever Gram-Schmidt cannot certify full rank) on the 2000 problems, random ranks included:
+    the same statuses, u and scales to rounding, and the same saturation sets but where a row lies
+    on its bound to rounding (one problem of the 2000: 217, whose u agrees to 5e-12)."""
+    s = jax.tree.map(np.asarray, esns.solve(pr.stacked_problem(specs), method="fast", reduce="svd"))
+    g = solutions["fast"]
+    np.testing.assert_array_equal(g.status, s.status)
+    du = np.abs(g.u - s.u).max(axis=1) / (1 + np.abs(s.u).max(axis=1))
+    assert du.max() <= FAST_BASIC_RTOL
+    np.testing.assert_allclose(g.scales, s.scales, atol=FAST_BASIC_RTOL)
+    differ = (g.saturated != s.saturated).any(axis=(1, 2))
+    assert differ.mean() <= 0.002, np.where(differ)[0]

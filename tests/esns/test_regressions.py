@@ -40,3 +40,57 @@ def test_opt_warm_start_with_a_stale_saturation_set_is_retried_cold():
     assert int(cold.status[0]) == esns.OK and float(cold.scales[0]) == 1.0
     np.testing.assert_array_equal(hot.status, cold.status)
     np.testing.assert_allclose(hot.u, cold.u, atol=1e-9)
+
+
+@pytest.mark.parametrize("method", ["opt", "fast_opt"])
+def test_a_stale_warm_start_is_retried_cold_and_an_exact_one_takes_one_iteration(method):
+    """The 4.3.5-B state again, for both methods that take warm= (Fast-Opt's warm start rebuilds
+    its whitened bases for the guessed set): the stale set gives the cold answer, and the cold
+    solution's own set as the guess gives the same u in a single iteration."""
+    prob = load_problem("opt_warm_4_3_5_B_t0073.npz")
+    d = np.load(DATA / "opt_warm_4_3_5_B_t0073.npz")
+    cold = esns.solve(prob, method=method)
+    stale = esns.solve(prob, method=method, warm=esns.WarmStart(saturated=d["warm_saturated"], side=d["warm_side"]))
+    np.testing.assert_array_equal(stale.status, cold.status)
+    np.testing.assert_allclose(stale.u, cold.u, atol=1e-9)
+    exact = esns.solve(prob, method=method, warm=cold.warm)
+    np.testing.assert_array_equal(exact.status, cold.status)
+    np.testing.assert_allclose(exact.u, cold.u, atol=1e-9)
+    assert int(np.sum(exact.iterations)) <= int(np.sum(cold.iterations))
+    if np.any(np.asarray(cold.saturated)):
+        assert int(np.sum(exact.iterations)) == 1
+
+
+def test_fast_opt_equals_opt_and_basic_fast_refuse_warm_starts():
+    prob = load_problem("opt_warm_4_3_5_B_t0073.npz")
+    opt, fo = esns.solve(prob, method="opt"), esns.solve(prob, method="fast_opt")
+    np.testing.assert_allclose(fo.u, opt.u, atol=1e-9)
+    for m in ("basic", "fast"):
+        with pytest.raises(ValueError, match="warm= is used by method='opt' and 'fast_opt'"):
+            esns.solve(prob, method=m, warm=opt.warm)
+        with pytest.raises(ValueError, match="pass_saturation"):
+            esns.solve(prob, method=m, pass_saturation=True)
+
+
+def _two_levels():
+    """Level 1: u0 + u1 = 2 with u0 ≤ 0.5 (saturated: u = (0.5, 1.5, 0)); level 2: u0 − u1 + u2 = 0,
+    whose step in the null space of level 1's task pushes u0 above 0.5 again."""
+    inf = np.inf
+    l1 = esns.Level(A=[[1.0, 1.0, 0.0]], b=[2.0], C=[[1.0, 0.0, 0.0]], lower=[-inf], upper=[0.5])
+    l2 = esns.Level(A=[[1.0, -1.0, 1.0]], b=[0.0], C=np.zeros((0, 3)), lower=np.zeros(0), upper=np.zeros(0))
+    return esns.Problem(levels=(l1, l2))
+
+
+@pytest.mark.parametrize("method", ["opt", "fast_opt"])
+def test_passing_the_saturation_set_to_the_next_level_saves_its_iteration(method):
+    """pass_saturation: level 2 starts with level 1's saturated row u0 ≤ 0.5 (still needed), so it
+    ends after one iteration instead of two, with the same u (the QP answer of each level)."""
+    prob = _two_levels()
+    cold = esns.solve(prob, method=method)
+    passed = esns.solve(prob, method=method, pass_saturation=True)
+    assert list(np.asarray(cold.status)) == [esns.OK, esns.OK]
+    np.testing.assert_array_equal(passed.status, cold.status)
+    np.testing.assert_allclose(passed.u, cold.u, atol=1e-12)
+    assert float(cold.u[0]) == pytest.approx(0.5)
+    assert list(np.asarray(cold.iterations)) == [2, 2]
+    assert list(np.asarray(passed.iterations)) == [2, 1]
