@@ -469,8 +469,8 @@ class IK:
             hi = np.where(np.isfinite(hi), hi, home + np.pi)
         self.box = (lo, hi)
         self._run = jax.jit(self._solve)
-        self._run_key = jax.jit(self._solve_from_key)
-        self._run_seed = jax.jit(lambda p, r, seed: self._solve_from_key(p, r, jax.random.key(seed)))
+        self._draw_key = jax.jit(self._draw, static_argnums=(1, 2))
+        self._draw_seed = jax.jit(lambda seed, P, dt: self._draw(jax.random.key(seed), P, dt), static_argnums=(1, 2))
         self._first = jax.jit(lambda out: jax.tree.map(lambda x: x[0], out))
         self._sharded = {}  # mesh → the compiled shard_map of _solve
 
@@ -608,20 +608,16 @@ class IK:
             raise ValueError("pos must be finite")
         mesh = _shard.mesh_of(devices)
         pos_d, quat_d = pos.astype(dtype), quat.astype(dtype)
-        if q0 is None and mesh is None:
-            # the starts and the restart keys are drawn inside the one jitted call (eager random
-            # ops and conversions cost ~1 ms of dispatch per call, more than a small batch's solve)
-            if key is None or (isinstance(key, (int, np.integer)) and 0 <= key < 2**32):
-                out = self._run_seed(pos_d, quat_d, np.uint32(0 if key is None else key))  # = jax.random.key(key)
-            elif not isinstance(key, (int, np.integer)):
-                out = self._run_key(pos_d, quat_d, key)
-            else:
-                out = self._run_key(pos_d, quat_d, jax.random.key(key))
-            return self._first(out) if single else out
-        key = jax.random.key(0) if key is None else (jax.random.key(key) if isinstance(key, int) else key)
         if q0 is None:
-            q0 = self.starts_for(P, key, dtype)
+            # the starts and the restart keys come from one jitted draw (eager random ops and
+            # conversions cost ~1 ms of dispatch per call, more than a small batch's solve), the
+            # same for the one-device and the sharded run, so their answers agree bit for bit
+            if key is None or (isinstance(key, (int, np.integer)) and 0 <= key < 2**32):
+                q0, keys = self._draw_seed(np.uint32(0 if key is None else key), P, dtype)  # = jax.random.key(key)
+            else:
+                q0, keys = self._draw_key(jax.random.key(key) if isinstance(key, (int, np.integer)) else key, P, dtype)
         else:
+            key = jax.random.key(0) if key is None else (jax.random.key(key) if isinstance(key, int) else key)
             q0 = jnp.asarray(q0, dtype)
             if q0.ndim == 2:
                 q0 = jnp.broadcast_to(q0, (P,) + q0.shape)
@@ -633,8 +629,7 @@ class IK:
                 raise ValueError(f"q0 has {q0.shape[1]} starts per problem, fewer than keep = {self.options.keep}")
             if not bool(jnp.all(jnp.isfinite(q0))):
                 raise ValueError("q0 must be finite")
-        # one key per problem for the restarts, so a problem's answer does not depend on the sharding
-        keys = _problem_keys(key, P)
+            keys = _problem_keys(key, P)
         if mesh is None:
             out = self._run(pos_d, quat_d, q0, keys)
         else:
@@ -645,10 +640,9 @@ class IK:
             )
         return self._first(out) if single else out
 
-    def _solve_from_key(self, pos, quat, key):
-        """`_solve` from a typed PRNG key: the uniform starts and the per-problem restart keys drawn here."""
-        P = pos.shape[0]
-        return self._solve(pos, quat, self.starts_for(P, key, pos.dtype), _problem_keys(key, P))
+    def _draw(self, key, P, dtype):
+        """The uniform starts (P, S, dof) and the per-problem restart keys (P, 2) of a typed PRNG key."""
+        return self.starts_for(P, key, dtype), _problem_keys(key, P)
 
 
 def _problem_keys(key, P):

@@ -141,7 +141,15 @@ def test_opt_matches_quadprog_when_single_level_unscaled_and_never_costs_more_th
     for i, spec in enumerate(specs):
         nl = len(spec.levels)
         if (o.status[i, :nl] == esns.OK).all() and (b.status[i, :nl] == esns.OK).all():
-            assert o.cost[i] <= b.cost[i] * (1 + 1e-9) + 1e-12, i
+            assert o.cost[i] <= b.cost[i] * (1 + 1e-9) + 1e-12, (
+                i,
+                spec,
+                o.status[i],
+                b.status[i],
+                o.iterations[i],
+                b.iterations[i],
+                o.cap_hit[i],
+            )
         if nl == 1 and o.status[i, 0] == esns.OK and not o.cap_hit[i].any():
             if spec.levels[0][1]:
                 continue  # rank-deficient equalities: quadprog needs independent equality rows

@@ -134,6 +134,8 @@ def test_exported_step_reproduces_answers_in_a_fresh_process(iiwa, tmp_path):
         want = step.call_packed(x)
         np.testing.assert_allclose(y, want, atol=EXPORT_ATOL)
         np.testing.assert_array_equal(layout.unpack(y).status, step.layout.unpack(want).status)
-    assert "func.func public @main" in Path(path + ".mlir").read_text()  # the StableHLO module a PJRT client compiles
+    mlir = Path(path + ".mlir").read_text()
+    assert "func.func public @main" in mlir  # the StableHLO module a PJRT client compiles
+    assert "custom_call" not in mlir  # no LAPACK kernel: plain StableHLO, any PJRT backend compiles it
     reloaded = esns.load_step(path)
     np.testing.assert_allclose(reloaded(*states[2]).u, step(*states[2]).u, atol=EXPORT_ATOL)
