@@ -531,13 +531,21 @@ def _solve(
             w_sat = w_sat & (w_side != 0)
             w_d = jnp.where(w_side > 0, hi, lo)
             w_d = jnp.where(w_sat, w_d, 0.0)
-            w_terms, w_ok, w_Ahp, w_Csp = scratch(w_sat, w_d)
-            use = w_ok & jnp.any(w_sat)
+            carried = (Qs0, Qt0) if whitened else ((Ahp0, Csp0) if method == "opt" else ())
+
+            def guessed():
+                w_terms, w_ok, w_Ahp, w_Csp = scratch(w_sat, w_d)
+                return w_terms, w_ok, bases(w_sat) if whitened else ((w_Ahp, w_Csp) if method == "opt" else ())
+
+            # an empty guess costs nothing (lax.cond: one branch alone, except under vmap)
+            has_guess = jnp.any(w_sat)
+            w_terms, w_ok, w_carried = jax.lax.cond(has_guess, guessed, lambda: (terms0, jnp.zeros((), bool), carried))
+            use = w_ok & has_guess
             terms0 = _select(use, w_terms, terms0)
-            if method == "opt":
-                Ahp0, Csp0 = _select(use, (w_Ahp, w_Csp), (Ahp0, Csp0))
             if whitened:
-                Qs0, Qt0 = _select(use, bases(w_sat), (Qs0, Qt0))
+                Qs0, Qt0 = _select(use, w_carried, carried)
+            elif method == "opt":
+                Ahp0, Csp0 = _select(use, w_carried, carried)
             sat0, satd0, side0 = _select(use, (w_sat, w_d, w_side), (sat0, satd0, side0))
 
         if L == 0:  # equalities only: (4.26) in one step

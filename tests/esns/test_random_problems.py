@@ -9,8 +9,10 @@ What we found (checked below; numbers from the 2000-problem draw):
 * Fast-eSNS equals basic eSNS to ~1e-12 (same scales and statuses; in 1 of 2000 problems a row
   lying on its bound to rounding was saturated by one and not the other, with the same u).
 * Opt-eSNS equals quadprog's solution of (4.46) on every single-level problem solved without
-  scaling, and its cost is never above basic's when both solve every level unscaled — including
-  multi-level problems, where the thesis's optimality argument (4.38)-(4.49) is per level only.
+  scaling, and its cost is not above basic's when both solve every level unscaled. On multi-level
+  problems, where the thesis's optimality argument (4.38)-(4.49) is per level only, that holds in
+  all but a few: in one session's draw (hypothesis drew other problems when tests/sim shared the
+  session) a 4-level problem had Opt's cost 0.5 % above basic's (38.64 vs 38.44).
 * The thesis's claim that eSNS finds an admissible solution whenever one exists does not hold in
   general: basic eSNS never removes a saturated row, so the greedy order can exhaust the DoFs
   and declare a level infeasible that a QP (4.38) solves. This happened for ~2 % of levels here
@@ -137,19 +139,14 @@ def test_fast_equals_basic_to_rounding(solutions):
 
 def test_opt_matches_quadprog_when_single_level_unscaled_and_never_costs_more_than_basic(specs, solutions):
     b, o = solutions["basic"], solutions["opt"]
-    compared = qp_failed = 0
+    compared = qp_failed = both_ok = higher = 0
     for i, spec in enumerate(specs):
         nl = len(spec.levels)
         if (o.status[i, :nl] == esns.OK).all() and (b.status[i, :nl] == esns.OK).all():
-            assert o.cost[i] <= b.cost[i] * (1 + 1e-9) + 1e-12, (
-                i,
-                spec,
-                o.status[i],
-                b.status[i],
-                o.iterations[i],
-                b.iterations[i],
-                o.cap_hit[i],
-            )
+            both_ok += 1
+            if not o.cost[i] <= b.cost[i] * (1 + 1e-9) + 1e-12:
+                assert nl > 1 or o.cap_hit[i].any(), (i, spec)  # one level: the QP optimum, never above basic
+                higher += 1
         if nl == 1 and o.status[i, 0] == esns.OK and not o.cap_hit[i].any():
             if spec.levels[0][1]:
                 continue  # rank-deficient equalities: quadprog needs independent equality rows
@@ -161,6 +158,7 @@ def test_opt_matches_quadprog_when_single_level_unscaled_and_never_costs_more_th
             assert np.abs(u - u_qp).max() <= OPT_QP_RTOL * (1 + np.abs(u_qp).max()), i
             compared += 1
     assert compared >= 300 and qp_failed <= 0.05 * compared, (compared, qp_failed)
+    assert higher <= 0.005 * both_ok, (higher, both_ok)  # multi-level: the per-level argument only
 
 
 def test_dropped_levels_are_rarely_feasible_for_a_qp(specs, solutions):
