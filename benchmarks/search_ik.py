@@ -299,6 +299,7 @@ def main():
     )
     print(header, flush=True)
     tables, records = [header, ""], []
+    written = 0  # tables[:written] are already appended / written out
     for name in args.robots.split(","):
         if name == "panda":
             path, frame = PANDA_URDF, "panda_hand_tcp"
@@ -349,15 +350,18 @@ def main():
                 records.append(dict(robot=name, P=P, solver=sname, **r))
                 print(rows[-1], flush=True)
         tables += rows + [""]
-    table = "\n".join(tables)
-    print(table)
-    out = os.environ.get("OUT")
-    if out:
-        Path(out, "search_ik.md").write_text(table)
-        Path(out, "search_ik.json").write_text(json.dumps(records, indent=1))
-    if args.append:
-        with open(ROOT / "BENCHMARKS.md", "a") as f:
-            f.write("\n" + table)
+        # each robot's table is kept as soon as it is complete: a run stopped at a later robot or
+        # size (a device call's time limit) still leaves the finished ones
+        block = "\n".join(tables[written:])
+        written = len(tables)
+        out = os.environ.get("OUT")
+        if out:
+            Path(out, "search_ik.md").write_text("\n".join(tables))
+            Path(out, "search_ik.json").write_text(json.dumps(records, indent=1))
+        if args.append:
+            with open(ROOT / "BENCHMARKS.md", "a") as f:
+                f.write("\n" + block)
+    print("\n".join(tables))
 
 
 if __name__ == "__main__":
