@@ -49,7 +49,8 @@ def time_scan(problems, method, repeats):
 
     def run(ps):
         first = jax.tree.map(lambda x: x[0], ps)
-        w0 = jax.tree.map(jnp.zeros_like, esns.solve(first, method=method).warm) if warm else None
+        shapes = jax.eval_shape(lambda: esns.solve(first, method=method).warm) if warm else None
+        w0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes) if warm else None
 
         def step(carry, p):
             its, w = carry

@@ -635,9 +635,7 @@ class IK:
         else:
             if mesh not in self._sharded:
                 self._sharded[mesh] = _shard.sharded(self._solve, mesh, 4)
-            out = _shard.run(
-                self._sharded[mesh], mesh, (pos.astype(dtype), quat.astype(dtype), np.asarray(q0), np.asarray(keys))
-            )
+            out = _shard.run(self._sharded[mesh], mesh, (pos_d, quat_d, np.asarray(q0), np.asarray(keys)))
         return self._first(out) if single else out
 
     def _draw(self, key, P, dtype):

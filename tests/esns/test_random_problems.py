@@ -126,15 +126,20 @@ def test_fast_opt_equals_opt_and_quadprog_when_single_level_unscaled(specs, solu
     assert compared >= 300, compared
 
 
-def test_fast_equals_basic_to_rounding(solutions):
-    b, f = solutions["basic"], solutions["fast"]
-    np.testing.assert_array_equal(f.status, b.status)
-    du = np.abs(f.u - b.u).max(axis=1) / (1 + np.abs(b.u).max(axis=1))
+def _assert_same_to_rounding(got, ref):
+    """The same statuses, u and scales to FAST_BASIC_RTOL, and the same saturation sets but in ≤ 0.2 %
+    of the problems (a row that sits on its bound to rounding may be saturated by one and not the
+    other, with the same u)."""
+    np.testing.assert_array_equal(got.status, ref.status)
+    du = np.abs(got.u - ref.u).max(axis=1) / (1 + np.abs(ref.u).max(axis=1))
     assert du.max() <= FAST_BASIC_RTOL
-    np.testing.assert_allclose(f.scales, b.scales, atol=FAST_BASIC_RTOL)
-    # a row that sits on its bound to rounding may be saturated by one and not the other (same u)
-    differ = (f.saturated != b.saturated).any(axis=(1, 2))
+    np.testing.assert_allclose(got.scales, ref.scales, atol=FAST_BASIC_RTOL)
+    differ = (got.saturated != ref.saturated).any(axis=(1, 2))
     assert differ.mean() <= 0.002, np.where(differ)[0]
+
+
+def test_fast_equals_basic_to_rounding(solutions):
+    _assert_same_to_rounding(solutions["fast"], solutions["basic"])
 
 
 def test_opt_matches_quadprog_when_single_level_unscaled_and_never_costs_more_than_basic(specs, solutions):
@@ -186,10 +191,4 @@ def test_gram_schmidt_level_start_equals_the_svd_reference(specs, solutions):
     the same statuses, u and scales to rounding, and the same saturation sets but where a row lies
     on its bound to rounding (one problem of the 2000: 217, whose u agrees to 5e-12)."""
     s = jax.tree.map(np.asarray, esns.solve(pr.stacked_problem(specs), method="fast", reduce="svd"))
-    g = solutions["fast"]
-    np.testing.assert_array_equal(g.status, s.status)
-    du = np.abs(g.u - s.u).max(axis=1) / (1 + np.abs(s.u).max(axis=1))
-    assert du.max() <= FAST_BASIC_RTOL
-    np.testing.assert_allclose(g.scales, s.scales, atol=FAST_BASIC_RTOL)
-    differ = (g.saturated != s.saturated).any(axis=(1, 2))
-    assert differ.mean() <= 0.002, np.where(differ)[0]
+    _assert_same_to_rounding(solutions["fast"], s)
