@@ -8,14 +8,24 @@ Tab. 4.6 lists the left elbow on level 3; the text under it says the right elbow
 The base y trajectory goes 0 → 0.5 m with a trapezoidal profile in 8 s (the thesis gives no
 acceleration or cruise speed; ours: 0.08 m/s cruise, 8 s in all). H = I, u_r = 0, bounds (4.9)
 with K = 10, task references (4.5) with K = 100, T = 1 ms, basic eSNS in the thesis.
+
+Beyond the thesis, `compare_methods` runs basic, Opt and Fast-Opt eSNS each on its own 8 s closed
+loop. Ours (float64): Fast-Opt has Opt's status and saturation set at every cycle, |Δs| ≤ 1.9e-7
+and |Δu| ≤ 3.2e-6 (rounding grown where level 3 runs at scale 0.015 near 3.99 s; |Δq| ≤ 3.3e-9),
+in a quarter of Opt's wall time (8 s loop: 3.1-4.7 s vs 16.6-18.7 s on the shared 2-core VM).
+Both part from basic at 3.176 s, where their level 3 first scales (basic's at 3.352 s); with Opt's
+saturation sets level 2 scales from 7.136 s in 303 cycles (min 0.172), with basic's from 7.153 s
+in 235 (min 0.315).
 """
 
 from __future__ import annotations
 
+import itertools
+
 import jax.numpy as jnp
 import numpy as np
 
-from .. import kin, task
+from .. import esns, kin, task
 from ..task.constraints import Constraint
 
 ROBOT = "mobile_dual_iiwa"
@@ -28,6 +38,8 @@ BASE_ACC = BASE_VEL / (8.0 - 0.5 / BASE_VEL)  # [m/s²]: 0.5 m in 8 s
 KEY = "4.3.5-C"
 TITLE = "mobile dual arm, 17 DoF, three priority levels (Tab. 4.6)"
 CYCLE = 0.001
+TASK_GAIN = task.Gains(K=100.0)  # (4.5)
+COMPARED = ("basic", "opt", "fast_opt")  # `compare_methods`: the thesis's, the optimal, Fast-Opt
 
 
 def system():
@@ -82,14 +94,55 @@ def _claims(res):
     )
 
 
-def build(short: bool = False, method: str = "basic"):
+def rollout(sys_, levels, overrides, method):
     from .. import sim
+
+    return sim.Rollout(sys_, levels, T=CYCLE, method=method, gains=TASK_GAIN, overrides=overrides)
+
+
+def compare_methods(methods=COMPARED, duration: float = 8.0, state=None) -> dict:
+    """Each of `methods` on its own closed loop of the case for `duration` [s], from `state` =
+    (q, q̇, t0) (default: home at rest, t0 = 0): per method the smallest scale per level, cycles by
+    status per level, mean iterations, the wall time of the run after compilation [s] and of its
+    first call [s]; `agreement` compares every pair (`opt_vs_qp.trajectory_agreement`)."""
+    from .opt_vs_qp import timed_rollout, trajectory_agreement
+
+    sys_ = system()
+    q_home = np.asarray(kin.home(sys_.robot(ROBOT)))
+    levels, overrides = task_levels(sys_, q_home)  # the paths start at home's TCPs, as `build`
+    q, qd, t0 = (q_home, None, 0.0) if state is None else state
+    steps = int(round(duration / CYCLE))
+    logs, by = {}, {}
+    for m in methods:
+        logs[m], first, wall = timed_rollout(rollout(sys_, levels, overrides, m), q, steps, qd0=qd, t0=t0)
+        by[m] = dict(
+            min_scale=[float(x) for x in logs[m].scales.min(axis=0)],
+            cycles_by_status={
+                esns.STATUS_NAMES[c]: [int(x) for x in (logs[m].status == c).sum(axis=0)]
+                for c in sorted(esns.STATUS_NAMES)
+                if (logs[m].status == c).any()
+            },
+            mean_iterations=float(logs[m].iterations.sum(axis=1).mean()),
+            wall_s=round(wall, 3),
+            first_call_s=round(first, 2),
+        )
+    return dict(
+        duration_s=duration,
+        t0=float(t0),
+        by_method=by,
+        agreement={
+            f"{a}_vs_{b}": trajectory_agreement(logs[a], logs[b]) for a, b in itertools.combinations(methods, 2)
+        },
+    )
+
+
+def build(short: bool = False, method: str = "basic"):
     from ._base import Phase, Scenario
 
     sys_ = system()
     q0 = np.asarray(kin.home(sys_.robot(ROBOT)))
     levels, overrides = task_levels(sys_, q0)
-    ro = sim.Rollout(sys_, levels, T=CYCLE, method=method, gains=task.Gains(K=100.0), overrides=overrides)
+    ro = rollout(sys_, levels, overrides, method)
     return Scenario(
         KEY,
         TITLE,

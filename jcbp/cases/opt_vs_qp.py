@@ -25,6 +25,14 @@ sets: basic, Opt-eSNS and the QP with M = 10⁸ have the same mean scale (0.9948
 are about 0.56× Tab. 4.4's (its 1.0533 / 1.0459). While this case was built, Opt-eSNS's warm start
 returned TASK_DROPPED (s = 0, u = 0) at t = 0.073 s where a cold start gives s = 1; the solver now
 retries a warm start that admits no scale cold (tests/esns/test_regressions.py keeps that state).
+
+Beyond the thesis, the table has Fast-eSNS and Fast-Opt eSNS rows (Tab. 4.4 has neither, so THESIS
+has none), each on its own closed loop, and `agreement` compares Fast-Opt with Opt, Fast with basic
+(and Opt with basic). Our 8 s run: Fast-Opt = Opt and Fast = basic at every cycle (same status and
+saturation set, |Δ mean scale| = 0, |Δ mean cost| ≤ 2.3e-16, |Δu| ≤ 8e-14 rad/s); the 8000-cycle
+loops take 0.23-0.39 s (Fast), 0.43-0.44 s (Fast-Opt), 0.61-0.69 s (Opt), 0.41-0.65 s (basic)
+against 4.3-10 s for the quadprog loops (two runs on the shared 2-core VM, after compilation, the
+task's linearisation included).
 """
 
 from __future__ import annotations
@@ -56,6 +64,8 @@ TASK_GAIN = task.Gains(K=50.0)  # (4.5)
 JOINT_K = 10.0  # [1/s], (4.9)
 BIG_M = (1e3, 1e8)
 QP_SOLVER = "quadprog"
+ESNS_METHODS = ("basic", "fast", "opt", "fast_opt")  # Tab. 4.4 has basic and Opt; Fast, Fast-Opt beyond it
+AGREEMENT = (("fast_opt", "opt"), ("fast", "basic"), ("opt", "basic"))  # (method, the one it is compared with)
 THESIS = {
     "basic": dict(mean_scale=0.9939, mean_cost=1.0533),
     "opt": dict(mean_scale=0.9944, mean_cost=1.0459),
@@ -147,23 +157,48 @@ def max_abs_elbow_vy(sys_, q, qd):
     return float(np.abs(np.einsum("sj,sj->s", J[:, 1, :], qd)).max())
 
 
+def trajectory_agreement(a, b) -> dict:
+    """How far apart two closed loops of one case are, each run on its own trajectory from the same
+    start: a, b are `sim.Log`s as NumPy arrays of the same length. Differences of the means (the
+    mean scale per level, the largest over levels; the mean cost), the largest per-cycle |Δs|, |Δu|
+    (in u's units, [rad/s] or [m/s] at velocity level) and |Δq| [rad] or [m], and the number of
+    cycles where any level's status or saturation set differs."""
+    return dict(
+        max_abs_d_mean_scale=float(np.abs(a.scales.mean(axis=0) - b.scales.mean(axis=0)).max()),
+        abs_d_mean_cost=float(abs(a.cost.mean() - b.cost.mean())),
+        max_abs_d_scale=float(np.abs(a.scales - b.scales).max()),
+        max_abs_du=float(np.abs(a.u - b.u).max()),
+        max_abs_dq=float(np.abs(a.q - b.q).max()),
+        cycles_status_differ=int((a.status != b.status).any(axis=1).sum()),
+        cycles_saturation_set_differ=int((a.saturated != b.saturated).reshape(len(a.t), -1).any(axis=1).sum()),
+    )
+
+
+def timed_rollout(ro, q0, steps, qd0=None, t0=0.0):
+    """(log as NumPy arrays, first call [s] incl. compilation, second call [s]) of `ro` from
+    (q0, q̇0, t0)."""
+    c0 = time.perf_counter()
+    jax.block_until_ready(ro(q0, qd0, steps=steps, t0=t0))
+    c1 = time.perf_counter()
+    log, _ = ro(q0, qd0, steps=steps, t0=t0)
+    jax.block_until_ready(log)
+    c2 = time.perf_counter()
+    return jax.tree_util.tree_map(np.asarray, log), c1 - c0, c2 - c1
+
+
 def _claims(res):
     scen = res.scenario
     sys_, levels, overrides, steps = (scen.extra[k] for k in ("system", "levels", "overrides", "steps"))
     ran = scen.phases[0].rollout.method
-    logs = {ran: res.log}
-    extra = {}
-    for method in ("basic", "opt"):
+    logs, wall, first = {ran: res.log}, {ran: res.wall_s[0]}, {ran: res.compile_s[0]}
+    for method in ESNS_METHODS:
         if method not in logs:
-            ro = rollout(sys_, levels, overrides, method)
-            t0 = time.perf_counter()
-            log, _ = ro(scen.q0, steps=steps)
-            log = jax.tree_util.tree_map(np.asarray, log)
-            extra[f"{method}_wall_s_with_compile"] = round(time.perf_counter() - t0, 2)
-            logs[method] = log
-    tab = {m: _row(logs[m].scales[:, 0], logs[m].cost) for m in ("basic", "opt")}
-    viol = {m: limit_violation(sys_, logs[m]) for m in ("basic", "opt")}
-    elbow = {m: max_abs_elbow_vy(sys_, logs[m].q, logs[m].qd) for m in ("basic", "opt")}
+            logs[method], first[method], wall[method] = timed_rollout(
+                rollout(sys_, levels, overrides, method), scen.q0, steps
+            )
+    tab = {m: dict(_row(logs[m].scales[:, 0], logs[m].cost), wall_s=round(wall[m], 3)) for m in ESNS_METHODS}
+    viol = {m: limit_violation(sys_, logs[m]) for m in ESNS_METHODS}
+    elbow = {m: max_abs_elbow_vy(sys_, logs[m].q, logs[m].qd) for m in ESNS_METHODS}
     make_problem = problem_fn(sys_, levels, overrides)
     for M in BIG_M:
         name = f"qp_M{M:.0e}".replace("e+0", "e")
@@ -185,22 +220,23 @@ def _claims(res):
         eSNS_limit_violation=viol,
         max_abs_elbow_vy=elbow,
         elbow_vy_limit=iiwa_star.ELBOW_VY_MAX,
-        min_scale_by_method={m: float(logs[m].scales.min()) for m in ("basic", "opt")},
+        min_scale_by_method={m: float(logs[m].scales.min()) for m in ESNS_METHODS},
         cycles_by_status_by_method={
             m: {
                 esns.STATUS_NAMES[c]: int((logs[m].status[:, 0] == c).sum())
                 for c in sorted(esns.STATUS_NAMES)
                 if (logs[m].status[:, 0] == c).any()
             }
-            for m in ("basic", "opt")
+            for m in ESNS_METHODS
         },
         t_task_dropped={
-            m: [round(float(x), 4) for x in logs[m].t[logs[m].status[:, 0] == esns.TASK_DROPPED]]
-            for m in ("basic", "opt")
+            m: [round(float(x), 4) for x in logs[m].t[logs[m].status[:, 0] == esns.TASK_DROPPED]] for m in ESNS_METHODS
         },
+        mean_iterations_by_method={m: float(logs[m].iterations.sum(axis=1).mean()) for m in ESNS_METHODS},
+        first_call_s_by_method={m: round(first[m], 2) for m in ESNS_METHODS},
+        agreement={f"{a}_vs_{b}": trajectory_agreement(logs[a], logs[b]) for a, b in AGREEMENT},
         qp_solver=QP_SOLVER,
         star_centre=scen.extra["centre"],
-        **extra,
         thesis=dict(tab_4_4=THESIS),
     )
 
@@ -212,6 +248,8 @@ def _qp_log(run):
 
 
 def build(short: bool = False, method: str = "basic", centre: str = "4.3.5-A") -> Scenario:
+    """The case, run with `method`; its claims run every other method of ESNS_METHODS on its own
+    closed loop, and the two big-M QPs."""
     sys_ = system()
     levels, overrides = task_levels(sys_, centre)
     duration = SHORT if short else DURATION

@@ -1,4 +1,5 @@
-"""4.3.5-B (Tab. 4.4): basic eSNS vs Opt-eSNS vs the big-M QP on the iiwa star, TCP position only.
+"""4.3.5-B (Tab. 4.4): basic eSNS vs Opt-eSNS vs the big-M QP on the iiwa star, TCP position only,
+with the Fast and Fast-Opt rows beyond the thesis.
 
 The Tab. 4.4 claims on the short (2 s) horizon; Opt-eSNS against the fixed-scale QP (4.46) on logged
 states of an 8 s Opt-eSNS run (the later rays saturate joint rows at scale 1)."""
@@ -15,6 +16,12 @@ from jcbp.cases import opt_vs_qp
 reference = pytest.importorskip("jcbp.esns.reference")
 
 ORDER_TOL = 1e-12  # Opt vs basic means: equal up to rounding is allowed
+# Fast-Opt vs Opt and Fast vs basic: the same rows chosen, projections formed differently (whitened
+# bases vs pseudo-inverses), so each cycle's u differs by rounding (measured ≤ 8e-14 over the 2 s
+# loop). A mean over 2000 cycles within 1e-12 leaves no room for one cycle's scale to differ by
+# more than 2e-9; a different row choice at a scaled cycle moves s and u by ≥ 1e-3.
+SAME_MEAN_TOL = 1e-12
+SAME_U_TOL = 1e-9  # [rad/s]
 QP_MATCH_TOL = 1e-6  # |u_opt − u_qp|∞ [rad/s]
 LIMIT_TOL = 1e-6  # normalised joint limit violation; elbow [m/s]
 N_STATES = 10
@@ -39,10 +46,10 @@ def full_opt_log():
 def test_tab_4_4_layout_holds_every_method_and_the_thesis_numbers(short_run):
     rep, _ = short_run
     tab = rep["tab_4_4"]
-    assert set(tab) == {"basic", "opt", "qp_M1e3", "qp_M1e8"}
+    assert set(tab) == {"basic", "fast", "opt", "fast_opt", "qp_M1e3", "qp_M1e8"}
     for row in tab.values():
-        assert 0.0 <= row["mean_scale"] <= 1.0 and row["mean_cost"] >= 0.0
-    assert set(rep["thesis"]["tab_4_4"]) == set(tab)
+        assert 0.0 <= row["mean_scale"] <= 1.0 and row["mean_cost"] >= 0.0 and row["wall_s"] > 0.0
+    assert set(rep["thesis"]["tab_4_4"]) == set(tab) - {"fast", "fast_opt"}  # beyond the thesis
     assert rep["qp_solver"] == "quadprog"
     assert rep["min_scale_by_method"]["basic"] < 1.0  # the initial transient is scaled
 
@@ -57,6 +64,21 @@ def test_opt_esns_mean_cost_is_not_above_basic(short_run):
     assert tab["opt"]["mean_cost"] <= tab["basic"]["mean_cost"] + ORDER_TOL
 
 
+@pytest.mark.parametrize("method, same_as", [("fast_opt", "opt"), ("fast", "basic")])
+def test_fast_variant_gives_the_same_tab_4_4_row_and_trajectory_as_its_reference(short_run, method, same_as):
+    """Fast-Opt = Opt and Fast = basic on the 2 s star loop, each run on its own closed loop:
+    the means of Tab. 4.4, every cycle's status and u, over a run whose start is scaled."""
+    rep, _ = short_run
+    tab, agree = rep["tab_4_4"], rep["agreement"][f"{method}_vs_{same_as}"]
+    assert rep["min_scale_by_method"][method] < 0.5 and rep["cycles_by_status_by_method"][method]["scaled"] > 10
+    assert tab[method]["mean_scale"] == pytest.approx(tab[same_as]["mean_scale"], abs=SAME_MEAN_TOL, rel=0)
+    assert tab[method]["mean_cost"] == pytest.approx(tab[same_as]["mean_cost"], abs=SAME_MEAN_TOL, rel=0)
+    assert agree["max_abs_d_mean_scale"] <= SAME_MEAN_TOL and agree["abs_d_mean_cost"] <= SAME_MEAN_TOL
+    assert agree["cycles_status_differ"] == 0
+    assert agree["max_abs_du"] <= SAME_U_TOL, agree
+    assert rep["cycles_by_status_by_method"][method] == rep["cycles_by_status_by_method"][same_as]
+
+
 def test_opt_esns_never_drops_the_task_at_velocity_level(short_run):
     """Inside the joint limits u = 0 meets every (4.9) and elbow row, so s = 0 is always admissible
     and the task is never met at no scale: TASK_DROPPED cannot be right here."""
@@ -69,7 +91,8 @@ def test_basic_esns_never_drops_the_task_at_velocity_level(short_run):
 
 def test_every_esns_solution_keeps_the_joint_and_elbow_limits(short_run, full_opt_log):
     rep, _ = short_run
-    for method in ("basic", "opt"):
+    assert set(rep["eSNS_limit_violation"]) == {"basic", "fast", "opt", "fast_opt"}
+    for method in rep["eSNS_limit_violation"]:
         v = rep["eSNS_limit_violation"][method]
         assert v["position"] <= LIMIT_TOL and v["velocity"] <= LIMIT_TOL, method
         assert rep["max_abs_elbow_vy"][method] <= rep["elbow_vy_limit"] + LIMIT_TOL, method
