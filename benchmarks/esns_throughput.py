@@ -29,6 +29,7 @@ import numpy as np  # noqa: E402
 from jcbp import esns  # noqa: E402
 from jcbp.cases import iiwa_star  # noqa: E402
 
+from _trace import print_trace  # noqa: E402
 from esns_solve import build, publish, time_qp  # noqa: E402  (same problems as the one-core benchmark)
 
 
@@ -76,6 +77,7 @@ def main():
     ap.add_argument("--qp-count", type=int, default=200)
     ap.add_argument("--dtypes", default="float64,float32")
     ap.add_argument("--reduce", default="gs", help="comma list of level starts: gs (no LAPACK), svd (reference)")
+    ap.add_argument("--trace", type=int, default=0, help="print a profiler trace of 3 solves at this batch")
     ap.add_argument("--append", action="store_true")
     args = ap.parse_args()
     base = build(iiwa_star, 1000)
@@ -103,6 +105,8 @@ def main():
                     same = f"{st}, Δu {du:.1g}"
                 rows.append((dt, B, red, B / t, its, nan, B / td, B / t / qp_rate, same))
                 print(rows[-1], flush=True)
+                if B == args.trace:
+                    print_trace(lambda s=solve, p=p: jax.block_until_ready(s(p)), 3)
                 del sol
             del p, first
     dev = jax.devices()[0]

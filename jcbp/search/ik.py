@@ -146,6 +146,7 @@ class IKOptions:
 
 
 BACKENDS = ("auto", "xla", "pallas")
+_SOA_OUTSIDE = True  # (benchmarks/profile_ik.py compares both)
 
 
 class _Spec(NamedTuple):
@@ -492,6 +493,10 @@ class IK:
         dt = q0.dtype
         spec = self._spec(dt)
         iterations = _pallas_iterations if self.backend() == "pallas" else _run_iterations
+        # the residuals outside the chunks (start, restart, report): with the kernel, the SoA walk,
+        # which XLA fuses into a few elementwise GPU kernels (kin's walk is ~100 small dots and
+        # launches); on the XLA path kin's walk (the SoA walk's fusions blow up on XLA's CPU)
+        outer = spec._replace(in_kernel=True) if self.backend() == "pallas" and _SOA_OUTSIDE else spec
         R_d = _quat_rows_to_mat(quat.T)  # (3, 3, P)
         P = pos.shape[0]
 
@@ -503,7 +508,7 @@ class IK:
         lo, hi = jnp.asarray(spec.lo, dt), jnp.asarray(spec.hi, dt)
         q = list(jnp.moveaxis(jnp.clip(q0, lo, hi), -1, 0))
         tgt = target(q0.shape[1])
-        e, _ = _residual(spec, q, tgt)
+        e, _ = _residual(outer, q, tgt)
         st = _State(
             q=q,
             cost=_cost(spec, e),
@@ -540,7 +545,7 @@ class IK:
                 jnp.asarray(a, dt) + u[j] * jnp.asarray(b - a, dt) for j, (a, b) in enumerate(zip(spec.lo, spec.hi))
             ]
             q = [jnp.where(stalled, f, x) for f, x in zip(fresh, s.q)]
-            e_n, _ = _residual(spec, q, tgt)
+            e_n, _ = _residual(outer, q, tgt)
             return s._replace(
                 q=q, cost=jnp.where(stalled, _cost(spec, e_n), s.cost), lam=jnp.where(stalled, o.lam0, s.lam).astype(dt)
             )
@@ -555,7 +560,7 @@ class IK:
         if n_chunks:
             st, _ = jax.lax.while_loop(cond, body, (st, jnp.zeros((), jnp.int32)))
         # report: the best kept start of each problem (converged ones first, then lowest cost)
-        e, _ = _residual(spec, st.q, tgt)
+        e, _ = _residual(outer, st.q, tgt)
         conv = _converged(spec, e)
         pe = jnp.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
         if o.position_only:
