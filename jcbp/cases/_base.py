@@ -1,13 +1,14 @@
 """What every case shares: a Scenario (phases of closed-loop rollouts), running it, and the generic
 numbers of `jcbp reproduce` (max_abs_e_final, min_scale, max_limit_violation, mean_iterations,
-solve_us_median)."""
+solve_us_median), and the comparison of two methods' closed loops (`timed_rollout`,
+`trajectory_agreement`)."""
 
 from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import jax
 import numpy as np
@@ -172,3 +173,32 @@ def report(res: Result) -> dict:
     if scen.claims is not None:
         out.update(scen.claims(res))
     return out
+
+
+def trajectory_agreement(a, b) -> dict:
+    """How far apart two closed loops of one case are, each run on its own trajectory from the same
+    start: a, b are `sim.Log`s as NumPy arrays of the same length. Differences of the means (the
+    mean scale per level, the largest over levels; the mean cost), the largest per-cycle |Δs|, |Δu|
+    (in u's units, [rad/s] or [m/s] at velocity level) and |Δq| [rad] or [m], and the number of
+    cycles where any level's status or saturation set differs."""
+    return dict(
+        max_abs_d_mean_scale=float(np.abs(a.scales.mean(axis=0) - b.scales.mean(axis=0)).max()),
+        abs_d_mean_cost=float(abs(a.cost.mean() - b.cost.mean())),
+        max_abs_d_scale=float(np.abs(a.scales - b.scales).max()),
+        max_abs_du=float(np.abs(a.u - b.u).max()),
+        max_abs_dq=float(np.abs(a.q - b.q).max()),
+        cycles_status_differ=int((a.status != b.status).any(axis=1).sum()),
+        cycles_saturation_set_differ=int((a.saturated != b.saturated).reshape(len(a.t), -1).any(axis=1).sum()),
+    )
+
+
+def timed_rollout(ro, q0, steps, qd0=None, t0=0.0):
+    """(log as NumPy arrays, first call [s] incl. compilation, second call [s]) of `ro` from
+    (q0, q̇0, t0)."""
+    c0 = time.perf_counter()
+    jax.block_until_ready(ro(q0, qd0, steps=steps, t0=t0))
+    c1 = time.perf_counter()
+    log, _ = ro(q0, qd0, steps=steps, t0=t0)
+    jax.block_until_ready(log)
+    c2 = time.perf_counter()
+    return jax.tree_util.tree_map(np.asarray, log), c1 - c0, c2 - c1

@@ -15,7 +15,6 @@ the beams off their targets (the thesis also starts with an error and recovers).
 
 from __future__ import annotations
 
-import jax.numpy as jnp
 import numpy as np
 
 from .. import kin, sim, task

@@ -104,8 +104,8 @@ def compare_methods(methods=COMPARED, duration: float = 8.0, state=None) -> dict
     """Each of `methods` on its own closed loop of the case for `duration` [s], from `state` =
     (q, q̇, t0) (default: home at rest, t0 = 0): per method the smallest scale per level, cycles by
     status per level, mean iterations, the wall time of the run after compilation [s] and of its
-    first call [s]; `agreement` compares every pair (`opt_vs_qp.trajectory_agreement`)."""
-    from .opt_vs_qp import timed_rollout, trajectory_agreement
+    first call [s]; `agreement` compares every pair (`_base.trajectory_agreement`)."""
+    from ._base import timed_rollout, trajectory_agreement
 
     sys_ = system()
     q_home = np.asarray(kin.home(sys_.robot(ROBOT)))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from jcbp import esns, kin
-from jcbp.cases import mobile_dual, opt_vs_qp
+from jcbp.cases import _base, mobile_dual
 
 # Fast-Opt and Opt pick the same rows and differ only in how the projections are formed (whitened
 # CGS2 bases vs pseudo-inverses): rounding, amplified where a level runs at a small scale (down to
@@ -49,7 +49,7 @@ def window_logs():
     levels, overrides = mobile_dual.task_levels(sys_, np.asarray(kin.home(sys_.robot(mobile_dual.ROBOT))))
     ros = {m: mobile_dual.rollout(sys_, levels, overrides, m) for m in ("opt", "fast_opt")}
     return {
-        name: {m: opt_vs_qp.timed_rollout(ro, np.array(q), WINDOW, qd0=np.array(qd), t0=t)[0] for m, ro in ros.items()}
+        name: {m: _base.timed_rollout(ro, np.array(q), WINDOW, qd0=np.array(qd), t0=t)[0] for m, ro in ros.items()}
         for name, (q, qd, t) in STARTS.items()
     }
 
@@ -62,7 +62,7 @@ def test_fast_opt_esns_gives_opts_statuses_scales_and_u_along_the_435c_loop(wind
     assert ((opt.status[:, 1:] == esns.SCALED) | (opt.status[:, 1:] == esns.INFEASIBLE)).any(), start
     assert (opt.scales[:, 1:] < 1.0).any(), start
     np.testing.assert_array_equal(fast_opt.status, opt.status, err_msg=start)
-    agree = opt_vs_qp.trajectory_agreement(fast_opt, opt)
+    agree = _base.trajectory_agreement(fast_opt, opt)
     assert agree["cycles_status_differ"] == 0
     assert agree["max_abs_d_scale"] <= SCALE_TOL, agree
     assert agree["max_abs_du"] <= U_TOL, agree
