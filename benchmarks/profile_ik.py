@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-import time
 from pathlib import Path
 
 import jcbp  # noqa: F401  (XLA flags before JAX starts)
@@ -26,22 +25,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _trace import print_trace  # noqa: E402
-from search_ik import PANDA_URDF, STARTS, MujocoFK  # noqa: E402
+from search_ik import PANDA_URDF, STARTS, MujocoFK, timed  # noqa: E402
 
 from jcbp import kin, search  # noqa: E402
-from jcbp.search import ik as ik_mod  # noqa: E402
 
 FRAME = "panda_hand_tcp"
 
 
 def median_ms(fn, repeats=20):
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(ts))
+    return 1e3 * timed(fn, repeats)[0]  # search_ik's timer: a warm-up call, then the median
 
 
 def main():
@@ -69,10 +61,9 @@ def main():
         t_first = median_ms(lambda: jax.block_until_ready(first_only._run(pos_d, quat_d, q0, keys).q))
         t_kin = float("nan")
         if ik.backend() == "pallas":  # the residuals outside the kernel through kin's walk instead
-            ik_mod._SOA_OUTSIDE = False
             other = search.IK(robot, FRAME, options=ik.options)
+            other._soa_outside = False  # before its first call, which traces `_solve`
             t_kin = median_ms(lambda: jax.block_until_ready(other._run(pos_d, quat_d, q0, keys).q))
-            ik_mod._SOA_OUTSIDE = True
         out = ik._run(pos_d, quat_d, q0, keys)
         it = np.asarray(out.iterations)
         print(

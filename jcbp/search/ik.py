@@ -146,7 +146,6 @@ class IKOptions:
 
 
 BACKENDS = ("auto", "xla", "pallas")
-_SOA_OUTSIDE = True  # (benchmarks/profile_ik.py compares both)
 
 
 class _Spec(NamedTuple):
@@ -473,6 +472,7 @@ class IK:
         self._draw_key = jax.jit(self._draw, static_argnums=(1, 2))
         self._draw_seed = jax.jit(lambda seed, P, dt: self._draw(jax.random.key(seed), P, dt), static_argnums=(1, 2))
         self._first = jax.jit(lambda out: jax.tree.map(lambda x: x[0], out))
+        self._soa_outside = True  # read when `_solve` is traced (benchmarks/profile_ik.py compares both)
         self._sharded = {}  # mesh → the compiled shard_map of _solve
 
     def _spec(self, dtype) -> _Spec:
@@ -496,7 +496,7 @@ class IK:
         # the residuals outside the chunks (start, restart, report): with the kernel, the SoA walk,
         # which XLA fuses into a few elementwise GPU kernels (kin's walk is ~100 small dots and
         # launches); on the XLA path kin's walk (the SoA walk's fusions blow up on XLA's CPU)
-        outer = spec._replace(in_kernel=True) if self.backend() == "pallas" and _SOA_OUTSIDE else spec
+        outer = spec._replace(in_kernel=True) if self.backend() == "pallas" and self._soa_outside else spec
         R_d = _quat_rows_to_mat(quat.T)  # (3, 3, P)
         P = pos.shape[0]
 
