@@ -64,6 +64,10 @@ def main():
             other = search.IK(robot, FRAME, options=ik.options)
             other._soa_outside = False  # before its first call, which traces `_solve`
             t_kin = median_ms(lambda: jax.block_until_ready(other._run(pos_d, quat_d, q0, keys).q))
+        flat = search.IK(robot, FRAME, options=dataclasses.replace(ik.options, prune=False))
+        t_flat = median_ms(lambda: jax.block_until_ready(flat(pos, quat, key=key, dtype=jnp.float32).q))
+        t_flat_run = median_ms(lambda: jax.block_until_ready(flat._run(pos_d, quat_d, q0, keys).q))
+        out_flat = flat._run(pos_d, quat_d, q0, keys)
         out = ik._run(pos_d, quat_d, q0, keys)
         it = np.asarray(out.iterations)
         print(
@@ -72,8 +76,15 @@ def main():
             f" | converged {float(np.mean(np.asarray(out.converged))):.4f}"
             f" | iterations mean {it.mean():.1f} max {it.max()}"
         )
+        print(
+            f"P={P} unpruned (prune=False): call {t_flat:.3f} ms | solve {t_flat_run:.3f}"
+            f" | converged {float(np.mean(np.asarray(out_flat.converged))):.4f}"
+            f" | iterations mean {np.asarray(out_flat.iterations).mean():.1f}"
+        )
         if args.trace:
             print_trace(call, 5)
+            print("  unpruned:")
+            print_trace(lambda: jax.block_until_ready(flat(pos, quat, key=key, dtype=jnp.float32).q), 5)
 
 
 if __name__ == "__main__":

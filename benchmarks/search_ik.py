@@ -132,9 +132,12 @@ def timed(fn, repeats):
 
 # --- solvers ------------------------------------------------------------------------------------
 def jcbp_solver(robot, frame, variant):
-    """variant: "auto", "xla", "pallas" or "pallas-b<block>-w<warps>" (the kernel's block size and warps)."""
+    """variant: "auto", "xla", "pallas", then optional "-b<block>", "-w<warps>" (the kernel's block
+    size and warps) and "-u" (unpruned: every start iterates, `IKOptions(prune=False)`)."""
     backend, *tune = variant.split("-")
-    kw = {dict(b="block", w="num_warps")[t[0]]: int(t[1:]) for t in tune}
+    kw = {dict(b="block", w="num_warps")[t[0]]: int(t[1:]) for t in tune if t != "u"}
+    if "u" in tune:
+        kw["prune"] = False
     ik = search.IK(robot, frame, backend=backend, starts=STARTS, **kw)
 
     def solve(pos, quat, seed):
@@ -275,7 +278,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--robots", default="panda,iiwa7")
     ap.add_argument("--sizes", default="1,10,100,1000,2000,4096")
-    ap.add_argument("--jcbp", default="auto", help="comma list of IK backends: auto, pallas, xla")
+    ap.add_argument("--jcbp", default="auto", help="comma list of IK variants: auto, pallas, xla, pallas-u (unpruned), …")
     ap.add_argument("--peers", default="pyroki,pk")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--append", action="store_true")

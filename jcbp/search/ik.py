@@ -19,7 +19,12 @@ box (thesis 4.3.4 with the joint position limits as the only inequality rows):
   whether every problem has a converged start), up to `iters` iterations in all; a refined start
   whose λ has climbed to `restart_lam` (stalled, typically on the box boundary) restarts from a
   fresh uniform start at the next chunk (float32 Panda, 300 targets, two keys: 100 % converged with
-  restarts at λ = 10, 99.0-99.7 % at λ = 100, 97.0 % without).
+  restarts at λ = 10, 99.0-99.7 % at λ = 100, 97.0 % without);
+* or no pruning (`prune=False`): every start iterates until one start of its problem has converged
+  or `iters` have passed, stalled starts restarting every `chunk` iterations from a uniform draw of
+  a counter-based hash (`_hash_uniform`: the same bits inside the GPU kernel, which has no
+  jax.random, and outside). On the GPU the whole solve is then one kernel, one problem per block,
+  with no XLA loop and so no wait on the host between chunks; it does more work per problem.
 
 A start has converged when ‖p − p_d‖ < tol_pos and the rotation angle < tol_rot. Everything in the
 loop is elementwise over the batch (`jcbp.search._soa`): no LAPACK call, no dot product (exact
@@ -91,6 +96,7 @@ class IKOptions:
     restart_lam: float | None = 10.0  # a refined start whose λ reached this restarts from a fresh uniform start
     sns_passes: int = 2
     position_only: bool = False
+    prune: bool = True  # False: no pruning, every start iterates until its problem is solved (one GPU kernel)
     backend: str = "auto"
     block: int = 128
     num_warps: int = 4
@@ -139,6 +145,9 @@ class IKOptions:
             raise ValueError(
                 f"IK options need lam_min ≤ lam0 ≤ lam_max, got {self.lam_min}, {self.lam0}, {self.lam_max}"
             )
+        for k in ("prune", "position_only", "interpret"):
+            if not isinstance(getattr(self, k), (bool, np.bool_)):
+                raise ValueError(f"IK option {k} must be True or False, got {getattr(self, k)!r}")
         if self.backend not in BACKENDS:
             raise ValueError(f"IK option backend must be one of {BACKENDS}, got {self.backend!r}")
         if self.block & (self.block - 1):
@@ -372,6 +381,68 @@ def _run_iterations(spec: _Spec, st: _State, target, count: int) -> _State:
     return jax.lax.while_loop(cond, body, (st, jnp.zeros((), jnp.int32)))[0]
 
 
+def _mix32(x):
+    """A bijective 32-bit integer finaliser (the "lowbias32" constants of C. Wellons' hash-prospector):
+    uint32 in, uint32 out, wrapping arithmetic — the same bits in XLA and in a Triton kernel."""
+    x = x ^ (x >> 16)
+    x = x * jnp.uint32(0x7FEB352D)
+    x = x ^ (x >> 15)
+    x = x * jnp.uint32(0x846CA68B)
+    return x ^ (x >> 16)
+
+
+def _hash_uniform(seed, k, j, dtype):
+    """Uniform [0, 1) numbers of a counter-based hash of (seed (2 × uint32 arrays: the problem's key
+    and the start), counter k (scalar), joint j (Python int)): the restart draws of the unpruned
+    schedule, which must be the same inside the GPU kernel (no jax.random there) and outside."""
+    a, b = seed
+    c = k.astype(jnp.uint32) * jnp.uint32(0x9E3779B9) + jnp.uint32((j * 0x85EBCA6B + 0x27D4EB2F) & 0xFFFFFFFF)
+    h = _mix32(a ^ _mix32(b ^ _mix32(c)))
+    return (h >> 8).astype(dtype) * dtype.type(2.0**-24)
+
+
+def _restart_hashed(spec: _Spec, s: _State, target, seed, k) -> _State:
+    """Starts stalled at a local minimum (λ driven up to restart_lam by rejected steps) begin again
+    from a fresh uniform start drawn by `_hash_uniform` (counter k: the iteration)."""
+    o = spec.options
+    dt = s.cost.dtype
+    stalled = (s.lam >= o.restart_lam) & (s.done < 0.5)
+    fresh = [a + _hash_uniform(seed, k, j, dt) * (b - a) for j, (a, b) in enumerate(zip(spec.lo, spec.hi))]
+    q = [jnp.where(stalled, f, x) for f, x in zip(fresh, s.q)]
+    e, _ = _residual(spec, q, target)
+    return s._replace(q=q, cost=jnp.where(stalled, _cost(spec, e), s.cost), lam=jnp.where(stalled, o.lam0, s.lam))
+
+
+def _unpruned_iterations(spec: _Spec, st: _State, target, seed, solved) -> _State:
+    """The unpruned schedule: every start iterates until one start of its problem has converged
+    (`solved(state)`: per start, 1.0 once its problem is solved, else 0.0) or `iters` iterations have passed;
+    every `chunk` iterations the stalled starts restart (`_restart_hashed`). In the Pallas kernel a
+    block is one problem, so `solved` is a block reduction and the block stops on its own."""
+    o = spec.options
+
+    def cond(c):
+        s, k = c
+        return (k < o.iters) & (jnp.min(solved(s)) < 0.5)
+
+    def body(c):
+        s, k = c
+        if o.restart_lam is not None:
+            s = jax.lax.cond(
+                (k > 0) & (k % o.chunk == 0), lambda x: _restart_hashed(spec, x, target, seed, k), lambda x: x, s
+            )
+        s = _iterate(spec, s, target)
+        return s._replace(done=jnp.maximum(s.done, solved(s))), k + 1
+
+    st = st._replace(done=jnp.maximum(st.done, solved(st)))
+    return jax.lax.while_loop(cond, body, (st, jnp.zeros((), jnp.int32)))[0]
+
+
+def _xla_unpruned(spec: _Spec, st: _State, target, seed) -> _State:
+    """`_unpruned_iterations` over (P, S) arrays (the reference path)."""
+    solved = lambda s: jnp.broadcast_to(jnp.max(s.done, axis=-1, keepdims=True), s.done.shape)  # noqa: E731
+    return _unpruned_iterations(spec, st, target, seed, solved)
+
+
 # --- the Pallas kernel: one start per lane, the state packed in rows ------------------------------
 def _rows(spec: _Spec) -> int:
     n = spec.robot.dof + 4
@@ -399,30 +470,33 @@ def _target_unpack(t):
     return [t[i] for i in range(3)], [[t[3 + 3 * i + j] for j in range(3)] for i in range(3)]
 
 
-def _pallas_iterations(spec: _Spec, st: _State, target, count: int) -> _State:
-    """`_run_iterations` as one Pallas kernel over flat starts (each block stops when all its lanes
-    are done)."""
+def _pallas_launch(spec: _Spec, st: _State, target, run, block: int, seed=None) -> _State:
+    """Run `run(spec, state, target[, seed])` (the SoA iterations) as one Pallas kernel over the flat
+    starts, `block` lanes per program. Inputs in rows: the state, the target, the seeds (uint32)."""
     from jax.experimental import pallas as pl
 
     o = spec.options
     dof = spec.robot.dof
     rows = _rows(spec)
     shape = st.cost.shape
-    S = _pack(st, rows).reshape(rows, -1)
-    T = _target_rows(target).reshape(16, -1)
-    N = S.shape[1]
-    B = min(o.block, 1 << max(N - 1, 0).bit_length())
-    pad = (-N) % B
+    ins = [_pack(st, rows).reshape(rows, -1), _target_rows(target).reshape(16, -1)]
+    if seed is not None:
+        ins.append(jnp.stack([jnp.broadcast_to(x, shape) for x in seed]).reshape(2, -1))
+    N = ins[0].shape[1]
+    pad = (-N) % block
     if pad:
-        S = jnp.concatenate([S, jnp.repeat(S[:, -1:], pad, axis=1)], axis=1)
-        T = jnp.concatenate([T, jnp.repeat(T[:, -1:], pad, axis=1)], axis=1)
+        ins = [jnp.concatenate([x, jnp.repeat(x[:, -1:], pad, axis=1)], axis=1) for x in ins]
 
     spec = spec._replace(in_kernel=True)
 
-    def kernel(s_ref, t_ref, o_ref):
+    def kernel(*refs):
+        s_ref, t_ref, o_ref = refs[0], refs[1], refs[-1]
         s = _unpack([s_ref[r, :] for r in range(rows)], dof)
         t = _target_unpack([t_ref[r, :] for r in range(12)])
-        s = _run_iterations(spec, s, t, count)
+        if seed is None:
+            s = run(spec, s, t)
+        else:
+            s = run(spec, s, t, (refs[2][0, :], refs[2][1, :]))
         for r, x in enumerate(list(s.q) + [s.cost, s.lam, s.done, s.it]):
             o_ref[r, :] = x
 
@@ -430,17 +504,44 @@ def _pallas_iterations(spec: _Spec, st: _State, target, count: int) -> _State:
     if not o.interpret:
         from jax.experimental.pallas import triton as plgpu
 
-        kw["compiler_params"] = plgpu.CompilerParams(num_warps=o.num_warps, num_stages=1)
+        warps = max(1, min(o.num_warps, block // 32))
+        kw["compiler_params"] = plgpu.CompilerParams(num_warps=warps, num_stages=1)
     out = pl.pallas_call(
         kernel,
-        out_shape=jax.ShapeDtypeStruct(S.shape, S.dtype),
-        grid=(S.shape[1] // B,),
-        in_specs=[pl.BlockSpec((rows, B), lambda i: (0, i)), pl.BlockSpec((16, B), lambda i: (0, i))],
-        out_specs=pl.BlockSpec((rows, B), lambda i: (0, i)),
+        out_shape=jax.ShapeDtypeStruct(ins[0].shape, ins[0].dtype),
+        grid=(ins[0].shape[1] // block,),
+        in_specs=[pl.BlockSpec((x.shape[0], block), lambda i: (0, i)) for x in ins],
+        out_specs=pl.BlockSpec((rows, block), lambda i: (0, i)),
         interpret=o.interpret,
         **kw,
-    )(S, T)
+    )(*ins)
     return _unpack(out[:, :N].reshape((rows,) + shape), dof)
+
+
+def _pallas_iterations(spec: _Spec, st: _State, target, count: int) -> _State:
+    """`_run_iterations` as one Pallas kernel over flat starts (each block stops when all its lanes
+    are done)."""
+    N = st.cost.size
+    block = min(spec.options.block, 1 << max(N - 1, 0).bit_length())
+    return _pallas_launch(spec, st, target, lambda sp, s, t: _run_iterations(sp, s, t, count), block)
+
+
+def _pallas_unpruned(spec: _Spec, st: _State, target, seed) -> _State:
+    """`_unpruned_iterations` as one Pallas kernel, one problem per block: its starts padded to a
+    power of two with copies of its last start (which follow that start's path exactly, restart
+    draws included, so they change nothing)."""
+    P, S = st.cost.shape
+    Sp = 1 << max(S - 1, 0).bit_length()
+    if Sp != S:
+        padf = lambda x: jnp.concatenate([x, jnp.repeat(x[:, -1:], Sp - S, axis=1)], axis=1)  # noqa: E731
+        st = jax.tree.map(padf, st)
+        target = jax.tree.map(padf, target)
+        seed = tuple(padf(jnp.broadcast_to(x, (P, S))) for x in seed)
+    solved = lambda s: jnp.broadcast_to(jnp.max(s.done), s.done.shape)  # noqa: E731
+    out = _pallas_launch(
+        spec, st, target, lambda sp, s, t, sd: _unpruned_iterations(sp, s, t, sd, solved), Sp, seed=seed
+    )
+    return jax.tree.map(lambda x: x[:, :S], out)
 
 
 class IK:
@@ -469,6 +570,14 @@ class IK:
             hi = np.where(np.isfinite(hi), hi, home + np.pi)
         self.box = (lo, hi)
         self._run = jax.jit(self._solve)
+        # draw and solve in one compiled call (one dispatch: at a few problems the call's fixed
+        # cost is the whole time), from a seed (uint32) or a typed PRNG key
+        self._run_seed = jax.jit(
+            lambda pos, quat, seed: self._solve(pos, quat, *self._draw(jax.random.key(seed), pos.shape[0], pos.dtype))
+        )
+        self._run_key = jax.jit(
+            lambda pos, quat, key: self._solve(pos, quat, *self._draw(key, pos.shape[0], pos.dtype))
+        )
         self._draw_key = jax.jit(self._draw, static_argnums=(1, 2))
         self._draw_seed = jax.jit(lambda seed, P, dt: self._draw(jax.random.key(seed), P, dt), static_argnums=(1, 2))
         self._first = jax.jit(lambda out: jax.tree.map(lambda x: x[0], out))
@@ -516,49 +625,60 @@ class IK:
             done=jnp.where(_converged(spec, e), 1.0, 0.0).astype(dt),
             it=jnp.zeros((P, q0.shape[1]), dt),
         )
-        if o.first_iters:
-            st = iterations(spec, st, tgt, o.first_iters)
-        # seed pruning: the `keep` lowest costs of each problem go on
-        _, idx = jax.lax.top_k(-st.cost, o.keep)  # (P, keep)
-        st = jax.tree.map(lambda x: jnp.take_along_axis(x, idx, axis=-1), st)
-        tgt = target(o.keep)
-        n_chunks = -(-(o.iters - o.first_iters) // o.chunk)
+        if not o.prune:
+            S = q0.shape[1]
+            start_word = jnp.arange(S, dtype=jnp.uint32) * jnp.uint32(0x632BE5AB)
+            seed = (jnp.broadcast_to(keys[:, :1], (P, S)), keys[:, 1:] ^ start_word[None, :])
+            unpruned = _pallas_unpruned if self.backend() == "pallas" else _xla_unpruned
+            st = unpruned(spec, st, tgt, seed)
+        else:
+            if o.first_iters:
+                st = iterations(spec, st, tgt, o.first_iters)
+            # seed pruning: the `keep` lowest costs of each problem go on
+            _, idx = jax.lax.top_k(-st.cost, o.keep)  # (P, keep)
+            st = jax.tree.map(lambda x: jnp.take_along_axis(x, idx, axis=-1), st)
+            tgt = target(o.keep)
+            n_chunks = -(-(o.iters - o.first_iters) // o.chunk)
 
-        def solved(s):  # (P,) a problem is solved once one of its starts has converged
-            return jnp.any(s.done > 0.5, axis=-1)
+            def solved(s):  # (P,) a problem is solved once one of its starts has converged
+                return jnp.any(s.done > 0.5, axis=-1)
 
-        def cond(c):
-            s, k = c
-            return (k < n_chunks) & ~jnp.all(solved(s))
+            def cond(c):
+                s, k = c
+                return (k < n_chunks) & ~jnp.all(solved(s))
 
-        def restart(s, k):
-            """Starts stalled at a local minimum (λ driven up to restart_lam by rejected steps; on the
-            box boundary, typically) begin again from a fresh uniform start."""
-            stalled = (s.lam >= o.restart_lam) & (s.done < 0.5)
-            draw = lambda kd: jax.random.uniform(
-                jax.random.fold_in(jax.random.wrap_key_data(kd), k),  # noqa: E731
-                (len(s.q), s.cost.shape[-1]),
-                dt,
-            )
-            u = jnp.moveaxis(jax.vmap(draw)(keys), 0, 1)  # (dof, P, keep): problem p's draws from its own key
-            fresh = [
-                jnp.asarray(a, dt) + u[j] * jnp.asarray(b - a, dt) for j, (a, b) in enumerate(zip(spec.lo, spec.hi))
-            ]
-            q = [jnp.where(stalled, f, x) for f, x in zip(fresh, s.q)]
-            e_n, _ = _residual(outer, q, tgt)
-            return s._replace(
-                q=q, cost=jnp.where(stalled, _cost(spec, e_n), s.cost), lam=jnp.where(stalled, o.lam0, s.lam).astype(dt)
-            )
+            def restart(s, k):
+                """Starts stalled at a local minimum (λ driven up to restart_lam by rejected steps; on the
+                box boundary, typically) begin again from a fresh uniform start."""
+                stalled = (s.lam >= o.restart_lam) & (s.done < 0.5)
+                draw = lambda kd: jax.random.uniform(
+                    jax.random.fold_in(jax.random.wrap_key_data(kd), k),  # noqa: E731
+                    (len(s.q), s.cost.shape[-1]),
+                    dt,
+                )
+                u = jnp.moveaxis(jax.vmap(draw)(keys), 0, 1)  # (dof, P, keep): problem p's draws from its own key
+                fresh = [
+                    jnp.asarray(a, dt) + u[j] * jnp.asarray(b - a, dt) for j, (a, b) in enumerate(zip(spec.lo, spec.hi))
+                ]
+                q = [jnp.where(stalled, f, x) for f, x in zip(fresh, s.q)]
+                e_n, _ = _residual(outer, q, tgt)
+                return s._replace(
+                    q=q,
+                    cost=jnp.where(stalled, _cost(spec, e_n), s.cost),
+                    lam=jnp.where(stalled, o.lam0, s.lam).astype(dt),
+                )
 
-        def body(c):
-            s, k = c
-            s = s._replace(done=jnp.where(solved(s)[:, None], 1.0, s.done).astype(dt))  # a solved problem's starts stop
-            if o.restart_lam is not None:
-                s = restart(s, k)
-            return iterations(spec, s, tgt, o.chunk), k + 1
+            def body(c):
+                s, k = c
+                s = s._replace(
+                    done=jnp.where(solved(s)[:, None], 1.0, s.done).astype(dt)
+                )  # a solved problem's starts stop
+                if o.restart_lam is not None:
+                    s = restart(s, k)
+                return iterations(spec, s, tgt, o.chunk), k + 1
 
-        if n_chunks:
-            st, _ = jax.lax.while_loop(cond, body, (st, jnp.zeros((), jnp.int32)))
+            if n_chunks:
+                st, _ = jax.lax.while_loop(cond, body, (st, jnp.zeros((), jnp.int32)))
         # report: the best kept start of each problem (converged ones first, then lowest cost)
         e, _ = _residual(outer, st.q, tgt)
         conv = _converged(spec, e)
@@ -614,13 +734,23 @@ class IK:
         mesh = _shard.mesh_of(devices)
         pos_d, quat_d = pos.astype(dtype), quat.astype(dtype)
         if q0 is None:
-            # the starts and the restart keys come from one jitted draw (eager random ops and
-            # conversions cost ~1 ms of dispatch per call, more than a small batch's solve), the
-            # same for the one-device and the sharded run, so their answers agree bit for bit
-            if key is None or (isinstance(key, (int, np.integer)) and 0 <= key < 2**32):
-                q0, keys = self._draw_seed(np.uint32(0 if key is None else key), P, dtype)  # = jax.random.key(key)
+            # the starts and the restart keys are drawn on the device (eager random ops and
+            # conversions cost ~1 ms of dispatch per call, more than a small batch's solve), by
+            # the same `_draw` for the one-device and the sharded run, so their answers agree bit
+            # for bit; on one device the draw is part of the solve's compiled call
+            seeded = key is None or (isinstance(key, (int, np.integer)) and 0 <= key < 2**32)
+            if not seeded:
+                key = jax.random.key(key) if isinstance(key, (int, np.integer)) else key
+            if mesh is None:
+                if seeded:  # = jax.random.key(key)
+                    out = self._run_seed(pos_d, quat_d, np.uint32(0 if key is None else key))
+                else:
+                    out = self._run_key(pos_d, quat_d, key)
+                return self._first(out) if single else out
+            if seeded:
+                q0, keys = self._draw_seed(np.uint32(0 if key is None else key), P, dtype)
             else:
-                q0, keys = self._draw_key(jax.random.key(key) if isinstance(key, (int, np.integer)) else key, P, dtype)
+                q0, keys = self._draw_key(key, P, dtype)
         else:
             key = jax.random.key(0) if key is None else (jax.random.key(key) if isinstance(key, int) else key)
             q0 = jnp.asarray(q0, dtype)

@@ -141,13 +141,101 @@ def test_pallas_kernel_in_interpret_mode_gives_the_xla_paths_answers():
     np.testing.assert_array_equal(np.asarray(b.iterations), np.asarray(a.iterations))
 
 
+@functools.cache
+def _solved_unpruned(backend):
+    robot, frame, pos, quat, _ = _problems("panda_urdf")
+    opts = dict(SMALL, backend=backend, interpret=backend == "pallas", prune=False, chunk=2, restart_lam=0.011)
+    return search.solve_ik(robot, frame, pos, quat, key=3, **opts)
+
+
+def test_unpruned_schedule_reaches_the_targets_and_its_kernel_gives_the_xla_paths_answers():
+    """prune=False: every start iterates until its problem is solved (restarts every 2 iterations
+    once λ has risen above λ0; two starts restart here); the kernel (one problem per block, 12
+    starts padded to 16 lanes) gives the reference path's answers."""
+    robot, frame, pos, quat, mats = _problems("panda_urdf")
+    a, b = _solved_unpruned("xla"), _solved_unpruned("pallas")
+    assert np.all(np.asarray(a.converged))
+    q = np.asarray(a.q)
+    assert np.all(q >= robot.q_min) and np.all(q <= robot.q_max)
+    p, _ = _mujoco_pose(robot, frame, q)
+    assert np.max(np.linalg.norm(p - pos, axis=1)) < search.IKOptions().tol_pos
+    np.testing.assert_allclose(np.asarray(b.q), q, atol=1e-9)
+    np.testing.assert_array_equal(np.asarray(b.converged), np.asarray(a.converged))
+    np.testing.assert_array_equal(np.asarray(b.iterations), np.asarray(a.iterations))
+    np.testing.assert_array_equal(np.asarray(b.start_converged), np.asarray(a.start_converged))
+
+
+def test_restart_draws_of_the_hash_are_uniform_and_differ_per_start_counter_and_joint():
+    from scipy import stats
+
+    from jcbp.search import ik as ikm
+
+    n = 4096
+    a = jnp.full((n,), 12345, jnp.uint32)
+    b = jnp.arange(n, dtype=jnp.uint32) * jnp.uint32(0x632BE5AB)
+    u = np.asarray(ikm._hash_uniform((a, b), jnp.int32(8), 0, jnp.dtype(jnp.float32)))
+    assert u.min() >= 0.0 and u.max() < 1.0
+    assert stats.kstest(u, "uniform").pvalue > 1e-3
+    v = np.asarray(ikm._hash_uniform((a, b), jnp.int32(16), 0, jnp.dtype(jnp.float32)))
+    w = np.asarray(ikm._hash_uniform((a, b), jnp.int32(8), 1, jnp.dtype(jnp.float32)))
+    for other in (v, w):  # another counter or joint: another, uncorrelated stream
+        assert np.mean(u == other) < 0.01 and abs(np.corrcoef(u, other)[0, 1]) < 0.1
+
+    # a restart inside the kernel (interpret mode) draws the same configurations as outside
+    robot, frame, pos, quat, _ = _problems("panda_urdf")
+    ik = search.IK(robot, frame, backend="pallas", interpret=True, **SMALL)
+    spec = ik._spec(jnp.float64)
+    S = 16
+    q = [jnp.full((P, S), 0.5 * (a + b)) for a, b in zip(spec.lo, spec.hi)]
+    lam = jnp.where(jnp.arange(S) % 2 == 0, 100.0, 1e-3) * jnp.ones((P, 1))
+    zero = jnp.zeros((P, S))
+    st = ikm._State(q=q, cost=zero + 1.0, lam=lam, done=zero, it=zero)
+    R = ikm._quat_rows_to_mat(jnp.asarray(quat).T)
+    tgt = (
+        [jnp.broadcast_to(jnp.asarray(pos)[:, i, None], (P, S)) for i in range(3)],
+        [[jnp.broadcast_to(R[i, j][:, None], (P, S)) for j in range(3)] for i in range(3)],
+    )
+    seed = (jnp.full((P, S), 7, jnp.uint32), jnp.arange(P * S, dtype=jnp.uint32).reshape(P, S))
+    out = ikm._restart_hashed(spec, st, tgt, seed, jnp.int32(8))
+    kern = ikm._pallas_launch(
+        spec, st, tgt, lambda sp, s, t, sd: ikm._restart_hashed(sp, s, t, sd, jnp.int32(8)), S, seed=seed
+    )
+    moved = np.asarray(out.q[0]) != np.asarray(q[0])
+    np.testing.assert_array_equal(moved, np.asarray(lam) >= ik.options.restart_lam)  # exactly the stalled ones
+    for a, b in zip(out.q + [out.cost, out.lam], kern.q + [kern.cost, kern.lam]):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("prune", [True, False])
+def test_the_ik_kernels_lower_to_triton_for_cuda(prune):
+    """The GPU kernels are lowered (not run: no GPU here) to Triton IR for CUDA with jax.export, so
+    a primitive the Pallas Triton backend lacks fails here, not first on the device. The unpruned
+    schedule is one kernel and no XLA loop (nothing waits on the host)."""
+    robot, frame, *_ = _problems("panda_urdf")
+    ik = search.IK(robot, frame, backend="pallas", prune=prune)
+    P, f32 = 4, jnp.float32
+    args = (
+        jax.ShapeDtypeStruct((P, 3), f32),
+        jax.ShapeDtypeStruct((P, 4), f32),
+        jax.ShapeDtypeStruct((P, ik.options.starts, robot.dof), f32),
+        jax.ShapeDtypeStruct((P, 2), jnp.uint32),
+    )
+    triton = "__gpu$xla.gpu.triton"
+    exp = jax.export.export(
+        jax.jit(ik._solve), platforms=["cuda"], disabled_checks=[jax.export.DisabledSafetyCheck.custom_call(triton)]
+    )(*args)
+    text = exp.mlir_module()
+    assert text.count(triton) == (2 if prune else 1)
+    assert ("stablehlo.while" in text) == prune
+
+
 def test_a_second_call_with_new_targets_compiles_nothing():
     robot, frame, pos, quat, _ = _problems("panda_urdf")
     _solved("panda_urdf", "xla")
     ik = search.ik._CACHE[next(k for k in search.ik._CACHE if k[2] == search.IKOptions(**SMALL, backend="xla"))]
-    before = ik._run._cache_size()
+    before = ik._run_seed._cache_size()
     out = search.solve_ik(robot, frame, pos[::-1].copy(), quat[::-1].copy(), key=5, backend="xla", **SMALL)
-    assert ik._run._cache_size() == before
+    assert ik._run_seed._cache_size() == before
     q = np.asarray(out.q)
     assert np.all(q >= robot.q_min) and np.all(q <= robot.q_max)
 
@@ -183,6 +271,7 @@ def test_bad_input_is_refused_at_the_boundary():
         dict(first_iters=100),
         dict(lam0=1e9),
         dict(starts=True),
+        dict(prune=1),
     ):
         with pytest.raises(ValueError):
             search.IKOptions(**bad)
