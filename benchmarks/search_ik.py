@@ -26,7 +26,9 @@ accuracy of jcbp (kin.frame_pose and the IK kernel's SoA FK) and PyRoki against 
 BENCHMARKS.md.
 
 PyRoki is not on PyPI: put chungmin99/pyroki's and brentyi/jaxls's src/ folders on PYTHONPATH
-(jaxls at commit e43d482; it needs Python ≥ 3.12). On a GPU machine without network, carry cp312
+(jaxls at commit e43d482; it needs Python ≥ 3.12: on 3.11 a syntax-only backport of its PEP 695
+type-parameter lists to typing.TypeVar/Generic runs it unchanged otherwise, see BENCHMARKS.md;
+keep such a copy git-ignored like the sources). On a GPU machine without network, carry cp312
 wheels (git-ignored folders, e.g. .peers/ for the two src/ folders and .whl/ for the wheels) of:
 jaxlie jax_dataclasses yourdfpy trimesh viser tyro loguru termcolor msgspec websockets<17
 zstandard docstring_parser typeguard rich markdown-it-py mdurl pygments shtab lxml imageio six
