@@ -18,10 +18,11 @@ import dataclasses
 import sys
 from pathlib import Path
 
-import jcbp  # noqa: F401  (XLA flags before JAX starts)
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+import jcbp  # noqa: F401  (XLA flags before JAX starts)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _trace import print_trace  # noqa: E402
@@ -41,6 +42,11 @@ def main():
     ap.add_argument("--sizes", default="1,1000")
     ap.add_argument("--backend", default="auto")
     ap.add_argument("--trace", action="store_true")
+    ap.add_argument(
+        "--lite",
+        action="store_true",
+        help="skip the first-phase-only and kin-walk variants (2 compiles fewer per size)",
+    )
     args = ap.parse_args()
     print(f"# profile_ik: {jax.devices()[0].device_kind}, jax {jax.__version__}, backend {args.backend}")
     robot = kin.from_file(PANDA_URDF)
@@ -58,9 +64,10 @@ def main():
         pos_d, quat_d = jnp.asarray(pos, jnp.float32), jnp.asarray(quat, jnp.float32)
         t_draw = median_ms(lambda: jax.block_until_ready(ik._draw_key(key, P, jnp.dtype(jnp.float32))))
         t_run = median_ms(lambda: jax.block_until_ready(ik._run(pos_d, quat_d, q0, keys).q))
-        t_first = median_ms(lambda: jax.block_until_ready(first_only._run(pos_d, quat_d, q0, keys).q))
-        t_kin = float("nan")
-        if ik.backend() == "pallas":  # the residuals outside the kernel through kin's walk instead
+        t_first = t_kin = float("nan")
+        if not args.lite:
+            t_first = median_ms(lambda: jax.block_until_ready(first_only._run(pos_d, quat_d, q0, keys).q))
+        if ik.backend() == "pallas" and not args.lite:  # the residuals outside the kernel through kin's walk instead
             other = search.IK(robot, FRAME, options=ik.options)
             other._soa_outside = False  # before its first call, which traces `_solve`
             t_kin = median_ms(lambda: jax.block_until_ready(other._run(pos_d, quat_d, q0, keys).q))
