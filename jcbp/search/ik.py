@@ -14,21 +14,21 @@ box (thesis 4.3.4 with the joint position limits as the only inequality rows):
 * step acceptance: the candidate replaces q only if it lowers ‖W e‖²; λ then shrinks by `down`,
   else it grows by `up` (per start). This is what keeps a start near a limit progressing where
   the thesis's CLIK (4.58) with a fixed gain scales its task towards zero;
-* seed pruning: all `starts` run `first_iters` iterations, the `keep` best of each problem are
-  refined in chunks of `chunk` iterations (fixed trip counts; between chunks one on-device test
-  whether every problem has a converged start), up to `iters` iterations in all; a refined start
-  whose λ has climbed to `restart_lam` (stalled, typically on the box boundary) restarts from a
-  fresh uniform start at the next chunk (float32 Panda, 300 targets, two keys: 100 % converged with
-  restarts at λ = 10, 99.0-99.7 % at λ = 100, 97.0 % without);
-* or no pruning (`prune=False`): every start iterates until one start of its problem has converged
-  or `iters` have passed, stalled starts restarting every `chunk` iterations from a uniform draw of
-  a counter-based hash (`_hash_uniform`: the same bits inside the GPU kernel, which has no
-  jax.random, and outside). On the GPU the whole solve is then one kernel, one problem per block,
-  with no XLA loop and so no wait on the host between chunks; it does more work per problem.
+* seed pruning: all `starts` run `first_iters` iterations, then the `keep` best of each problem
+  are refined until one of them has converged, up to `iters` iterations in all; every `chunk`
+  iterations a refined start whose λ has climbed to `restart_lam` (stalled, typically on the box
+  boundary) restarts from a fresh uniform start, drawn by a counter-based hash (`_hash_uniform`:
+  the same bits inside the GPU kernel, which has no jax.random, and outside);
+* or no pruning (`prune=False`): the same refinement for all `starts` from the first iteration.
+
+On the GPU the first phase is one Pallas kernel and the refinement another, one problem per block
+(the block stops as soon as one of its starts has converged): no XLA loop, so nothing waits on
+the host. Float32 Panda, 10,000 targets, CPU: 99.97 % solved pruned (3 local minima), 100 %
+unpruned (README).
 
 A start has converged when ‖p − p_d‖ < tol_pos and the rotation angle < tol_rot. Everything in the
 loop is elementwise over the batch (`jcbp.search._soa`): no LAPACK call, no dot product (exact
-float32 on GPUs too), nothing that synchronises with the host inside a chunk.
+float32 on GPUs too).
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ class _State(NamedTuple):
 @dataclass(frozen=True)
 class IKOptions:
     """Solver settings (all static). See the module docstring. backend: "xla" (the reference path:
-    fused XLA loops), "pallas" (one GPU kernel per chunk, one start per lane; `interpret` runs it
+    fused XLA loops), "pallas" (one GPU kernel per phase, one start per lane; `interpret` runs it
     on the CPU), or "auto" (pallas on a GPU, xla elsewhere)."""
 
     starts: int = 64
@@ -413,7 +413,7 @@ def _restart_hashed(spec: _Spec, s: _State, target, seed, k) -> _State:
     return s._replace(q=q, cost=jnp.where(stalled, _cost(spec, e), s.cost), lam=jnp.where(stalled, o.lam0, s.lam))
 
 
-def _unpruned_iterations(spec: _Spec, st: _State, target, seed, solved) -> _State:
+def _unpruned_iterations(spec: _Spec, st: _State, target, seed, solved, count: int) -> _State:
     """The unpruned schedule: every start iterates until one start of its problem has converged
     (`solved(state)`: per start, 1.0 once its problem is solved, else 0.0) or `iters` iterations have passed;
     every `chunk` iterations the stalled starts restart (`_restart_hashed`). In the Pallas kernel a
@@ -422,7 +422,7 @@ def _unpruned_iterations(spec: _Spec, st: _State, target, seed, solved) -> _Stat
 
     def cond(c):
         s, k = c
-        return (k < o.iters) & (jnp.min(solved(s)) < 0.5)
+        return (k < count) & (jnp.min(solved(s)) < 0.5)
 
     def body(c):
         s, k = c
@@ -437,10 +437,10 @@ def _unpruned_iterations(spec: _Spec, st: _State, target, seed, solved) -> _Stat
     return jax.lax.while_loop(cond, body, (st, jnp.zeros((), jnp.int32)))[0]
 
 
-def _xla_unpruned(spec: _Spec, st: _State, target, seed) -> _State:
+def _xla_unpruned(spec: _Spec, st: _State, target, seed, count: int) -> _State:
     """`_unpruned_iterations` over (P, S) arrays (the reference path)."""
     solved = lambda s: jnp.broadcast_to(jnp.max(s.done, axis=-1, keepdims=True), s.done.shape)  # noqa: E731
-    return _unpruned_iterations(spec, st, target, seed, solved)
+    return _unpruned_iterations(spec, st, target, seed, solved, count)
 
 
 # --- the Pallas kernel: one start per lane, the state packed in rows ------------------------------
@@ -526,7 +526,7 @@ def _pallas_iterations(spec: _Spec, st: _State, target, count: int) -> _State:
     return _pallas_launch(spec, st, target, lambda sp, s, t: _run_iterations(sp, s, t, count), block)
 
 
-def _pallas_unpruned(spec: _Spec, st: _State, target, seed) -> _State:
+def _pallas_unpruned(spec: _Spec, st: _State, target, seed, count: int) -> _State:
     """`_unpruned_iterations` as one Pallas kernel, one problem per block: its starts padded to a
     power of two with copies of its last start (which follow that start's path exactly, restart
     draws included, so they change nothing)."""
@@ -539,7 +539,7 @@ def _pallas_unpruned(spec: _Spec, st: _State, target, seed) -> _State:
         seed = tuple(padf(jnp.broadcast_to(x, (P, S))) for x in seed)
     solved = lambda s: jnp.broadcast_to(jnp.max(s.done), s.done.shape)  # noqa: E731
     out = _pallas_launch(
-        spec, st, target, lambda sp, s, t, sd: _unpruned_iterations(sp, s, t, sd, solved), Sp, seed=seed
+        spec, st, target, lambda sp, s, t, sd: _unpruned_iterations(sp, s, t, sd, solved, count), Sp, seed=seed
     )
     return jax.tree.map(lambda x: x[:, :S], out)
 
@@ -602,7 +602,7 @@ class IK:
         dt = q0.dtype
         spec = self._spec(dt)
         iterations = _pallas_iterations if self.backend() == "pallas" else _run_iterations
-        # the residuals outside the chunks (start, restart, report): with the kernel, the SoA walk,
+        # the residuals outside the kernels (start, report): with the kernel, the SoA walk,
         # which XLA fuses into a few elementwise GPU kernels (kin's walk is ~100 small dots and
         # launches); on the XLA path kin's walk (the SoA walk's fusions blow up on XLA's CPU)
         outer = spec._replace(in_kernel=True) if self.backend() == "pallas" and self._soa_outside else spec
@@ -625,60 +625,22 @@ class IK:
             done=jnp.where(_converged(spec, e), 1.0, 0.0).astype(dt),
             it=jnp.zeros((P, q0.shape[1]), dt),
         )
+        S = q0.shape[1]
+        start_word = jnp.arange(S, dtype=jnp.uint32) * jnp.uint32(0x632BE5AB)
+        seed = (jnp.broadcast_to(keys[:, :1], (P, S)), keys[:, 1:] ^ start_word[None, :])
+        refine = _pallas_unpruned if self.backend() == "pallas" else _xla_unpruned
         if not o.prune:
-            S = q0.shape[1]
-            start_word = jnp.arange(S, dtype=jnp.uint32) * jnp.uint32(0x632BE5AB)
-            seed = (jnp.broadcast_to(keys[:, :1], (P, S)), keys[:, 1:] ^ start_word[None, :])
-            unpruned = _pallas_unpruned if self.backend() == "pallas" else _xla_unpruned
-            st = unpruned(spec, st, tgt, seed)
+            st = refine(spec, st, tgt, seed, o.iters)
         else:
             if o.first_iters:
                 st = iterations(spec, st, tgt, o.first_iters)
-            # seed pruning: the `keep` lowest costs of each problem go on
+            # seed pruning: the `keep` lowest costs of each problem go on, with their starts' seeds
             _, idx = jax.lax.top_k(-st.cost, o.keep)  # (P, keep)
-            st = jax.tree.map(lambda x: jnp.take_along_axis(x, idx, axis=-1), st)
+            kept = lambda x: jnp.take_along_axis(x, idx, axis=-1)  # noqa: E731
+            st = jax.tree.map(kept, st)
             tgt = target(o.keep)
-            n_chunks = -(-(o.iters - o.first_iters) // o.chunk)
-
-            def solved(s):  # (P,) a problem is solved once one of its starts has converged
-                return jnp.any(s.done > 0.5, axis=-1)
-
-            def cond(c):
-                s, k = c
-                return (k < n_chunks) & ~jnp.all(solved(s))
-
-            def restart(s, k):
-                """Starts stalled at a local minimum (λ driven up to restart_lam by rejected steps; on the
-                box boundary, typically) begin again from a fresh uniform start."""
-                stalled = (s.lam >= o.restart_lam) & (s.done < 0.5)
-                draw = lambda kd: jax.random.uniform(
-                    jax.random.fold_in(jax.random.wrap_key_data(kd), k),  # noqa: E731
-                    (len(s.q), s.cost.shape[-1]),
-                    dt,
-                )
-                u = jnp.moveaxis(jax.vmap(draw)(keys), 0, 1)  # (dof, P, keep): problem p's draws from its own key
-                fresh = [
-                    jnp.asarray(a, dt) + u[j] * jnp.asarray(b - a, dt) for j, (a, b) in enumerate(zip(spec.lo, spec.hi))
-                ]
-                q = [jnp.where(stalled, f, x) for f, x in zip(fresh, s.q)]
-                e_n, _ = _residual(outer, q, tgt)
-                return s._replace(
-                    q=q,
-                    cost=jnp.where(stalled, _cost(spec, e_n), s.cost),
-                    lam=jnp.where(stalled, o.lam0, s.lam).astype(dt),
-                )
-
-            def body(c):
-                s, k = c
-                s = s._replace(
-                    done=jnp.where(solved(s)[:, None], 1.0, s.done).astype(dt)
-                )  # a solved problem's starts stop
-                if o.restart_lam is not None:
-                    s = restart(s, k)
-                return iterations(spec, s, tgt, o.chunk), k + 1
-
-            if n_chunks:
-                st, _ = jax.lax.while_loop(cond, body, (st, jnp.zeros((), jnp.int32)))
+            if o.iters > o.first_iters:
+                st = refine(spec, st, tgt, tuple(kept(x) for x in seed), o.iters - o.first_iters)
         # report: the best kept start of each problem (converged ones first, then lowest cost)
         e, _ = _residual(outer, st.q, tgt)
         conv = _converged(spec, e)

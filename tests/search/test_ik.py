@@ -209,8 +209,9 @@ def test_restart_draws_of_the_hash_are_uniform_and_differ_per_start_counter_and_
 @pytest.mark.parametrize("prune", [True, False])
 def test_the_ik_kernels_lower_to_triton_for_cuda(prune):
     """The GPU kernels are lowered (not run: no GPU here) to Triton IR for CUDA with jax.export, so
-    a primitive the Pallas Triton backend lacks fails here, not first on the device. The unpruned
-    schedule is one kernel and no XLA loop (nothing waits on the host)."""
+    a primitive the Pallas Triton backend lacks fails here, not first on the device. Pruned: two
+    kernels (first phase, refinement), unpruned: one; no XLA loop in either (nothing waits on the
+    host)."""
     robot, frame, *_ = _problems("panda_urdf")
     ik = search.IK(robot, frame, backend="pallas", prune=prune)
     P, f32 = 4, jnp.float32
@@ -226,7 +227,7 @@ def test_the_ik_kernels_lower_to_triton_for_cuda(prune):
     )(*args)
     text = exp.mlir_module()
     assert text.count(triton) == (2 if prune else 1)
-    assert ("stablehlo.while" in text) == prune
+    assert "stablehlo.while" not in text
 
 
 def test_a_second_call_with_new_targets_compiles_nothing():
