@@ -37,7 +37,7 @@ mujoco-mjx pyopengl glfw etils absl-py optax chex toolz tqdm (≈ 47 MB), then
 
     pip install --no-index --no-deps --target /tmp/site .whl/*.whl
     PYTHONPATH=/tmp/site:$PWD:$PWD/.peers/pyroki_src:$PWD/.peers/jaxls_src \
-        python benchmarks/search_ik.py --robots panda --jcbp pallas --peers pyroki,pk --append
+        python benchmarks/search_ik.py --robots panda --jcbp pallas,pallas-u --peers pyroki,pk --append
 """
 
 from __future__ import annotations
@@ -280,7 +280,9 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--robots", default="panda,iiwa7")
     ap.add_argument("--sizes", default="1,10,100,1000,2000,4096")
-    ap.add_argument("--jcbp", default="auto", help="comma list of IK variants: auto, pallas, xla, pallas-u (unpruned), …")
+    ap.add_argument(
+        "--jcbp", default="auto", help="comma list of IK variants: auto, pallas, xla, pallas-u (unpruned), …"
+    )
     ap.add_argument("--peers", default="pyroki,pk")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--append", action="store_true")
