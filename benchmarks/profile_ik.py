@@ -60,9 +60,9 @@ def main():
         key = jax.random.key(P)
         call = lambda: jax.block_until_ready(ik(pos, quat, key=key, dtype=jnp.float32).q)  # noqa: E731
         t_call = median_ms(call)
-        q0, keys = ik._draw_key(key, P, jnp.dtype(jnp.float32))
+        q0, keys = ik._draw_jit(key, P, jnp.dtype(jnp.float32), False)
         pos_d, quat_d = jnp.asarray(pos, jnp.float32), jnp.asarray(quat, jnp.float32)
-        t_draw = median_ms(lambda: jax.block_until_ready(ik._draw_key(key, P, jnp.dtype(jnp.float32))))
+        t_draw = median_ms(lambda: jax.block_until_ready(ik._draw_jit(key, P, jnp.dtype(jnp.float32), False)))
         t_run = median_ms(lambda: jax.block_until_ready(ik._run(pos_d, quat_d, q0, keys).q))
         t_first = t_kin = float("nan")
         if not args.lite:

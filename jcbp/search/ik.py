@@ -393,8 +393,8 @@ def _mix32(x):
 
 def _hash_uniform(seed, k, j, dtype):
     """Uniform [0, 1) numbers of a counter-based hash of (seed (2 × uint32 arrays: the problem's key
-    and the start), counter k (scalar), joint j (Python int)): the restart draws of the unpruned
-    schedule, which must be the same inside the GPU kernel (no jax.random there) and outside."""
+    and the start), counter k (scalar), joint j (Python int)): the restart draws of the refinement,
+    which must be the same inside the GPU kernel (no jax.random there) and outside."""
     a, b = seed
     c = k.astype(jnp.uint32) * jnp.uint32(0x9E3779B9) + jnp.uint32((j * 0x85EBCA6B + 0x27D4EB2F) & 0xFFFFFFFF)
     h = _mix32(a ^ _mix32(b ^ _mix32(c)))
@@ -413,11 +413,12 @@ def _restart_hashed(spec: _Spec, s: _State, target, seed, k) -> _State:
     return s._replace(q=q, cost=jnp.where(stalled, _cost(spec, e), s.cost), lam=jnp.where(stalled, o.lam0, s.lam))
 
 
-def _unpruned_iterations(spec: _Spec, st: _State, target, seed, solved, count: int) -> _State:
-    """The unpruned schedule: every start iterates until one start of its problem has converged
-    (`solved(state)`: per start, 1.0 once its problem is solved, else 0.0) or `iters` iterations have passed;
-    every `chunk` iterations the stalled starts restart (`_restart_hashed`). In the Pallas kernel a
-    block is one problem, so `solved` is a block reduction and the block stops on its own."""
+def _refine(spec: _Spec, st: _State, target, seed, solved, count: int) -> _State:
+    """The refinement (of the kept starts, or of all with prune=False): every start iterates until
+    one start of its problem has converged (`solved(state)`: per start, 1.0 once its problem is
+    solved, else 0.0) or `count` iterations have passed; every `chunk` iterations the stalled starts
+    restart (`_restart_hashed`). In the Pallas kernel a block is one problem, so `solved` is a block
+    reduction and the block stops on its own."""
     o = spec.options
 
     def cond(c):
@@ -437,10 +438,10 @@ def _unpruned_iterations(spec: _Spec, st: _State, target, seed, solved, count: i
     return jax.lax.while_loop(cond, body, (st, jnp.zeros((), jnp.int32)))[0]
 
 
-def _xla_unpruned(spec: _Spec, st: _State, target, seed, count: int) -> _State:
-    """`_unpruned_iterations` over (P, S) arrays (the reference path)."""
+def _xla_refine(spec: _Spec, st: _State, target, seed, count: int) -> _State:
+    """`_refine` over (P, S) arrays (the reference path)."""
     solved = lambda s: jnp.broadcast_to(jnp.max(s.done, axis=-1, keepdims=True), s.done.shape)  # noqa: E731
-    return _unpruned_iterations(spec, st, target, seed, solved, count)
+    return _refine(spec, st, target, seed, solved, count)
 
 
 # --- the Pallas kernel: one start per lane, the state packed in rows ------------------------------
@@ -481,7 +482,7 @@ def _pallas_launch(spec: _Spec, st: _State, target, run, block: int, seed=None) 
     shape = st.cost.shape
     ins = [_pack(st, rows).reshape(rows, -1), _target_rows(target).reshape(16, -1)]
     if seed is not None:
-        ins.append(jnp.stack([jnp.broadcast_to(x, shape) for x in seed]).reshape(2, -1))
+        ins.append(jnp.stack(seed).reshape(2, -1))  # seeds of the starts' shape
     N = ins[0].shape[1]
     pad = (-N) % block
     if pad:
@@ -526,8 +527,8 @@ def _pallas_iterations(spec: _Spec, st: _State, target, count: int) -> _State:
     return _pallas_launch(spec, st, target, lambda sp, s, t: _run_iterations(sp, s, t, count), block)
 
 
-def _pallas_unpruned(spec: _Spec, st: _State, target, seed, count: int) -> _State:
-    """`_unpruned_iterations` as one Pallas kernel, one problem per block: its starts padded to a
+def _pallas_refine(spec: _Spec, st: _State, target, seed, count: int) -> _State:
+    """`_refine` as one Pallas kernel, one problem per block: its starts padded to a
     power of two with copies of its last start (which follow that start's path exactly, restart
     draws included, so they change nothing)."""
     P, S = st.cost.shape
@@ -536,11 +537,9 @@ def _pallas_unpruned(spec: _Spec, st: _State, target, seed, count: int) -> _Stat
         padf = lambda x: jnp.concatenate([x, jnp.repeat(x[:, -1:], Sp - S, axis=1)], axis=1)  # noqa: E731
         st = jax.tree.map(padf, st)
         target = jax.tree.map(padf, target)
-        seed = tuple(padf(jnp.broadcast_to(x, (P, S))) for x in seed)
+        seed = tuple(padf(x) for x in seed)
     solved = lambda s: jnp.broadcast_to(jnp.max(s.done), s.done.shape)  # noqa: E731
-    out = _pallas_launch(
-        spec, st, target, lambda sp, s, t, sd: _unpruned_iterations(sp, s, t, sd, solved, count), Sp, seed=seed
-    )
+    out = _pallas_launch(spec, st, target, lambda sp, s, t, sd: _refine(sp, s, t, sd, solved, count), Sp, seed=seed)
     return jax.tree.map(lambda x: x[:, :S], out)
 
 
@@ -572,14 +571,13 @@ class IK:
         self._run = jax.jit(self._solve)
         # draw and solve in one compiled call (one dispatch: at a few problems the call's fixed
         # cost is the whole time), from a seed (uint32) or a typed PRNG key
-        self._run_seed = jax.jit(
-            lambda pos, quat, seed: self._solve(pos, quat, *self._draw(jax.random.key(seed), pos.shape[0], pos.dtype))
+        self._run_drawn = jax.jit(
+            lambda pos, quat, key, from_seed: self._solve(
+                pos, quat, *self._draw(key, pos.shape[0], pos.dtype, from_seed)
+            ),
+            static_argnums=3,
         )
-        self._run_key = jax.jit(
-            lambda pos, quat, key: self._solve(pos, quat, *self._draw(key, pos.shape[0], pos.dtype))
-        )
-        self._draw_key = jax.jit(self._draw, static_argnums=(1, 2))
-        self._draw_seed = jax.jit(lambda seed, P, dt: self._draw(jax.random.key(seed), P, dt), static_argnums=(1, 2))
+        self._draw_jit = jax.jit(self._draw, static_argnums=(1, 2, 3))
         self._first = jax.jit(lambda out: jax.tree.map(lambda x: x[0], out))
         self._soa_outside = True  # read when `_solve` is traced (benchmarks/profile_ik.py compares both)
         self._sharded = {}  # mesh → the compiled shard_map of _solve
@@ -628,7 +626,7 @@ class IK:
         S = q0.shape[1]
         start_word = jnp.arange(S, dtype=jnp.uint32) * jnp.uint32(0x632BE5AB)
         seed = (jnp.broadcast_to(keys[:, :1], (P, S)), keys[:, 1:] ^ start_word[None, :])
-        refine = _pallas_unpruned if self.backend() == "pallas" else _xla_unpruned
+        refine = _pallas_refine if self.backend() == "pallas" else _xla_refine
         if not o.prune:
             st = refine(spec, st, tgt, seed, o.iters)
         else:
@@ -701,18 +699,14 @@ class IK:
             # the same `_draw` for the one-device and the sharded run, so their answers agree bit
             # for bit; on one device the draw is part of the solve's compiled call
             seeded = key is None or (isinstance(key, (int, np.integer)) and 0 <= key < 2**32)
-            if not seeded:
-                key = jax.random.key(key) if isinstance(key, (int, np.integer)) else key
+            if seeded:  # drawn as from jax.random.key(key)
+                key = np.uint32(0 if key is None else key)
+            elif isinstance(key, (int, np.integer)):
+                key = jax.random.key(key)
             if mesh is None:
-                if seeded:  # = jax.random.key(key)
-                    out = self._run_seed(pos_d, quat_d, np.uint32(0 if key is None else key))
-                else:
-                    out = self._run_key(pos_d, quat_d, key)
+                out = self._run_drawn(pos_d, quat_d, key, seeded)
                 return self._first(out) if single else out
-            if seeded:
-                q0, keys = self._draw_seed(np.uint32(0 if key is None else key), P, dtype)
-            else:
-                q0, keys = self._draw_key(key, P, dtype)
+            q0, keys = self._draw_jit(key, P, dtype, seeded)
         else:
             key = jax.random.key(0) if key is None else (jax.random.key(key) if isinstance(key, int) else key)
             q0 = jnp.asarray(q0, dtype)
@@ -735,8 +729,11 @@ class IK:
             out = _shard.run(self._sharded[mesh], mesh, (pos_d, quat_d, np.asarray(q0), np.asarray(keys)))
         return self._first(out) if single else out
 
-    def _draw(self, key, P, dtype):
-        """The uniform starts (P, S, dof) and the per-problem restart keys (P, 2) of a typed PRNG key."""
+    def _draw(self, key, P, dtype, from_seed=False):
+        """The uniform starts (P, S, dof) and the per-problem restart keys (P, 2) of a typed PRNG key
+        (or of a uint32 seed, from_seed: its jax.random.key)."""
+        if from_seed:
+            key = jax.random.key(key)
         return self.starts_for(P, key, dtype), _problem_keys(key, P)
 
 

@@ -234,9 +234,9 @@ def test_a_second_call_with_new_targets_compiles_nothing():
     robot, frame, pos, quat, _ = _problems("panda_urdf")
     _solved("panda_urdf", "xla")
     ik = search.ik._CACHE[next(k for k in search.ik._CACHE if k[2] == search.IKOptions(**SMALL, backend="xla"))]
-    before = ik._run_seed._cache_size()
+    before = ik._run_drawn._cache_size()
     out = search.solve_ik(robot, frame, pos[::-1].copy(), quat[::-1].copy(), key=5, backend="xla", **SMALL)
-    assert ik._run_seed._cache_size() == before
+    assert ik._run_drawn._cache_size() == before
     q = np.asarray(out.q)
     assert np.all(q >= robot.q_min) and np.all(q <= robot.q_max)
 
