@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import os
 import platform
 import time
 
@@ -25,12 +24,12 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from _trace import print_trace  # noqa: E402
+from esns_solve import build, publish, time_qp  # noqa: E402  (same problems as the one-core benchmark)
 
 from jcbp import esns  # noqa: E402
 from jcbp.cases import iiwa_star  # noqa: E402
-
-from _trace import print_trace  # noqa: E402
-from esns_solve import build, publish, time_qp  # noqa: E402  (same problems as the one-core benchmark)
+from jcbp.esns import kernel  # noqa: E402
 
 
 def tile(problems, B, dtype):
@@ -77,6 +76,11 @@ def main():
     ap.add_argument("--qp-count", type=int, default=200)
     ap.add_argument("--dtypes", default="float64,float32")
     ap.add_argument("--reduce", default="gs", help="comma list of level starts: gs (no LAPACK), svd (reference)")
+    ap.add_argument(
+        "--kernel-blocks",
+        default="",
+        help="comma list of lanes per program: add esns.solve(backend='pallas') (reduce gs) with each block",
+    )
     ap.add_argument("--trace", type=int, default=0, help="print a profiler trace of 3 solves at this batch")
     ap.add_argument("--append", action="store_true")
     args = ap.parse_args()
@@ -86,6 +90,10 @@ def main():
     rows = []
     reduces = args.reduce.split(",")
     solvers = {r: jax.jit(lambda p, r=r: esns.solve(p, method="fast", reduce=r)) for r in reduces}
+    for b in (int(x) for x in args.kernel_blocks.split(",") if x):
+        solvers[f"pallas b={b}"] = jax.jit(
+            lambda p, b=b: kernel.solve(p, method="fast", block=b)
+        )  # backend="pallas", this block
     for dt in args.dtypes.split(","):
         dtype = jnp.dtype(dt)
         for B in (int(x) for x in args.batches.split(",")):
@@ -93,7 +101,13 @@ def main():
             td, _ = timed(dense_equality, p, repeats=args.repeats)
             first = None
             for red, solve in solvers.items():
-                t, sol = timed(solve, p, repeats=args.repeats)
+                t0 = time.perf_counter()
+                try:
+                    t, sol = timed(solve, p, repeats=args.repeats)
+                except Exception as e:  # a kernel that does not compile here: say so, keep the other rows
+                    print(f"{red} at batch {B}: {type(e).__name__}: {str(e)[:300]}", flush=True)
+                    continue
+                print(f"  {red}: first call + {args.repeats} repeats {time.perf_counter() - t0:.1f} s", flush=True)
                 its = float(np.mean(np.asarray(sol.iterations)))
                 nan = int(np.isnan(np.asarray(sol.u)).any(axis=-1).sum())
                 same = "–"
@@ -113,7 +127,8 @@ def main():
     head = (
         f"## esns_throughput — {datetime.date.today()} — {platform.node()} ({dev.platform}: {dev.device_kind}), "
         f"jax {jax.__version__}, case (a) iiwa7 star, Fast-eSNS, batch of tiled distinct states; "
-        "level start gs = Gram-Schmidt only (no LAPACK), svd = the SVD reference\n\n"
+        "level start gs = Gram-Schmidt only (no LAPACK), svd = the SVD reference, pallas b = the whole solve "
+        "(gs) as one Pallas kernel, b problems per program\n\n"
         f"quadprog QP route (4.38) on this host's CPU, one core: {qp_rate:.3g} solves/s\n\n"
         "| dtype | batch | level start | eSNS solves/s | iterations / solve | NaN rows | dense equality-only solves/s "
         "| eSNS / quadprog | vs the first row |\n"

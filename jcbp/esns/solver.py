@@ -82,6 +82,7 @@ from .problem import (
 
 METHODS = ("basic", "fast", "opt", "fast_opt")
 WARM_METHODS = ("opt", "fast_opt")  # the methods that take warm= (they can remove a wrong guess)
+BACKENDS = ("xla", "pallas")  # the vmapped reference, or one Pallas kernel over the batch (esns.kernel)
 REDUCTIONS = ("gs", "svd")  # how a level starts: Gram-Schmidt only (no LAPACK), or the SVD where GS cannot certify
 
 
@@ -812,6 +813,7 @@ def solve(
     throw: bool = False,
     reduce: str = "gs",
     pass_saturation: bool = False,
+    backend: str = "xla",
 ) -> Solution:
     """Solve the prioritised problem (4.22)-(4.23) with eSNS.
 
@@ -838,7 +840,13 @@ def solve(
     cumulative set), where that set passes this level's rank test, instead of from the empty set;
     a row the new task no longer needs is removed by the multiplier check. Without a warm start
     only (a warm start's own set for this level is the better guess).
+    backend: "xla" (default; the reference) or "pallas": a batch (leading dimensions) solved by one
+    Pallas kernel, one problem per lane (`esns.kernel`; Triton on a GPU, Pallas's interpreter
+    elsewhere). Both give the same statuses, saturation sets and iterations, and u, scales and
+    cost to rounding (tests/esns/test_kernel.py).
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if reduce not in REDUCTIONS:
@@ -874,7 +882,18 @@ def solve(
                     f"warm start: {name} has shape {got}, this problem needs {shape} (batch + (levels, "
                     f"inequality rows)); it comes from a problem of another shape"
                 )
-    if nb == 0:
+    if backend == "pallas":
+        if nb == 0:
+            raise ValueError(
+                "backend='pallas' solves a batch of problems, one per lane: give the problem a leading batch "
+                "dimension (or use backend='xla' for one problem)"
+            )
+        from . import kernel
+
+        sol = kernel.solve(
+            problem, warm, method=method, max_iter=max_iter, reduce=reduce, pass_saturation=pass_saturation
+        )
+    elif nb == 0:
         sol = _solve(problem, warm, method=method, max_iter=max_iter, reduce=reduce, pass_saturation=pass_saturation)
     elif _chunked(problem):
         sol = _solve_in_chunks(problem, warm, method, max_iter, reduce, pass_saturation)

@@ -33,13 +33,15 @@ class Spec:
 
 
 @st.composite
-def specs(draw, max_levels=LEVELS_MAX):
-    n = draw(st.integers(3, N_MAX))
-    nl = draw(st.integers(1, max_levels))
+def specs(draw, max_levels=LEVELS_MAX, shape=None):
+    """shape: (n, levels, m, l) maxima, default (N_MAX, LEVELS_MAX, M_MAX, L_MAX)."""
+    n_max, lv_max, m_max, l_max = shape or (N_MAX, LEVELS_MAX, M_MAX, L_MAX)
+    n = draw(st.integers(min(3, n_max), n_max))
+    nl = draw(st.integers(1, min(max_levels, lv_max)))
     levels = []
     for _ in range(nl):
-        m = draw(st.integers(0, min(M_MAX, n)))
-        l = draw(st.integers(0, L_MAX))
+        m = draw(st.integers(0, min(m_max, n)))
+        l = draw(st.integers(0, l_max))
         kinds = tuple(
             draw(st.sampled_from(CONSTRAINT_KINDS[:5] if draw(st.integers(0, 9)) else CONSTRAINT_KINDS))
             for _ in range(l)
@@ -117,24 +119,26 @@ def build(spec: Spec):
     return dict(H=H, u_ref=u_ref, levels=levels)
 
 
-def padded(spec: Spec):
-    """The problem embedded in the common shape (N_MAX DoF, LEVELS_MAX levels, M_MAX/L_MAX rows)."""
+def padded(spec: Spec, shape=None):
+    """The problem embedded in the common shape (N_MAX DoF, LEVELS_MAX levels, M_MAX/L_MAX rows,
+    or the (n, levels, m, l) of `shape`)."""
+    N_, LV_, M_, L_ = shape or (N_MAX, LEVELS_MAX, M_MAX, L_MAX)
     raw = build(spec)
     n = spec.n
-    H = np.eye(N_MAX)
+    H = np.eye(N_)
     H[:n, :n] = raw["H"]
-    u_ref = np.zeros(N_MAX)
+    u_ref = np.zeros(N_)
     u_ref[:n] = raw["u_ref"]
     levels = []
-    for k in range(LEVELS_MAX):
-        A = np.zeros((M_MAX, N_MAX))
-        b = np.zeros(M_MAX)
-        drift = np.zeros(M_MAX)
-        em = np.zeros(M_MAX, bool)
-        C = np.zeros((L_MAX, N_MAX))
-        lo = np.full(L_MAX, -np.inf)
-        hi = np.full(L_MAX, np.inf)
-        im = np.zeros(L_MAX, bool)
+    for k in range(LV_):
+        A = np.zeros((M_, N_))
+        b = np.zeros(M_)
+        drift = np.zeros(M_)
+        em = np.zeros(M_, bool)
+        C = np.zeros((L_, N_))
+        lo = np.full(L_, -np.inf)
+        hi = np.full(L_, np.inf)
+        im = np.zeros(L_, bool)
         if k < len(raw["levels"]):
             lv = raw["levels"][k]
             m, l = lv["A"].shape[0], lv["C"].shape[0]
@@ -148,11 +152,11 @@ def problem_of(raw) -> esns.Problem:
     return esns.Problem(levels=tuple(esns.Level(**lv) for lv in raw["levels"]), metric=raw["H"], u_ref=raw["u_ref"])
 
 
-def stacked_problem(specs_) -> esns.Problem:
+def stacked_problem(specs_, shape=None) -> esns.Problem:
     """A batched Problem (leading axis) of padded problems."""
-    raws = [padded(s) for s in specs_]
+    raws = [padded(s, shape) for s in specs_]
     levels = []
-    for k in range(LEVELS_MAX):
+    for k in range(len(raws[0]["levels"])):
         levels.append(
             esns.Level(**{key: np.stack([r["levels"][k][key] for r in raws]) for key in raws[0]["levels"][k]})
         )
