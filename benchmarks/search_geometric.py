@@ -45,6 +45,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--starts", type=int, default=10_000)
     ap.add_argument("--iters", type=int, default=150)
+    ap.add_argument("--backends", default="xla", help="comma list: xla (the reference), pallas (one kernel)")
     ap.add_argument("--append", action="store_true")
     args = ap.parse_args()
     dev = jax.devices()[0]
@@ -53,30 +54,45 @@ def main():
         f"JAX device {getattr(dev, 'device_kind', dev)}, float64, {args.starts} Halton starts, iters ≤ {args.iters}"
     )
     rows = [
-        "| task | constrained DoF | converged | valid (success) | distinct valid | mean iters | first call [s] | "
-        "second call [s] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| task | backend | constrained DoF | converged | valid (success) | distinct valid | mean iters | "
+        "first call [s] | second call [s] | vs the first backend |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     print(header)
     for name, sys_, levels, scene in tasks():
-        approach = search.Approach(sys_, levels, iters=args.iters, scene=scene, collision_check="mujoco", d_safe=0.0)
-        starts = search.starts(sys_, args.starts, jax.random.key(0), "halton")
-        t0 = time.perf_counter()
-        r = approach(starts)
-        jax.block_until_ready(r.q)
-        first = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        r = approach(starts)
-        jax.block_until_ready(r.q)
-        second = time.perf_counter() - t0
-        rows_e = sum(c.dim for lv in levels for c in lv if c.bound_on == "value" and c.kind == "equality")
-        distinct = len(search.select(r, "distance", tol=1e-2))
-        rows.append(
-            f"| {name} | {rows_e} eq. rows of {sys_.dof} | {np.mean(np.asarray(r.converged)):.3f} | "
-            f"{np.mean(np.asarray(r.valid)):.3f} | {distinct} | {np.mean(np.asarray(r.iterations)):.1f} | "
-            f"{first:.1f} | {second:.1f} |"
-        )
-        print(rows[-1], flush=True)
+        first_r = None
+        for backend in args.backends.split(","):
+            approach = search.Approach(
+                sys_, levels, iters=args.iters, scene=scene, collision_check="mujoco", d_safe=0.0, backend=backend
+            )
+            starts = search.starts(sys_, args.starts, jax.random.key(0), "halton")
+            t0 = time.perf_counter()
+            try:
+                r = approach(starts)
+                jax.block_until_ready(r.q)
+            except Exception as e:  # a kernel that does not compile here: say so, keep the other rows
+                print(f"{name} {backend}: {type(e).__name__}: {str(e)[:300]}", flush=True)
+                continue
+            first = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            r = approach(starts)
+            jax.block_until_ready(r.q)
+            second = time.perf_counter() - t0
+            same = "–"
+            if first_r is None:
+                first_r = r
+            else:
+                agree = np.mean(np.asarray(r.converged) == np.asarray(first_r.converged))
+                dq = np.max(np.abs(np.asarray(r.q) - np.asarray(first_r.q)))
+                same = f"converged agree {agree:.4f}, max Δq {dq:.1g}"
+            rows_e = sum(c.dim for lv in levels for c in lv if c.bound_on == "value" and c.kind == "equality")
+            distinct = len(search.select(r, "distance", tol=1e-2))
+            rows.append(
+                f"| {name} | {backend} | {rows_e} eq. rows of {sys_.dof} | {np.mean(np.asarray(r.converged)):.3f} | "
+                f"{np.mean(np.asarray(r.valid)):.3f} | {distinct} | {np.mean(np.asarray(r.iterations)):.1f} | "
+                f"{first:.1f} | {second:.1f} | {same} |"
+            )
+            print(rows[-1], flush=True)
     table = "\n".join([header, "", *rows, ""])
     print(table)
     if args.append:

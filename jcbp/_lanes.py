@@ -35,7 +35,7 @@ import numpy as np
 from jax import lax
 from jax.extend import core as jcore
 
-__all__ = ["evaluate", "to_lanes", "from_lanes", "lanes_of"]
+__all__ = ["evaluate", "to_lanes", "from_lanes", "lanes_of", "pallas_map"]
 
 
 # --- entries: a NumPy scalar (constant) or a (B,) array -----------------------------------------
@@ -95,6 +95,7 @@ def _obj_const(v) -> np.ndarray:
 # --- elementwise primitives ----------------------------------------------------------------------
 _NP = {
     "add": np.add,
+    "add_any": np.add,
     "sub": np.subtract,
     "mul": np.multiply,
     "neg": np.negative,
@@ -199,7 +200,7 @@ def _simplify(name, xs, dtype):
                     return _const(0, dtype)
                 if c == 1:
                     return o
-    if name == "add":
+    if name in ("add", "add_any"):
         for c, o in ((xs[0], xs[1]), (xs[1], xs[0])):
             if _is_c(c) and not _is_c(o) and c == 0 and (floating or np.issubdtype(dtype, np.integer)):
                 return o
@@ -459,6 +460,9 @@ def _apply(ctx, eqn, ins):
         return [np.concatenate(ins, axis=p["dimension"])]
     if name == "stack":
         return [np.stack(ins, axis=p["axis"])]
+    if name == "split":
+        cuts = np.cumsum(p["sizes"])[:-1]
+        return [np.array(x) for x in np.split(ins[0], cuts, axis=p["axis"])]
     if name == "unstack":
         y = np.moveaxis(ins[0], p["axis"], 0)
         return [_row(y, i) for i in range(y.shape[0])]
@@ -729,4 +733,93 @@ def _cond(ctx, p, ins, avals):
             outs = res
         else:
             outs = [_where(ctx, idx == b, r, o, np.dtype(a.dtype)) for r, o, a in zip(res, outs, avals)]
+    return outs
+
+
+# --- one Pallas kernel over a batch -----------------------------------------------------------------
+BLOCK = 128  # lanes per program
+NUM_WARPS = 4
+
+
+def _pow2(n: int) -> int:
+    return 1 << max(n - 1, 0).bit_length()
+
+
+def pallas_map(closed, args, nb: int, dtype, *, block=None, num_warps=None, interpret=None):
+    """`closed` (a one-element jaxpr) over a batch as one Pallas kernel, one element per lane.
+
+    args: arrays with nb leading batch dimensions (the same for all), the rest each element's
+    shape as in `closed`. Every argument is flattened to rows of `dtype` (bools as 0/1), stacked
+    into one (rows, N) array (rows padded to a power of two, N to a multiple of `block` with
+    copies of the last element); the outputs come back the same way and are cast to their own
+    dtypes (integers rounded: exact while below 2^24 in float32). block: lanes per program, a
+    power of two (default 128); interpret: Pallas's interpreter (default: off a GPU only).
+    """
+    from jax.experimental import pallas as pl
+
+    F = np.dtype(dtype)
+    batch = tuple(args[0].shape[:nb])
+    N = int(np.prod(batch, dtype=int))
+    block = BLOCK if block is None else int(block)
+    if block < 1 or block & (block - 1):
+        raise ValueError(f"block must be a power of two, got {block}")
+    block = min(block, _pow2(N))
+    if interpret is None:
+        interpret = jax.default_backend() != "gpu"
+    in_avals = [(tuple(a.shape), np.dtype(a.dtype)) for a in closed.in_avals]
+    rows = [jnp.reshape(jnp.asarray(x), (N, -1)).T.astype(F) for x in args]
+    sizes = [r.shape[0] for r in rows]
+    R = sum(sizes)
+    Rp = _pow2(max(R, 1))
+    X = jnp.concatenate(rows + [jnp.zeros((Rp - R, N), F)])
+    Np = -(-N // block) * block
+    if Np != N:
+        X = jnp.concatenate([X, jnp.repeat(X[:, -1:], Np - N, axis=1)], axis=1)
+    out_avals = [(tuple(a.shape), np.dtype(a.dtype)) for a in closed.out_avals]
+    out_sizes = [int(np.prod(s, dtype=int)) for s, _ in out_avals]
+    Ro = _pow2(max(sum(out_sizes), 1))
+
+    def kernel(x_ref, o_ref):
+        ins, r = [], 0
+        for (shape, dt), n in zip(in_avals, sizes):
+            obj = np.empty(shape, dtype=object)
+            for k, idx in enumerate(np.ndindex(shape)):
+                v = x_ref[r + k, :]
+                obj[idx] = (v != 0) if dt == np.bool_ else v.astype(dt)
+            ins.append(obj)
+            r += n
+        r = 0
+        for o in evaluate(closed, ins, block):
+            for e in o.ravel():
+                o_ref[r, :] = lax.full((block,), e, F) if _is_c(e) else e.astype(F)
+                r += 1
+        for k in range(r, Ro):
+            o_ref[k, :] = jnp.zeros((block,), F)
+
+    kw = {}
+    if not interpret:
+        from jax.experimental.pallas import triton as plgpu
+
+        warps = NUM_WARPS if num_warps is None else int(num_warps)
+        kw["compiler_params"] = plgpu.CompilerParams(num_warps=max(1, min(warps, block // 32)), num_stages=1)
+    Y = pl.pallas_call(
+        kernel,
+        out_shape=jax.ShapeDtypeStruct((Ro, Np), F),
+        grid=(Np // block,),
+        in_specs=[pl.BlockSpec((Rp, block), lambda i: (0, i))],
+        out_specs=pl.BlockSpec((Ro, block), lambda i: (0, i)),
+        interpret=interpret,
+        **kw,
+    )(X)
+    outs, r = [], 0
+    for (shape, dt), n in zip(out_avals, out_sizes):
+        y = Y[r : r + n, :N].T.reshape(batch + shape)
+        if dt == np.bool_:
+            y = y != 0
+        elif np.issubdtype(dt, np.integer):
+            y = jnp.round(y).astype(dt)
+        else:
+            y = y.astype(dt)
+        outs.append(y)
+        r += n
     return outs

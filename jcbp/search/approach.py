@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _shard, esns, kin, task
+from .. import _lanes, _shard, esns, kin, task
 from ..task.levels import Gains
 
 CENTRING = "approach_centring"
@@ -84,7 +84,11 @@ class Approach:
     "mujoco" (MuJoCo C on the host after it: exact for every pair type, nothing to compile). until: "all" — every start runs until it converges or `iters`
     (each start's answer is independent of the others in the batch); "any" — a problem's loop
     stops as soon as one of its starts converged (IK: one solution per problem is enough; the
-    others report what they reached by then).
+    others report what they reached by then). backend: "xla" (the reference: one loop per problem,
+    its starts vmapped) or "pallas" (until="all", no collision rows): every start's whole loop,
+    CLIK and eSNS, as one Pallas kernel with one start per lane (`jcbp._lanes` replays the same
+    one-start function; Triton on a GPU, Pallas's interpreter elsewhere, which compiles slowly);
+    the same answers (tests/search/test_approach_kernel.py).
     """
 
     def __init__(
@@ -108,7 +112,16 @@ class Approach:
         d_safe: float = 0.0,
         q_current=None,
         max_iter: int | None = None,
+        backend: str = "xla",
     ):
+        if backend not in ("xla", "pallas"):
+            raise ValueError(f"backend must be 'xla' or 'pallas', got {backend!r}")
+        if backend == "pallas" and (until != "all" or collision_rows):
+            raise ValueError(
+                "backend='pallas' runs each start on its own (until='all') and has no collision rows; "
+                f"got until={until!r}, collision_rows={collision_rows!r}"
+            )
+        self.backend = backend
         if method not in esns.METHODS:
             raise ValueError(f"method must be one of {esns.METHODS}, got {method!r}")
         if isinstance(iters, (bool, np.bool_)) or not isinstance(iters, (int, np.integer)) or iters < 1:
@@ -218,22 +231,10 @@ class Approach:
         solver, own = self._task(params)
         rows = _rows(own)
         lo, hi = _inward(*self.box, q0s.dtype)
-        overrides = {"joint_position_limits": Gains(K=self.limit_gain), "collision": Gains(K=1.0)}
         zeros = jnp.zeros_like(q0s[0])
         error = jax.vmap(lambda q: self._error(own, rows, q))
 
-        def step(q, err):
-            # the centring fades out below 100·tol: its null-space motion drifts the task at second
-            # order, which would otherwise hold the error above tol for as long as it moves
-            fade = jnp.minimum(1.0, err / (100.0 * self.tol))
-            ov = dict(overrides, **{CENTRING: Gains(K=self.centring * self.gain * fade)})
-            prob = task.to_problem(
-                self.system, solver, q, zeros, 0.0, control="velocity", gains=Gains(K=self.gain), overrides=ov
-            )
-            u = esns.solve(prob, method=self.method, max_iter=self.max_iter).u
-            u = jnp.where(jnp.all(jnp.isfinite(u)), u, 0.0)
-            alpha = jnp.minimum(1.0, self.step / jnp.maximum(jnp.max(jnp.abs(u)), 1e-300))
-            return jnp.clip(q + alpha * u, lo, hi)
+        step = self._stepper(solver, lo, hi, zeros)
 
         def cond(c):
             q, err, it, k = c
@@ -249,11 +250,64 @@ class Approach:
 
         q0c = jnp.clip(q0s, lo, hi)
         S = q0s.shape[0]
-        q, err, it, _ = jax.lax.while_loop(
-            cond, body, (q0c, error(q0c), jnp.zeros(S, jnp.int32), jnp.zeros((), jnp.int32))
-        )
+        if self.backend == "pallas":
+            q, err, it = self._kernel(q0s, params)
+        else:
+            q, err, it, _ = jax.lax.while_loop(
+                cond, body, (q0c, error(q0c), jnp.zeros(S, jnp.int32), jnp.zeros((), jnp.int32))
+            )
         eq_cons = tuple(c for c in own if c.kind == task.EQUALITY)
         return jax.vmap(lambda a, b, c, d: self._report(a, b, c, d, eq_cons, lo, hi))(q0s, q, err, it)
+
+    def _stepper(self, solver, lo, hi, zeros):
+        """One CLIK iteration of one start: q, its task error → the next q."""
+        overrides = {"joint_position_limits": Gains(K=self.limit_gain), "collision": Gains(K=1.0)}
+
+        def step(q, err):
+            # the centring fades out below 100·tol: its null-space motion drifts the task at second
+            # order, which would otherwise hold the error above tol for as long as it moves
+            fade = jnp.minimum(1.0, err / (100.0 * self.tol))
+            ov = dict(overrides, **{CENTRING: Gains(K=self.centring * self.gain * fade)})
+            prob = task.to_problem(
+                self.system, solver, q, zeros, 0.0, control="velocity", gains=Gains(K=self.gain), overrides=ov
+            )
+            u = esns.solve(prob, method=self.method, max_iter=self.max_iter).u
+            u = jnp.where(jnp.all(jnp.isfinite(u)), u, 0.0)
+            alpha = jnp.minimum(1.0, self.step / jnp.maximum(jnp.max(jnp.abs(u)), 1e-300))
+            return jnp.clip(q + alpha * u, lo, hi)
+
+        return step
+
+    def _one_start(self, q0, params):
+        """One start's whole loop (until="all": a start stops on its own): q, error, iterations."""
+        solver, own = self._task(params)
+        rows = _rows(own)
+        lo, hi = _inward(*self.box, q0.dtype)
+        step = self._stepper(solver, lo, hi, jnp.zeros_like(q0))
+
+        def cond(c):
+            q, err, k = c
+            return (k < self.iters) & (err >= self.tol)
+
+        def body(c):
+            q, err, k = c
+            q = step(q, err)
+            return q, self._error(own, rows, q), k + 1
+
+        q0c = jnp.clip(q0, lo, hi)
+        return jax.lax.while_loop(cond, body, (q0c, self._error(own, rows, q0c), jnp.zeros((), jnp.int32)))
+
+    def _kernel(self, q0s, params):
+        """`_one_start` for every start as one Pallas kernel, one start per lane (`_lanes`)."""
+        p_leaves, p_tree = jax.tree.flatten(params)
+
+        def one(q, *leaves):
+            return list(self._one_start(q, jax.tree.unflatten(p_tree, leaves)))
+
+        closed = jax.make_jaxpr(one)(q0s[0], *p_leaves)
+        S = q0s.shape[0]
+        per_start = [jnp.broadcast_to(x, (S,) + jnp.shape(x)) for x in p_leaves]
+        return _lanes.pallas_map(closed, [q0s, *per_start], 1, q0s.dtype)
 
     def _report(self, q0, q, err, it, eq_cons, lo, hi):
         converged = err < self.tol
