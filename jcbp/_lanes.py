@@ -48,15 +48,64 @@ def _const(v, dtype):
 
 
 class _Ctx:
-    """The lane count B (from the first vector seen) and whether per-lane branches may be skipped."""
+    """The lane count B, and a stack of caches (one per trace: the kernel's body, each loop body
+    and branch) that binds an elementwise primitive on the same inputs once (common
+    subexpressions of the unrolled arithmetic); an inner trace reads the outer caches, never the
+    reverse, so no value leaves the trace it was made in. Entries keep their inputs alive, so the
+    ids in the keys stay unique."""
 
     def __init__(self, B: int):
         self.B = B
+        self.caches = [{}]
+
+    def _key(self, x):
+        return ("c", x.dtype.str, x.tobytes()) if _is_c(x) else ("v", id(x))
+
+    def _lookup(self, key):
+        for cache in reversed(self.caches):
+            hit = cache.get(key)
+            if hit is not None:
+                return hit[0]
+        return None
 
     def vec(self, x, dtype):
         if _is_c(x):
-            return lax.full((self.B,), x, dtype=dtype)
-        return x if x.dtype == dtype else x.astype(dtype)
+            key = ("full", np.dtype(dtype).str, self._key(x))
+            hit = self._lookup(key)
+            if hit is None:
+                hit = lax.full((self.B,), x, dtype=dtype)
+                self.caches[-1][key] = (hit, x)
+            return hit
+        return x if x.dtype == dtype else self.bind(lax.convert_element_type_p, _convert_params(dtype), [x])
+
+    def bind(self, prim, params, xs):
+        """prim.bind(*xs, **params) on (B,) vectors, once per distinct (prim, params, inputs)."""
+        try:
+            key = (prim.name, tuple(sorted(params.items())), tuple(self._key(x) for x in xs))
+            hash(key)
+        except TypeError:
+            return prim.bind(*xs, **params)
+        hit = self._lookup(key)
+        if hit is None:
+            hit = prim.bind(*xs, **params)
+            self.caches[-1][key] = (hit, xs)
+        return hit
+
+    def scoped(self, fn):
+        """fn traced in a new trace (a loop body or a branch): its own cache level."""
+
+        def run(*a):
+            self.caches.append({})
+            try:
+                return fn(*a)
+            finally:
+                self.caches.pop()
+
+        return run
+
+
+def _convert_params(dtype):
+    return dict(new_dtype=np.dtype(dtype), weak_type=False, sharding=None)
 
 
 def to_lanes(x, batch_axis: int = -1) -> np.ndarray:
@@ -242,7 +291,7 @@ def _elementwise(ctx, prim, params, ins, aval):
                 out[idx] = v
                 continue
         vs = [ctx.vec(x, x.dtype) for x in xs]
-        out[idx] = prim.bind(*vs, **params)
+        out[idx] = ctx.bind(prim, params, vs)
     return out
 
 
@@ -257,7 +306,7 @@ def _where(ctx, mask, a, b, dtype):
         if x is y or (_is_c(x) and _is_c(y) and x == y and np.signbit(x) == np.signbit(y)):
             out[idx] = x
         else:
-            out[idx] = lax.select(mask, ctx.vec(x, dtype), ctx.vec(y, dtype))
+            out[idx] = ctx.bind(lax.select_n_p, {}, [mask, ctx.vec(y, dtype), ctx.vec(x, dtype)])
     return out
 
 
@@ -330,7 +379,7 @@ def _dot_general(ctx, a, b, dimension_numbers, dtype):
     return out.reshape(shape)
 
 
-_LAX = {"add": lax.add, "mul": lax.mul, "max": lax.max, "min": lax.min, "and": lax.bitwise_and, "or": lax.bitwise_or}
+_LAX = {"add": lax.add_p, "mul": lax.mul_p, "max": lax.max_p, "min": lax.min_p, "and": lax.and_p, "or": lax.or_p}
 
 
 def _binop(ctx, name, x, y, dtype):
@@ -339,7 +388,7 @@ def _binop(ctx, name, x, y, dtype):
     s = _simplify(name, [x, y], dtype)
     if s is not None:
         return s
-    return _LAX[name](ctx.vec(x, dtype), ctx.vec(y, dtype))
+    return ctx.bind(_LAX[name], {}, [ctx.vec(x, dtype), ctx.vec(y, dtype)])
 
 
 def _reduce(ctx, x, axes, name, dtype, identity):
@@ -687,7 +736,7 @@ def _while(ctx, p, ins):
         new = [_where(ctx, c, n, o, np.dtype(a.dtype)) for n, o, a in zip(new, objs, avals)]
         return _flatten(_vec_all(ctx, new, avals))
 
-    out = lax.while_loop(cond_fn, body_fn, _flatten(init))
+    out = lax.while_loop(ctx.scoped(cond_fn), ctx.scoped(body_fn), _flatten(init))
     return _unflatten(list(out), like)
 
 
@@ -727,7 +776,7 @@ def _cond(ctx, p, ins, avals):
         def skip():
             return [jnp.zeros((ctx.B,), a.dtype) for a in avals for _ in range(int(np.prod(a.shape, dtype=int)))]
 
-        flat = lax.cond(_any(idx == b), run, skip)
+        flat = lax.cond(_any(idx == b), ctx.scoped(run), skip)
         res = _unflatten(list(flat), like)
         if outs is None:
             outs = res
