@@ -15,9 +15,10 @@ Semantics are those of `jax.vmap` over the lanes:
   skipped at run time by `lax.cond` on "any lane") and selects per lane;
 * `scan` (static length) is unrolled, so loop indices become constants;
 * gather, scatter and dynamic slices with a per-lane index are written as a select over every
-  in-bounds index value (out-of-bounds lanes are clamped, which is the semantics of dynamic_slice
-  and of jnp's clipped indexing; a FILL_OR_DROP gather at an out-of-bounds per-lane index is not
-  reproduced: it reads the clamped element).
+  index value from 0 to the operand's largest dimension − 1, each evaluated with the primitive's
+  own semantics (clip, fill or drop); a lane index outside that range is clamped into it first,
+  which is dynamic_slice's semantics but not FILL_OR_DROP's (jnp normalises negative indices
+  before the primitive, so only indices ≥ the largest dimension differ).
 Constants are folded in their own dtype by NumPy (`x·0 → 0`, `x·1 → x`, `x + 0 → x`, `select` on a
 constant predicate, boolean identities); `x·0 → 0` does not propagate a NaN or ∞ in x, which the
 vmapped reference would — use it on functions that sanitise their non-finite inputs.
