@@ -338,7 +338,7 @@ def _cases(ctx, indices, sizes, compute, dtype):
     return out
 
 
-def _positions(prim, params, shapes_dtypes, consts):
+def _positions(prim, params, consts):
     """Where each output element of a gather/scatter with constant indices comes from: run the
     primitive on integer position arrays (operand ≥ 0, updates < 0)."""
     with jax.ensure_compile_time_eval():
@@ -380,7 +380,16 @@ def _dot_general(ctx, a, b, dimension_numbers, dtype):
     return out.reshape(shape)
 
 
-_LAX = {"add": lax.add_p, "mul": lax.mul_p, "max": lax.max_p, "min": lax.min_p, "and": lax.and_p, "or": lax.or_p}
+_LAX = {
+    "add": lax.add_p,
+    "sub": lax.sub_p,
+    "mul": lax.mul_p,
+    "div": lax.div_p,
+    "max": lax.max_p,
+    "min": lax.min_p,
+    "and": lax.and_p,
+    "or": lax.or_p,
+}
 
 
 def _binop(ctx, name, x, y, dtype):
@@ -597,20 +606,10 @@ def _apply(ctx, eqn, ins):
     raise NotImplementedError(f"lanes: no rule for primitive {name!r}")
 
 
-def _un(ctx, fn, x, dtype):
-    return _const(fn(x), dtype) if _is_c(x) else fn(x)
-
-
-def _sub_(ctx, x, y, dtype):
-    return _binop(ctx, "add", x, _un(ctx, lambda v: -v, y, dtype), dtype)
-
-
-def _div_(ctx, x, y, dtype):
-    if _is_c(x) and _is_c(y):
-        return _fold("div", {}, [x, y], dtype)
-    if _is_c(x) and x == 0:
-        return x
-    return lax.div(ctx.vec(x, dtype), ctx.vec(y, dtype))
+def _sqrt(ctx, x, dtype):
+    if _is_c(x):
+        return _fold("sqrt", {}, [x], dtype)
+    return lax.sqrt(x)
 
 
 def _cholesky(ctx, a, dtype):
@@ -625,14 +624,13 @@ def _cholesky(ctx, a, dtype):
         for j in range(n):
             acc = A[j, j]
             for k in range(j):
-                acc = _sub_(ctx, acc, _binop(ctx, "mul", L[j, k], L[j, k], dtype), dtype)
-            with np.errstate(all="ignore"):
-                L[j, j] = _un(ctx, jnp.sqrt if not _is_c(acc) else np.sqrt, acc, dtype)
+                acc = _binop(ctx, "sub", acc, _binop(ctx, "mul", L[j, k], L[j, k], dtype), dtype)
+            L[j, j] = _sqrt(ctx, acc, dtype)
             for i in range(j + 1, n):
                 acc = A[i, j]
                 for k in range(j):
-                    acc = _sub_(ctx, acc, _binop(ctx, "mul", L[i, k], L[j, k], dtype), dtype)
-                L[i, j] = _div_(ctx, acc, L[j, j], dtype)
+                    acc = _binop(ctx, "sub", acc, _binop(ctx, "mul", L[i, k], L[j, k], dtype), dtype)
+                L[i, j] = _binop(ctx, "div", acc, L[j, j], dtype)
         out[bidx] = L
     return out
 
@@ -657,8 +655,8 @@ def _triangular_solve(ctx, a, b, p, dtype):
                 acc = Bm[i, c]
                 ks = range(i) if lower else range(i + 1, n)
                 for k in ks:
-                    acc = _sub_(ctx, acc, _binop(ctx, "mul", A[i, k], X[k, c], dtype), dtype)
-                X[i, c] = acc if unit else _div_(ctx, acc, A[i, i], dtype)
+                    acc = _binop(ctx, "sub", acc, _binop(ctx, "mul", A[i, k], X[k, c], dtype), dtype)
+                X[i, c] = acc if unit else _binop(ctx, "div", acc, A[i, i], dtype)
         out[bidx] = X if p["left_side"] else X.T
     return out
 
@@ -667,8 +665,6 @@ def _gather_scatter(ctx, prim, p, ins, aval):
     """gather(operand, indices) / scatter(operand, indices, updates) (replace) through positions."""
     x, ind = ins[0], ins[1]
     dt = np.dtype(aval.dtype)
-    if prim.name == "scatter" and p.get("update_jaxpr") is not None:
-        pass  # `scatter` replaces; its update_jaxpr is unused
     ind_e = list(ind.ravel())
     # per-lane index entries: enumerate each over the operand's largest dimension (clamped there)
     size = max(x.shape) if x.ndim else 1
@@ -678,7 +674,7 @@ def _gather_scatter(ctx, prim, p, ins, aval):
         iv = iv.reshape(ind.shape)
         pos = np.arange(x.size, dtype=np.int32).reshape(x.shape)
         if prim.name == "gather":
-            at = _positions(prim, p, None, [pos, iv])
+            at = _positions(prim, p, [pos, iv])
             flat = x.ravel()
             out = np.empty(at.shape, dtype=object)
             for idx in np.ndindex(at.shape):
@@ -687,7 +683,7 @@ def _gather_scatter(ctx, prim, p, ins, aval):
             return out
         upd = ins[2]
         upos = -(np.arange(upd.size, dtype=np.int32) + 1).reshape(upd.shape)
-        at = _positions(prim, p, None, [pos, iv, upos])
+        at = _positions(prim, p, [pos, iv, upos])
         flat, uflat = x.ravel(), upd.ravel()
         out = np.empty(at.shape, dtype=object)
         for idx in np.ndindex(at.shape):

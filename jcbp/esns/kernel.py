@@ -63,7 +63,10 @@ def solve(
     in Pallas's interpreter (default: on any backend but a GPU)."""
     nb = len(problem.batch_shape)
     if nb == 0:
-        raise ValueError("the Pallas eSNS kernel solves a batch: give the problem a leading batch dimension")
+        raise ValueError(
+            "backend='pallas' solves a batch of problems, one per lane: give the problem a leading batch "
+            "dimension (or use backend='xla' for one problem)"
+        )
 
     leaves, treedef = jax.tree.flatten(problem)
     w_leaves, w_treedef = ([], None) if warm is None else jax.tree.flatten(warm)

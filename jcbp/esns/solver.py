@@ -883,11 +883,6 @@ def solve(
                     f"inequality rows)); it comes from a problem of another shape"
                 )
     if backend == "pallas":
-        if nb == 0:
-            raise ValueError(
-                "backend='pallas' solves a batch of problems, one per lane: give the problem a leading batch "
-                "dimension (or use backend='xla' for one problem)"
-            )
         from . import kernel
 
         sol = kernel.solve(
