@@ -225,22 +225,29 @@ class Approach:
         return jnp.max(viol)
 
     def _problem(self, q0s, params):
-        """All starts (S, dof) of one problem: one loop, the starts stepped together (vmapped), a
-        start frozen once its error is below tol; the loop ends after `iters`, when every start is
-        done (until="all") or as soon as one has converged (until="any")."""
+        """All starts (S, dof) of one problem: a start is frozen once its error is below tol; it
+        ends after `iters`, or (until="any") as soon as one start has converged. until="all":
+        every start's own loop (`_one_start`), vmapped or as one Pallas kernel."""
         solver, own = self._task(params)
-        rows = _rows(own)
         lo, hi = _inward(*self.box, q0s.dtype)
-        zeros = jnp.zeros_like(q0s[0])
-        error = jax.vmap(lambda q: self._error(own, rows, q))
+        if self.backend == "pallas":
+            q, err, it = self._kernel(q0s, params)
+        elif self.until == "all":
+            q, err, it = jax.vmap(lambda q0: self._one_start(q0, params))(q0s)
+        else:
+            q, err, it = self._until_any(q0s, solver, own, lo, hi)
+        eq_cons = tuple(c for c in own if c.kind == task.EQUALITY)
+        return jax.vmap(lambda a, b, c, d: self._report(a, b, c, d, eq_cons, lo, hi))(q0s, q, err, it)
 
-        step = self._stepper(solver, lo, hi, zeros)
+    def _until_any(self, q0s, solver, own, lo, hi):
+        """One loop over a problem's starts, stepped together, until one of them has converged."""
+        rows = _rows(own)
+        error = jax.vmap(lambda q: self._error(own, rows, q))
+        step = self._stepper(solver, lo, hi, jnp.zeros_like(q0s[0]))
 
         def cond(c):
             q, err, it, k = c
-            done = err < self.tol
-            more = jnp.any(~done) if self.until == "all" else ~jnp.any(done)
-            return (k < self.iters) & more
+            return (k < self.iters) & ~jnp.any(err < self.tol)
 
         def body(c):
             q, err, it, k = c
@@ -250,14 +257,9 @@ class Approach:
 
         q0c = jnp.clip(q0s, lo, hi)
         S = q0s.shape[0]
-        if self.backend == "pallas":
-            q, err, it = self._kernel(q0s, params)
-        else:
-            q, err, it, _ = jax.lax.while_loop(
-                cond, body, (q0c, error(q0c), jnp.zeros(S, jnp.int32), jnp.zeros((), jnp.int32))
-            )
-        eq_cons = tuple(c for c in own if c.kind == task.EQUALITY)
-        return jax.vmap(lambda a, b, c, d: self._report(a, b, c, d, eq_cons, lo, hi))(q0s, q, err, it)
+        init = (q0c, error(q0c), jnp.zeros(S, jnp.int32), jnp.zeros((), jnp.int32))
+        q, err, it, _ = jax.lax.while_loop(cond, body, init)
+        return q, err, it
 
     def _stepper(self, solver, lo, hi, zeros):
         """One CLIK iteration of one start: q, its task error → the next q."""
@@ -279,7 +281,8 @@ class Approach:
         return step
 
     def _one_start(self, q0, params):
-        """One start's whole loop (until="all": a start stops on its own): q, error, iterations."""
+        """One start's whole loop (until="all": a start stops on its own, so a vmapped batch of these
+        is the batched loop with a done mask): q, error, iterations."""
         solver, own = self._task(params)
         rows = _rows(own)
         lo, hi = _inward(*self.box, q0.dtype)
@@ -287,7 +290,7 @@ class Approach:
 
         def cond(c):
             q, err, k = c
-            return (k < self.iters) & (err >= self.tol)
+            return (k < self.iters) & ~(err < self.tol)  # a NaN error keeps iterating, as a start not done
 
         def body(c):
             q, err, k = c
