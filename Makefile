@@ -5,7 +5,13 @@ BIN     := $(VENV)/bin
 PIP     := $(BIN)/python -m pip
 STAMP_CORE := $(VENV)/.stamp-core
 STAMP_TEST := $(VENV)/.stamp-test
-TEST_DIRS  := $(sort $(dir $(wildcard tests/*/test_*.py)))
+# Test folders, the longest first (serial minutes on the 2-core VM, 2026-12-20: esns 13, analysis
+# 8, ksmg 7, search 6, kin 6, cases 5, task 3, the rest ≤ 2), so that two at a time do not end
+# with one long folder running alone.
+LONG_DIRS  := esns analysis ksmg search kin cases task
+ALL_DIRS   := $(sort $(dir $(wildcard tests/*/test_*.py)))
+FIRST_DIRS := $(foreach d,$(LONG_DIRS),$(filter tests/$(d)/,$(ALL_DIRS)))
+TEST_DIRS  := $(FIRST_DIRS) $(filter-out $(FIRST_DIRS),$(ALL_DIRS))
 
 .PHONY: demo test test-all bench lint install install-test clean
 
@@ -63,4 +69,4 @@ bench: $(STAMP_TEST)
 	taskset -c 0 $(BIN)/python benchmarks/esns_solve.py
 
 clean:
-	rm -rf $(VENV) demo_out .pytest_cache
+	rm -rf $(VENV) demo_out .pytest_cache .jax_cache
