@@ -28,6 +28,7 @@ rounding, not bit for bit.
 
 from __future__ import annotations
 
+import functools
 import itertools
 
 import jax
@@ -607,9 +608,16 @@ def _apply(ctx, eqn, ins):
 
 
 def _sqrt(ctx, x, dtype):
+    """A Cholesky pivot's square root: folded, or bound through `ctx.bind` like every other
+    elementwise operation (sqrt_p's params as this jax version's `lax.sqrt` gives them)."""
     if _is_c(x):
         return _fold("sqrt", {}, [x], dtype)
-    return lax.sqrt(x)
+    return ctx.bind(lax.sqrt_p, _sqrt_params(np.dtype(dtype)), [ctx.vec(x, dtype)])
+
+
+@functools.cache
+def _sqrt_params(dtype):
+    return dict(jax.make_jaxpr(lax.sqrt)(np.zeros((), dtype)).eqns[0].params)
 
 
 def _cholesky(ctx, a, dtype):
