@@ -13,7 +13,7 @@ ALL_DIRS   := $(sort $(dir $(wildcard tests/*/test_*.py)))
 FIRST_DIRS := $(foreach d,$(LONG_DIRS),$(filter tests/$(d)/,$(ALL_DIRS)))
 TEST_DIRS  := $(FIRST_DIRS) $(filter-out $(FIRST_DIRS),$(ALL_DIRS))
 
-.PHONY: demo test test-all bench lint install install-test clean
+.PHONY: demo test test-all bench lint install install-test clean gpu-bundle
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -67,6 +67,18 @@ lint: $(STAMP_TEST)
 bench: $(STAMP_TEST)
 	$(BIN)/python benchmarks/kin_fk_jacobian.py
 	taskset -c 0 $(BIN)/python benchmarks/esns_solve.py
+
+# The wheels that benchmarks/gpu/run.sh carries to a device machine (CPython 3.12, x86-64), into
+# the git-ignored .gpu/whl; benchmarks/gpu/README.md says where the two fetched peer sources go.
+GPU_PLATFORMS := manylinux_2_28_x86_64 manylinux_2_27_x86_64 manylinux_2_17_x86_64 manylinux2014_x86_64 \
+	manylinux1_x86_64 manylinux_2_5_x86_64 any
+gpu-bundle: | $(BIN)/python
+	mkdir -p .gpu/whl .gpu/src
+	grep -v '^#' benchmarks/gpu/wheels.txt | sed 's/ *#.*//' | grep . > .gpu/wheels.txt
+	$(PIP) download --quiet --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
+	  $(foreach p,$(GPU_PLATFORMS),--platform $(p)) -d .gpu/whl -r .gpu/wheels.txt
+	@du -sh .gpu/whl
+	@for s in pyroki jaxls; do [ -d .gpu/src/$$s ] || echo "gpu-bundle: .gpu/src/$$s is missing (benchmarks/gpu/README.md): PyRoki will be skipped"; done
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache .jax_cache

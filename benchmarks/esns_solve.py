@@ -147,5 +147,16 @@ def publish(table: str, name: str, append: bool):
             fh.write(table)
 
 
+def publish_json(records, name: str):
+    """Write a benchmark's records to $OUT/name (JSON) when $OUT is set: what
+    benchmarks/gpu/run.py reads for its summary."""
+    out = os.environ.get("OUT")
+    if out:
+        import json
+
+        with open(os.path.join(out, name), "w") as fh:
+            json.dump(records, fh, indent=1, default=float)
+
+
 if __name__ == "__main__":
     main()

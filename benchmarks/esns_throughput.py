@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import os
 import platform
 import time
 
@@ -25,7 +26,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from _trace import print_trace  # noqa: E402
-from esns_solve import build, publish, time_qp  # noqa: E402  (same problems as the one-core benchmark)
+from esns_solve import build, publish, publish_json, time_qp  # noqa: E402  (same problems as the one-core benchmark)
 
 from jcbp import esns  # noqa: E402
 from jcbp.cases import iiwa_star  # noqa: E402
@@ -44,14 +45,31 @@ def tile(problems, B, dtype):
 
 
 def timed(f, *args, repeats):
+    """(median steady time, output, first-call time: trace + compile + one run) [s]."""
+    t0 = time.perf_counter()
     out = f(*args)
     jax.block_until_ready(out)
+    first = time.perf_counter() - t0
     ts = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         jax.block_until_ready(f(*args))
         ts.append(time.perf_counter() - t0)
-    return float(np.median(ts)), out
+    return float(np.median(ts)), out, first
+
+
+def tiny(S, seed=0):
+    """S random 3-DoF problems of one level: 2 equality rows, the box |u| ≤ 0.5 (the dry run's case:
+    the smallest that saturates, so the kernel's every path is compiled in seconds, not minutes)."""
+    rng = np.random.default_rng(seed)
+    lvl = esns.Level(
+        A=rng.normal(size=(S, 2, 3)),
+        b=rng.normal(size=(S, 2)),
+        C=np.broadcast_to(np.eye(3), (S, 3, 3)).copy(),
+        lower=np.full((S, 3), -0.5),
+        upper=np.full((S, 3), 0.5),
+    )
+    return esns.Problem(levels=(lvl,))
 
 
 @jax.jit
@@ -82,9 +100,10 @@ def main():
         help="comma list of lanes per program: add esns.solve(backend='pallas') (reduce gs) with each block",
     )
     ap.add_argument("--trace", type=int, default=0, help="print a profiler trace of 3 solves at this batch")
+    ap.add_argument("--case", default="a", choices=("a", "tiny"), help="a: 4.3.5-A; tiny: 3 DoF (the dry run)")
     ap.add_argument("--append", action="store_true")
     args = ap.parse_args()
-    base = build(iiwa_star, 1000)
+    base = build(iiwa_star, 1000) if args.case == "a" else tiny(1000)
     qp_us, _, _ = time_qp(base, "quadprog", args.qp_count)
     qp_rate = 1e6 / qp_us
     rows = []
@@ -98,16 +117,15 @@ def main():
         dtype = jnp.dtype(dt)
         for B in (int(x) for x in args.batches.split(",")):
             p = tile(base, B, dtype)
-            td, _ = timed(dense_equality, p, repeats=args.repeats)
+            td, _, _ = timed(dense_equality, p, repeats=args.repeats)
             first = None
             for red, solve in solvers.items():
-                t0 = time.perf_counter()
                 try:
-                    t, sol = timed(solve, p, repeats=args.repeats)
+                    t, sol, t_first = timed(solve, p, repeats=args.repeats)
                 except Exception as e:  # a kernel that does not compile here: say so, keep the other rows
                     print(f"{red} at batch {B}: {type(e).__name__}: {str(e)[:300]}", flush=True)
                     continue
-                print(f"  {red}: first call + {args.repeats} repeats {time.perf_counter() - t0:.1f} s", flush=True)
+                print(f"  {red}: first call {t_first:.1f} s, steady {t * 1e3:.2f} ms", flush=True)
                 its = float(np.mean(np.asarray(sol.iterations)))
                 nan = int(np.isnan(np.asarray(sol.u)).any(axis=-1).sum())
                 same = "–"
@@ -117,28 +135,44 @@ def main():
                     du = np.abs(np.asarray(sol.u) - first.u).max() / (1 + np.abs(first.u).max())
                     st = "same statuses" if np.array_equal(np.asarray(sol.status), first.status) else "STATUSES DIFFER"
                     same = f"{st}, Δu {du:.1g}"
-                rows.append((dt, B, red, B / t, its, nan, B / td, B / t / qp_rate, same))
+                rows.append((dt, B, red, B / t, t_first, its, nan, B / td, B / t / qp_rate, same))
                 print(rows[-1], flush=True)
                 if B == args.trace:
                     print_trace(lambda s=solve, p=p: jax.block_until_ready(s(p)), 3)
                 del sol
             del p, first
+            publish_rows(args, rows, qp_rate, final=False)
+    publish_rows(args, rows, qp_rate, final=True)
+
+
+def publish_rows(args, rows, qp_rate, final):
+    """The table and records so far to $OUT (after every batch, so a run stopped at its time
+    limit keeps the finished rows); printed and appended to BENCHMARKS.md only when final."""
+    if not final and not os.environ.get("OUT"):
+        return
     dev = jax.devices()[0]
     head = (
         f"## esns_throughput — {datetime.date.today()} — {platform.node()} ({dev.platform}: {dev.device_kind}), "
-        f"jax {jax.__version__}, case (a) iiwa7 star, Fast-eSNS, batch of tiled distinct states; "
+        f"jax {jax.__version__}, {'case (a) iiwa7 star' if args.case == 'a' else 'tiny 3-DoF case (dry run)'}, Fast-eSNS, batch of tiled distinct states; "
         "level start gs = Gram-Schmidt only (no LAPACK), svd = the SVD reference, pallas b = the whole solve "
         "(gs) as one Pallas kernel, b problems per program\n\n"
         f"quadprog QP route (4.38) on this host's CPU, one core: {qp_rate:.3g} solves/s\n\n"
-        "| dtype | batch | level start | eSNS solves/s | iterations / solve | NaN rows | dense equality-only solves/s "
-        "| eSNS / quadprog | vs the first row |\n"
-        "|---|---|---|---|---|---|---|---|---|\n"
+        "| dtype | batch | level start | eSNS solves/s | first call [s] | iterations / solve | NaN rows "
+        "| dense equality-only solves/s | eSNS / quadprog | vs the first row |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n"
     )
     body = "".join(
-        f"| {dt} | {B:,} | {red} | {r:.3g} | {its:.2f} | {nan} | {rd:.3g} | {ratio:.3g} | {same} |\n"
-        for dt, B, red, r, its, nan, rd, ratio, same in rows
+        f"| {dt} | {B:,} | {red} | {r:.3g} | {t1:.1f} | {its:.2f} | {nan} | {rd:.3g} | {ratio:.3g} | {same} |\n"
+        for dt, B, red, r, t1, its, nan, rd, ratio, same in rows
     )
-    publish(head + body, "esns_throughput.md", append=args.append)
+    if final:
+        publish(head + body, "esns_throughput.md", append=args.append)
+    else:
+        with open(os.path.join(os.environ["OUT"], "esns_throughput.md"), "w") as fh:
+            fh.write(head + body)
+    keys = ("dtype", "batch", "variant", "solves_per_s", "first_s", "iterations", "nan_rows", "dense_per_s")
+    records = [dict(zip(keys, r[:8]), vs_quadprog=r[8], vs_first=r[9]) for r in rows]
+    publish_json(records, "esns_throughput.json")
 
 
 if __name__ == "__main__":

@@ -7,13 +7,17 @@ mutual pairs; the welding allows the torch–plate contact). Reported: success r
 converged ∧ in limits ∧ collision-free), distinct valid targets (max-norm tolerance 1e-2 rad),
 mean iterations, wall time (first call, incl. compile, and a second call).
 
-    python benchmarks/search_geometric.py [--starts 10000] [--append]
+    python benchmarks/search_geometric.py [--starts 10000] [--backends xla,pallas] [--tasks welding]
+                                          [--append]
+
+Writes its table and records to $OUT/search_geometric.{md,json} when $OUT is set.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
 import platform
 import time
@@ -46,8 +50,10 @@ def main():
     ap.add_argument("--starts", type=int, default=10_000)
     ap.add_argument("--iters", type=int, default=150)
     ap.add_argument("--backends", default="xla", help="comma list: xla (the reference), pallas (one kernel)")
+    ap.add_argument("--tasks", default="", help="comma list of words; run the tasks whose name holds one (default all)")
     ap.add_argument("--append", action="store_true")
     args = ap.parse_args()
+    wanted = [w for w in args.tasks.split(",") if w]
     dev = jax.devices()[0]
     header = (
         f"### search_geometric — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores), "
@@ -59,7 +65,10 @@ def main():
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     print(header)
+    records = []
     for name, sys_, levels, scene in tasks():
+        if wanted and not any(w in name for w in wanted):
+            continue
         first_r = None
         for backend in args.backends.split(","):
             approach = search.Approach(
@@ -93,8 +102,26 @@ def main():
                 f"{first:.1f} | {second:.1f} | {same} |"
             )
             print(rows[-1], flush=True)
+            records.append(
+                dict(
+                    task=name,
+                    backend=backend,
+                    starts=args.starts,
+                    converged=float(np.mean(np.asarray(r.converged))),
+                    valid=float(np.mean(np.asarray(r.valid))),
+                    distinct=distinct,
+                    first_s=first,
+                    second_s=second,
+                )
+            )
+            if os.environ.get("OUT"):  # after every row: a run stopped at its time limit keeps these
+                Path(os.environ["OUT"], "search_geometric.json").write_text(json.dumps(records, indent=1))
     table = "\n".join([header, "", *rows, ""])
     print(table)
+    out = os.environ.get("OUT")
+    if out:
+        Path(out, "search_geometric.md").write_text(table)
+        Path(out, "search_geometric.json").write_text(json.dumps(records, indent=1))
     if args.append:
         with open(ROOT / "BENCHMARKS.md", "a") as f:
             f.write("\n" + table)

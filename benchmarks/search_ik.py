@@ -135,11 +135,12 @@ def timed(fn, repeats):
 # --- solvers ------------------------------------------------------------------------------------
 def jcbp_solver(robot, frame, variant):
     """variant: "auto", "xla", "pallas", then optional "-b<block>", "-w<warps>" (the kernel's block
-    size and warps) and "-u" (unpruned: every start iterates, `IKOptions(prune=False)`)."""
+    size and warps), "-u" (unpruned: every start iterates, `IKOptions(prune=False)`) and "-i" (the
+    kernel in Pallas's interpreter: the CPU dry run of benchmarks/gpu/run.sh)."""
     backend, *tune = variant.split("-")
-    kw = {dict(b="block", w="num_warps")[t[0]]: int(t[1:]) for t in tune if t != "u"}
-    if "u" in tune:
-        kw["prune"] = False
+    flags = {"u": ("prune", False), "i": ("interpret", True)}
+    kw = {dict(b="block", w="num_warps")[t[0]]: int(t[1:]) for t in tune if t not in flags}
+    kw.update(flags[t] for t in tune if t in flags)
     ik = search.IK(robot, frame, backend=backend, starts=STARTS, **kw)
 
     def solve(pos, quat, seed):
@@ -356,6 +357,9 @@ def main():
                 )
                 records.append(dict(robot=name, P=P, solver=sname, **r))
                 print(rows[-1], flush=True)
+            if os.environ.get("OUT"):  # after every size: a run stopped later (a device call's limit) keeps these
+                Path(os.environ["OUT"], "search_ik.md").write_text("\n".join(tables + rows))
+                Path(os.environ["OUT"], "search_ik.json").write_text(json.dumps(records, indent=1))
         tables += rows + [""]
         # each robot's table is kept as soon as it is complete: a run stopped at a later robot or
         # size (a device call's time limit) still leaves the finished ones

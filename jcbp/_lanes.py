@@ -381,16 +381,25 @@ def _dot_general(ctx, a, b, dimension_numbers, dtype):
     return out.reshape(shape)
 
 
-_LAX = {
-    "add": lax.add_p,
-    "sub": lax.sub_p,
-    "mul": lax.mul_p,
-    "div": lax.div_p,
-    "max": lax.max_p,
-    "min": lax.min_p,
-    "and": lax.and_p,
-    "or": lax.or_p,
+_LAX = {  # the binary operations the rules emit, as lax functions (their primitive and params come from a trace)
+    "add": lax.add,
+    "sub": lax.sub,
+    "mul": lax.mul,
+    "div": lax.div,
+    "max": lax.max,
+    "min": lax.min,
+    "and": lax.bitwise_and,
+    "or": lax.bitwise_or,
 }
+
+
+@functools.cache
+def _lax_eqn(fn, arity, dtype):
+    """(primitive, params) of `fn` on scalars of `dtype`, as this jax version binds it: an emitted
+    operation then carries exactly the params the primitive expects (mul_p's out_dtype, sqrt_p's
+    accuracy, …), so its jaxpr prints and lowers like one that jax wrote."""
+    eqn = jax.make_jaxpr(fn)(*[np.zeros((), dtype)] * arity).eqns[0]
+    return eqn.primitive, dict(eqn.params)
 
 
 def _binop(ctx, name, x, y, dtype):
@@ -399,7 +408,9 @@ def _binop(ctx, name, x, y, dtype):
     s = _simplify(name, [x, y], dtype)
     if s is not None:
         return s
-    return ctx.bind(_LAX[name], {}, [ctx.vec(x, dtype), ctx.vec(y, dtype)])
+    xv, yv = ctx.vec(x, dtype), ctx.vec(y, dtype)
+    prim, params = _lax_eqn(_LAX[name], 2, np.dtype(xv.dtype))
+    return ctx.bind(prim, params, [xv, yv])
 
 
 def _reduce(ctx, x, axes, name, dtype, identity):
@@ -609,15 +620,12 @@ def _apply(ctx, eqn, ins):
 
 def _sqrt(ctx, x, dtype):
     """A Cholesky pivot's square root: folded, or bound through `ctx.bind` like every other
-    elementwise operation (sqrt_p's params as this jax version's `lax.sqrt` gives them)."""
+    elementwise operation (sqrt_p's params as this jax version's `lax.sqrt` gives them, `_lax_eqn`)."""
     if _is_c(x):
         return _fold("sqrt", {}, [x], dtype)
-    return ctx.bind(lax.sqrt_p, _sqrt_params(np.dtype(dtype)), [ctx.vec(x, dtype)])
-
-
-@functools.cache
-def _sqrt_params(dtype):
-    return dict(jax.make_jaxpr(lax.sqrt)(np.zeros((), dtype)).eqns[0].params)
+    xv = ctx.vec(x, dtype)
+    prim, params = _lax_eqn(lax.sqrt, 1, np.dtype(xv.dtype))
+    return ctx.bind(prim, params, [xv])
 
 
 def _cholesky(ctx, a, dtype):

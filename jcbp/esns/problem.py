@@ -163,7 +163,9 @@ class Problem:
                 raise TypeError(f"levels[{k - 1}] is a {type(l).__name__}, expected an esns.Level")
         leaves = [self.metric, self.u_ref] + [getattr(l, k) for l in levels for k in ("A", "C")]
         if any(
-            x is not None and not hasattr(x, "shape") and not isinstance(x, (list, tuple, int, float, complex))
+            x is not None
+            and not (hasattr(x, "shape") and hasattr(x, "ndim"))  # jit's ArgInfo (`.lower`) has a shape only
+            and not isinstance(x, (list, tuple, int, float, complex))
             for x in leaves
         ):
             return  # pytree machinery rebuilding with placeholders: nothing to check
