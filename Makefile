@@ -13,7 +13,7 @@ ALL_DIRS   := $(sort $(dir $(wildcard tests/*/test_*.py)))
 FIRST_DIRS := $(foreach d,$(LONG_DIRS),$(filter tests/$(d)/,$(ALL_DIRS)))
 TEST_DIRS  := $(FIRST_DIRS) $(filter-out $(FIRST_DIRS),$(ALL_DIRS))
 
-.PHONY: demo test test-all bench lint install install-test clean gpu-bundle
+.PHONY: demo test test-all bench lint install install-test clean gpu-bundle docs notebooks
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -64,6 +64,16 @@ lint: $(STAMP_TEST)
 	$(BIN)/python -m ruff check jcbp tests benchmarks examples
 	$(BIN)/python -m ruff format --check jcbp tests benchmarks examples
 
+# The documentation site (Sphinx + furo + MyST + myst-nb) into docs/_build/html, every warning an
+# error; the notebooks are rendered from their stored outputs (`make notebooks` refreshes them,
+# the tests check they are current). tests/docs/test_site.py runs the same build in `make test`.
+docs: $(STAMP_TEST)
+	$(BIN)/python -m sphinx -W --keep-going -b html docs docs/_build/html
+	@echo "open docs/_build/html/index.html"
+
+notebooks: $(STAMP_TEST)
+	$(BIN)/python docs/execute_notebooks.py
+
 bench: $(STAMP_TEST)
 	$(BIN)/python benchmarks/kin_fk_jacobian.py
 	taskset -c 0 $(BIN)/python benchmarks/esns_solve.py
@@ -81,4 +91,4 @@ gpu-bundle: | $(BIN)/python
 	@for s in pyroki jaxls; do [ -d .gpu/src/$$s ] || echo "gpu-bundle: .gpu/src/$$s is missing (benchmarks/gpu/README.md): PyRoki will be skipped"; done
 
 clean:
-	rm -rf $(VENV) demo_out .pytest_cache .jax_cache
+	rm -rf $(VENV) demo_out .pytest_cache .jax_cache docs/_build docs/_notebooks docs/api

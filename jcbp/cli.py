@@ -101,9 +101,10 @@ def approach_line(a: dict) -> str:
     )
 
 
-def demo(out: Path, short: bool = False) -> int:
+def demo(out: Path, short: bool = False, animate: bool = True) -> int:
     """The main job: multi-robot welding (3.4.2-B) end to end through the KSMG pipeline — approach,
-    process, retreat — with figures, an animation and a one-screen summary."""
+    process, retreat — with figures, an animation (skipped with animate=False) and a one-screen
+    summary that times each phase (the computation, the figures, the GIFs)."""
     import time
 
     from tqdm import tqdm
@@ -123,6 +124,7 @@ def demo(out: Path, short: bool = False) -> int:
         bar.set_postfix_str(f"{ph.label} done")
 
     res = cases.run(scen, progress=done)
+    t_solved = time.perf_counter()
     rep = cases.report(res)
     rep["approach_search"] = scen.extra["approach"]
     sys_ = scen.system
@@ -144,32 +146,41 @@ def demo(out: Path, short: bool = False) -> int:
 
     bar.set_postfix_str("figures")
     figs = _figures(res, out, "welding")
+    t_figures = time.perf_counter()
     bar.update(1)
-    bar.set_postfix_str("animation")
-    from . import plot
+    rendered = "no GIFs (--no-animation)"
+    if animate:
+        bar.set_postfix_str("animation")
+        from . import plot
 
-    whole = _joined(res.logs)
-    pts = points(whole)
-    figs.append(plot.animate(sys_, whole, out / "welding.gif", points=pts, title="3.4.2-B welding"))
-    try:  # MuJoCo offscreen rendering of the same motion, where an OpenGL backend (EGL, OSMesa, a display) exists
-        figs.append(
-            plot.render(
-                kin.Scene(sys_),
-                whole.q,
-                out / "welding_mujoco.gif",
-                points=pts,
-                frames=60,
-                azimuth=150.0,
-                elevation=-20.0,
+        whole = _joined(res.logs)
+        pts = points(whole)
+        figs.append(plot.animate(sys_, whole, out / "welding.gif", points=pts, title="3.4.2-B welding"))
+        try:  # MuJoCo offscreen rendering of the same motion, where an OpenGL backend (EGL, OSMesa, a display) exists
+            figs.append(
+                plot.render(
+                    kin.Scene(sys_),
+                    whole.q,
+                    out / "welding_mujoco.gif",
+                    points=pts,
+                    frames=60,
+                    azimuth=150.0,
+                    elevation=-20.0,
+                )
             )
-        )
-        rendered = "welding_mujoco.gif (MuJoCo)"
-    except RuntimeError as err:
-        rendered = f"no MuJoCo rendering ({err})"
+            rendered = "welding.gif and welding_mujoco.gif (MuJoCo)"
+        except RuntimeError as err:
+            rendered = f"welding.gif; no MuJoCo rendering ({err})"
     bar.update(1)
     bar.close()
+    t_end = time.perf_counter()
     rep["figures"] = [str(p) for p in figs]
-    rep["wall_s"] = round(time.perf_counter() - t_start, 1)
+    rep["wall_s"] = round(t_end - t_start, 1)
+    rep["phase_wall_s"] = {
+        "approach, process, retreat (compile + solve)": round(t_solved - t_start, 1),
+        "figures": round(t_figures - t_solved, 1),
+        "GIFs": round(t_end - t_figures, 1),
+    }
     (out / "welding.json").write_text(json.dumps(rep, indent=1))
     lines = [
         "",
@@ -188,8 +199,8 @@ def demo(out: Path, short: bool = False) -> int:
         f"  task scale min {min(rep['min_scale']):.3f}; joint limits exceeded by (normalised): "
         + ", ".join(f"{k} {v:.3g}" for k, v in rep["max_limit_violation"].items()),
         f"  solver iterations per cycle (mean, process): {rep['mean_iterations']:.2f}",
-        f"  outputs in {out}/: welding.json, {len(figs)} figures incl. welding.gif and {rendered}; "
-        f"wall time {rep['wall_s']} s",
+        f"  outputs in {out}/: welding.json, {len(figs)} figures incl. {rendered}",
+        f"  wall time {rep['wall_s']} s: " + ", ".join(f"{k} {v} s" for k, v in rep["phase_wall_s"].items()),
     ]
     print("\n".join(lines))
     return 0
@@ -370,12 +381,15 @@ def main(argv=None) -> int:
     parser.add_argument("--version", action="version", version=version())
     sub = parser.add_subparsers(dest="cmd", required=True)
     p_demo = sub.add_parser("demo", help="the main job: multi-robot welding end to end (approach, process, retreat)")
-    p_demo.add_argument("--out", type=Path, default=Path("demo_out"))
+    p_demo.add_argument("--out", type=Path, default=Path("demo_out"), help="output folder (default demo_out)")
     p_demo.add_argument("--short", action="store_true", help="short horizons (CI)")
+    p_demo.add_argument("--no-animation", action="store_true", help="skip the two GIFs (minutes on a CPU)")
     p_run = sub.add_parser("run", help="a task file on a scene file: approach search, OMPL path, process, retreat")
     p_run.add_argument("scene", type=Path, help="scene file (TOML; schema in jcbp/ksmg/scenefile.py)")
     p_run.add_argument("task", type=Path, help="task file (KSMG layout, or .toml with [[task]] tables)")
-    p_run.add_argument("--out", type=Path, default=Path("run_out"))
+    p_run.add_argument(
+        "--out", type=Path, default=Path("run_out"), help="output folder: motion, figures, summary (default run_out)"
+    )
     p_run.add_argument("--short", action="store_true", help="at most 2 s of each process (CI)")
     p_run.add_argument("--no-animation", action="store_true", help="skip the GIF")
     p_run.add_argument(
@@ -400,7 +414,7 @@ def main(argv=None) -> int:
     sub.add_parser("list", help="every key `reproduce` knows (thesis cases and Sec. 4.4 studies)")
     p_rep = sub.add_parser("reproduce", help="run a thesis case: figures (PNG) and <case>.json")
     p_rep.add_argument("case", help="a case key or an analysis key (jcbp list)")
-    p_rep.add_argument("--out", type=Path, default=Path("reproduce_out"))
+    p_rep.add_argument("--out", type=Path, default=Path("reproduce_out"), help="output folder (default reproduce_out)")
     p_rep.add_argument(
         "--method",
         default=None,
@@ -418,7 +432,7 @@ def main(argv=None) -> int:
     p_ik.add_argument("robot", help="a zoo robot (jcbp zoo)")
     p_ik.add_argument("targets", type=Path, help=".npy / .csv / text: one target per row, x y z [m] η εx εy εz")
     p_ik.add_argument("--frame", default=None, help="robot frame (default: flange, else the last frame)")
-    p_ik.add_argument("--out", type=Path, default=Path("ik.npz"))
+    p_ik.add_argument("--out", type=Path, default=Path("ik.npz"), help="the answers as .npz (default ik.npz)")
     p_ik.add_argument("--devices", type=int, default=None, help="use the first N devices (default: all)")
     p_ik.add_argument("--starts", type=int, default=64)
     p_ik.add_argument("--keep", type=int, default=4)
@@ -439,7 +453,7 @@ def main(argv=None) -> int:
 
     jax.config.update("jax_enable_x64", True)  # reproductions and the demo run in float64
     if args.cmd == "demo":
-        return demo(args.out, short=args.short)
+        return demo(args.out, short=args.short, animate=not args.no_animation)
     if args.cmd == "run":
         return run_files(
             args.scene, args.task, args.out, short=args.short, animate=not args.no_animation, check=args.check

@@ -168,18 +168,23 @@ def task_figure(rollout, log, title="", top=TOP_PAIRS):
     rows that come closest to their lower bound and the others as a grey band (their min–max)."""
     import matplotlib.pyplot as plt
 
-    rows = [r for r in rollout.rows if not r[1].startswith(LIMIT_ROWS)] or list(rollout.rows)
-    fig, axes = plt.subplots(len(rows), 1, figsize=(8, 1.9 * len(rows) + 0.6), sharex=True, squeeze=False)
-    by_name = {c.name: c for c in rollout.constraints}
+    # rows and constraints are in the same (task) order: pair them by position, not by name (two
+    # constraints of one name, e.g. the joint targets of two phases or two robots, are two panels)
+    pairs = [(r, c) for r, c in zip(rollout.rows, rollout.constraints) if not r[1].startswith(LIMIT_ROWS)]
+    pairs = pairs or list(zip(rollout.rows, rollout.constraints))
+    fig, axes = plt.subplots(len(pairs), 1, figsize=(8, 1.9 * len(pairs) + 0.6), sharex=True, squeeze=False)
     t = np.asarray(log.t)
-    for ax, (lvl, name, sl) in zip(axes[:, 0], rows):
-        c = by_name[name]
+    for ax, ((lvl, name, sl), c) in zip(axes[:, 0], pairs):
         sym, unit, y = constraint_curves(c, np.asarray(log.e)[:, sl], rollout.T)
+        lower, upper = c.lower, c.upper
+        if unit in ("rad", "rad/s", "rad/s²"):  # angles in degrees (the torch angle, revolute joint targets)
+            y, unit = np.degrees(y), "deg" + unit[3:]
+            lower, upper = (None if b is None else np.degrees(b) for b in (lower, upper))
         labels = row_labels(c)
         shown = np.arange(c.dim)
         band = None
         if c.dim > top + 1:
-            slack = np.nanmin(y - (c.lower if c.kind != "equality" else 0.0), axis=0)
+            slack = np.nanmin(y - (lower if c.kind != "equality" else 0.0), axis=0)
             shown = np.sort(np.argsort(slack)[:top])
             rest = np.setdiff1d(np.arange(c.dim), shown)
             what = "pairs" if c.row_names and " – " in c.row_names[0] else "rows"
@@ -193,11 +198,13 @@ def task_figure(rollout, log, title="", top=TOP_PAIRS):
             )
         lines = [ax.plot(t, y[:, i], linewidth=1.0, label=labels[i])[0] for i in shown]
         if c.kind != "equality":
-            for b in np.unique(np.concatenate([c.lower, c.upper])):
+            for b in np.unique(np.concatenate([lower, upper])):
                 if np.isfinite(b):
                     ax.axhline(b, color="r", linewidth=0.8, linestyle="--")
+        robots = list(dict.fromkeys([*c.robots, *(r for r, _ in c.pocs)]))
+        of = f" of {', '.join(robots)}" if robots else ""
         ax.set_title(
-            f"level {lvl + 1}: {name} ({c.kind}, {c.dim} row{'s' if c.dim > 1 else ''})", fontsize=8, loc="left"
+            f"level {lvl + 1}: {name}{of} ({c.kind}, {c.dim} row{'s' if c.dim > 1 else ''})", fontsize=8, loc="left"
         )
         ax.set_ylabel(f"{sym} [{unit}]" if unit else sym, fontsize=8)
         if c.dim > 1 or c.row_names:

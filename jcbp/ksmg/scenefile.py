@@ -49,6 +49,7 @@ a primitive name that is unique in the scene may also be written alone (`Edge`).
 
 from __future__ import annotations
 
+import difflib
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -307,7 +308,12 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
                 if r.get("name", model) != model:
                     robot = robot.renamed(str(r["name"]))
             elif isinstance(model, str) and model.endswith((".xml", ".urdf")):
-                robot = kin.from_file(Path(base_dir) / model, name=r.get("name"), **kw)
+                path = Path(base_dir) / model
+                if not path.is_file():
+                    near = difflib.get_close_matches(path.name, [f.name for f in path.parent.glob("*")], n=1)
+                    hint = f" (did you mean {near[0]!r}?)" if near else ""
+                    raise SceneFileError(f"robot file not found: {path}{hint}", file, f"{where}.model")
+                robot = kin.from_file(path, name=r.get("name"), **kw)
             else:
                 raise SceneFileError(
                     f"model must be a zoo robot ({', '.join(kin.ZOO)}) or a .xml/.urdf file, got {model!r}", file, where

@@ -365,9 +365,9 @@ def parallel(line: Line, segment: Segment) -> Constraint:
 
 def tangent(cylinder: Cylinder, plane: Plane, segment: Segment):
     """Tangent(S, Π₁, P1P2) (2.5) as the constraints (2.6a-d) / (3.47), for a cylinder S touching Π₁
-    along the segment P1P2 on the side Π₁'s normal points to:
-      (2.6a) axis ∥ P1P2 (2 rows); (2.6b) n₁·(P − P_Π₁) = r; (2.6c) n₂·(P − P_Π₂) = 0 with Π₂ ⟂ Π₁
-      through P1P2; (2.6d) l/2 ≤ n_B·(P_m − P_B) ≤ h − l/2, P the base centre on the axis.
+    along the segment P1P2 on the side Π₁'s normal points to: (2.6a) axis ∥ P1P2 (2 rows);
+    (2.6b) n₁·(P − P_Π₁) = r; (2.6c) n₂·(P − P_Π₂) = 0 with Π₂ ⟂ Π₁ through P1P2;
+    (2.6d) l/2 ≤ n_B·(P_m − P_B) ≤ h − l/2, P the base centre on the axis.
     Returns (equality constraint (4 rows), inequality constraint (1 row))."""
     _require(cylinder, (Cylinder,), "tangent", plane)
     _require(plane, (Plane,), "tangent", cylinder)

@@ -3,21 +3,24 @@ one closes with back what it shows.
 
 Every notebook ends by printing one JSON line of its closing numbers; the checks below parse it and
 test the notebook's claims (fast = basic, Opt = QP where unscaled, tuned cost below the start, …), so
-a notebook that runs but shows something false fails. The kernel imports this checkout's jcbp
-(PYTHONPATH) and skips LLVM's backend optimisation (compile time dominates at these sizes), as in
-tests/phrc/test_notebook_cli.py, which runs qlmpvic.ipynb.
+a notebook that runs but shows something false fails. The notebooks are stored with their outputs
+(the repository page and the documentation site show them); the test re-executes each one
+(docs/execute_notebooks.py, as `make notebooks` does) and fails when the stored outputs are stale.
+tests/phrc/test_notebook_cli.py does the same for qlmpvic.ipynb.
 """
 
 import importlib.util
 import json
-import os
+import sys
 from pathlib import Path
 
 import nbformat
 import pytest
-from nbclient import NotebookClient
 
 REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "docs"))
+from execute_notebooks import execute, shape  # noqa: E402  (one way to run a notebook, shared with `make notebooks`)
+
 ROOT = REPO / "notebooks"
 EXACT = 1e-9  # fast vs basic, batched vs single, Opt vs QP (4.46): rounding only (measured ≤ 1e-13)
 
@@ -141,14 +144,13 @@ def closing_numbers(nb) -> dict:
 
 
 @pytest.mark.parametrize("name", NOTEBOOKS)
-def test_notebook_executes_and_its_closing_numbers_hold(name, monkeypatch):
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, (str(REPO), os.environ.get("PYTHONPATH")))))
-    monkeypatch.setenv("XLA_FLAGS", (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip())
-    nb = nbformat.read(ROOT / name, as_version=4)
-    assert not any(o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])), (
-        "commit notebooks without outputs"
-    )
-    NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(ROOT)}}).execute()
+def test_notebook_executes_and_its_closing_numbers_hold(name):
+    stored = nbformat.read(ROOT / name, as_version=4)
+    nb = execute(ROOT / name, timeout=600)
+    # the stored outputs (what the repository page and the documentation site show) are current:
+    # every cell shows what a fresh run shows, and the stored closing line parses to the same keys
+    assert shape(stored) == shape(nb), f"{name}: stored outputs are stale; run `make notebooks`"
+    assert closing_numbers(stored).keys() == closing_numbers(nb).keys()
     outs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not any(o.get("output_type") == "error" for o in outs)
     assert images(nb) >= FIGURES[name], f"{name} displays {images(nb)} figures, promises {FIGURES[name]}"

@@ -110,6 +110,8 @@ def test_demo_short_runs_end_to_end_and_writes_its_outputs(tmp_path, capsys):
     rep = json.loads((tmp_path / "welding.json").read_text())
     assert (tmp_path / "welding.gif").stat().st_size > 10_000
     assert rep["t_angle_ok"] <= 3.0 and not rep["any_nan"]
+    phases = rep["phase_wall_s"]  # the summary times the GIFs as a phase of their own (`--no-animation` skips it)
+    assert len(phases) == 3 and sum(phases.values()) <= rep["wall_s"] + 0.5 and "GIFs" in out
     if "welding_mujoco.gif (MuJoCo)" in out:  # an OpenGL backend (EGL here) was there
         assert (tmp_path / "welding_mujoco.gif").stat().st_size > 10_000
     else:

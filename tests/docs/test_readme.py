@@ -1,4 +1,5 @@
-"""Every Python block of the README is a file under examples/docs/ (its first line names it), and
+"""Every Python block of the README and of the documentation pages (docs/) is a file under
+examples/docs/ (its first line names it), and
 every such file runs, as a user would run it: its own process, from the repository root, with the
 README's settings (mink's tests/test_docs.py does the same for its docs). Shell blocks (make, jcbp
 run/view, jupyter) are commands the other tests cover; the task-file block compiles to the shipped task."""
@@ -16,8 +17,29 @@ DOCS = REPO / "examples" / "docs"
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
 
 
-def blocks(kind):
-    return [body for lang, body in FENCE.findall((REPO / "README.md").read_text()) if lang == kind]
+PAGES = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]  # the README and the site's pages
+
+
+def blocks(kind, pages=PAGES):
+    return [
+        body
+        for page in pages
+        if "_build" not in page.parts and "api" not in page.relative_to(REPO).parts[:2]
+        for lang, body in FENCE.findall(page.read_text())
+        if lang == kind
+    ]
+
+
+def test_the_readme_is_an_entry_point():
+    text = (REPO / "README.md").read_text()
+    assert len(text.splitlines()) <= 150
+    for cmd in ("make demo", "make test", "source .venv/bin/activate", "make install-test", "make docs"):
+        assert cmd in text, cmd
+    assert len(blocks("python", [REPO / "README.md"])) >= 2  # its examples are tested files
+    for link in FENCE.sub("", text).split("](")[1:]:  # every relative link points at a file of the repository
+        target = link.split(")")[0].split("#")[0]
+        if target and "://" not in target:
+            assert (REPO / target).exists(), target
 
 
 def test_every_python_block_of_the_readme_is_a_docs_example_and_back():
@@ -25,11 +47,11 @@ def test_every_python_block_of_the_readme_is_a_docs_example_and_back():
     for body in blocks("python"):
         first = body.splitlines()[0]
         m = re.fullmatch(r"# (examples/docs/\w+\.py)", first)
-        assert m, f"a README Python block does not start with '# examples/docs/<name>.py': {first!r}"
+        assert m, f"a README or docs Python block does not start with '# examples/docs/<name>.py': {first!r}"
         assert (REPO / m.group(1)).read_text() == body, f"{m.group(1)} differs from its README block"
         named[m.group(1)] = body
     files = {f"examples/docs/{p.name}" for p in DOCS.glob("*.py")}
-    assert files == set(named), f"docs files without a README block: {sorted(files - set(named))}"
+    assert files == set(named), f"docs files without a README or docs block: {sorted(files - set(named))}"
 
 
 def test_the_task_file_block_compiles_to_the_shipped_deburring_task(tmp_path):

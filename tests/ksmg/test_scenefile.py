@@ -109,3 +109,11 @@ def test_load_scene_reports_toml_errors(tmp_path):
     f.write_text("[[robot]]\nmodel = 'iiwa7'\nbase_pos = [0, 0\n")
     with pytest.raises(SceneFileError, match="not a valid TOML file"):
         ksmg.scenefile.load_scene(f)
+
+
+def test_a_missing_robot_file_says_not_found_and_the_close_name(tmp_path):
+    (tmp_path / "three_link.urdf").write_text("<robot name='x'/>")
+    with pytest.raises(SceneFileError) as err:
+        scene_from_dict({"robot": [{"model": "three_lnk.urdf"}]}, base_dir=tmp_path, file="s.toml")
+    msg = str(err.value)
+    assert "robot file not found" in msg and "three_lnk.urdf" in msg and "did you mean 'three_link.urdf'" in msg

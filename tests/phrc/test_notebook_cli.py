@@ -1,7 +1,7 @@
 """The CLI subcommand and the notebook (executed at SIZE = "small", as CI runs it)."""
 
 import json
-import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -25,23 +25,16 @@ def test_cli_phrc_rejects_unknown_experiment():
 
 
 def test_notebook_executes_at_small_size(tmp_path):
-    nbformat = pytest.importorskip("nbformat")
-    nbclient = pytest.importorskip("nbclient")
-    nb = nbformat.read(ROOT / "notebooks" / "qlmpvic.ipynb", as_version=4)
-    saved = {k: os.environ.get(k) for k in ("PYTHONPATH", "XLA_FLAGS")}
-    os.environ["PYTHONPATH"] = str(ROOT) + (os.pathsep + saved["PYTHONPATH"] if saved["PYTHONPATH"] else "")
-    # small sizes: compile time dominates, so the kernel's XLA skips LLVM's backend optimisation
-    os.environ["XLA_FLAGS"] = ((saved["XLA_FLAGS"] or "") + " --xla_backend_optimization_level=0").strip()
-    try:
-        nbclient.NotebookClient(
-            nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
-        ).execute()
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    pytest.importorskip("nbclient")
+    import nbformat
+
+    sys.path.insert(0, str(ROOT / "docs"))
+    from execute_notebooks import execute, shape
+
+    path = ROOT / "notebooks" / "qlmpvic.ipynb"
+    stored = nbformat.read(path, as_version=4)
+    nb = execute(path, timeout=600, cwd=tmp_path)
+    assert shape(stored) == shape(nb), "qlmpvic.ipynb: stored outputs are stale; run `make notebooks`"
     shown = sum(
         "image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
     )

@@ -126,3 +126,25 @@ def test_task_figure_names_the_closest_collision_pairs_and_bands_the_rest(task_f
     assert [label for label, _ in entries] == ["x", "y", "z"]
     for i, (label, line) in enumerate(entries):
         np.testing.assert_allclose(line.get_ydata(), log.e[:, sl["coincident"]][:, i], err_msg=label)
+
+
+def test_task_figure_draws_same_named_constraints_apart_with_their_robot_and_degrees():
+    """Two constraints of one name (the joint targets of two robots, as in the demo's approach and
+    retreat phases) are two panels, every row drawn, each panel naming its robot; angles in degrees."""
+    system = kin.System((kin.load("kr6r900"), kin.load("dkp400", base_pos=[1.2, 0, 0])))
+    zero = lambda r: (lambda t: np.zeros(system.robot(r).dof))  # noqa: E731
+    levels = [[task.joint_target(system, "kr6r900", zero("kr6r900")), task.joint_target(system, "dkp400", zero("dkp400"))]]
+    ro = sim.Rollout(system, levels, T=T)
+    assert [c.name for c in ro.constraints] == ["joint_target", "joint_target"]
+    m = sum(c.dim for c in ro.constraints)
+    e = np.cumsum(np.random.default_rng(2).normal(size=(S, m)), axis=0) * 0.01 + np.linspace(0.05, 0.6, m)
+    fig = plot.task_figure(ro, _log(system, e))
+    assert len(fig.axes) == 2
+    for ax, c, (_, _, sl), robot in zip(fig.axes, ro.constraints, ro.rows, ("kr6r900", "dkp400")):
+        assert f"joint_target of {robot} " in ax.get_title(loc="left"), ax.get_title(loc="left")
+        entries = _legend_curves(ax)
+        assert [label for label, _ in entries] == list(system.robot(robot).joint_names)  # every row
+        for i, (label, line) in enumerate(entries):
+            np.testing.assert_allclose(line.get_ydata(), np.degrees(e[:, sl][:, i]), err_msg=label)
+        assert ax.get_ylabel() == "e [deg]"
+    plt.close(fig)
