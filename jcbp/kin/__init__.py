@@ -24,6 +24,7 @@ from .fk import (
     jacobian,
     jdot_qdot,
     pose_and_jacobian,
+    reach,
 )
 from .model import PRISMATIC, REVOLUTE, ZOO, ModelFileError, Robot, compile_model, from_file, home, load
 from .quat import (

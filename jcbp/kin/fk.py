@@ -211,6 +211,32 @@ def batch_pose_and_jacobian(
     return p.T, mat_to_quat(R).T, jnp.moveaxis(J, -1, 0)
 
 
+def reach(robot: Robot, frame: str) -> tuple[np.ndarray, float]:
+    """(base point a₁ (3,) [m], bound r [m]): for every configuration, ‖p_frame(q) − a₁‖ ≤ r.
+
+    a₁ is the anchor of the first joint on the chain to `frame` (fixed: nothing moves before it).
+    Along the chain the distance between consecutive joint anchors is constant under revolute
+    motion (both points are fixed in one body), so by the triangle inequality r is the sum of
+    those distances (and the last anchor's to the frame) at q = qpos0, plus each prismatic
+    joint's largest travel from qpos0 within its limits (inf for an unlimited one). A target
+    farther than r from a₁ is out of reach whatever the solver does (`search.IKStatus.UNREACHABLE`)."""
+    fi = robot.frame_index(frame)
+    q = np.asarray(robot.qpos0, np.float64)
+    with jax.ensure_compile_time_eval():
+        _, p, joints = _frame_world(robot, jnp.asarray(q), fi)
+    p = np.asarray(p, np.float64)
+    chain = sorted(joints)
+    if not chain:
+        return p, 0.0
+    pts = [np.asarray(joints[j][1], np.float64) for j in chain] + [p]
+    r = float(sum(np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:])))
+    for j in chain:
+        if robot.joint_type[j] != REVOLUTE:
+            lo, hi = float(robot.q_min[j]) - q[j], float(robot.q_max[j]) - q[j]
+            r += max(abs(lo), abs(hi))
+    return pts[0], r
+
+
 @jax.jit
 def body_transforms(robot: Robot, q: Float[ArrayLike, " dof"]) -> tuple[Float[Array, "nb 3 3"], Float[Array, "nb 3"]]:
     """World rotations (nb, 3, 3) and positions (nb, 3) of all bodies (robot.body_names order)."""

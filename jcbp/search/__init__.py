@@ -2,7 +2,7 @@
 eSNS CLIK on the task's t = 0 constraints, target selection, and collision-free approach paths."""
 
 from .approach import Approach, ApproachResult, approach
-from .ik import IK, IKOptions, IKResult, solve_ik
+from .ik import IK, IKError, IKOptions, IKResult, IKStatus, solve_ik
 from .ksmg import approach_targets, plan_to_first, tracking_levels
 from .planning import PLANNERS, Path, Trajectory, check_path, collision_free, densify, plan, time_parameterise
 from .sampling import SAMPLERS, halton, joint_box, roberts, starts
@@ -13,8 +13,10 @@ __all__ = [
     "ApproachResult",
     "approach",
     "IK",
+    "IKError",
     "IKOptions",
     "IKResult",
+    "IKStatus",
     "solve_ik",
     "SAMPLERS",
     "halton",

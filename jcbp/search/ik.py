@@ -34,6 +34,7 @@ float32 on GPUs too).
 from __future__ import annotations
 
 import dataclasses
+import enum
 import hashlib
 import weakref
 from dataclasses import dataclass
@@ -47,12 +48,36 @@ from .. import _shard, kin
 from . import _soa
 
 
+class IKStatus(enum.IntEnum):
+    """Why a problem ended as it did (`IKResult.status`), decided in this order:
+
+    INVALID: the target holds a non-finite number (nothing solved; q is NaN).
+    CONVERGED: within tol_pos and tol_rot.
+    UNREACHABLE: not converged, and the target is farther from the chain's base point than
+      `kin.reach`'s bound, so no configuration reaches it (e.g. a target given in millimetres).
+    LIMIT_BLOCKED: not converged, and the best start ends with a joint on its bound (the box stops
+      the task; another start, or wider limits, may do).
+    LOCAL_MINIMUM: not converged, every joint of the best start inside its box.
+    """
+
+    CONVERGED = 0
+    LOCAL_MINIMUM = 1
+    LIMIT_BLOCKED = 2
+    UNREACHABLE = 3
+    INVALID = 4
+
+
+class IKError(RuntimeError):
+    """`solve_ik(..., throw=True)` when a problem did not converge; the message says why, per problem."""
+
+
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class IKResult:
-    """Per problem (leading axes as the targets given): q (…, dof) the best start's configuration,
-    pos_error [m], rot_error [rad], converged, iterations (that start's), and `start_converged`
-    (…,) the fraction of the refined starts that converged."""
+    """Per problem (leading axes as the targets given): q (…, dof) the chosen start's configuration
+    (the converged one nearest to the current state with prefer="nearest", else the lowest cost),
+    pos_error [m], rot_error [rad], converged, iterations (that start's), `start_converged` (…,)
+    the fraction of the refined starts that converged, and `status` (…,) an `IKStatus` code."""
 
     q: jax.Array
     pos_error: jax.Array
@@ -60,6 +85,12 @@ class IKResult:
     converged: jax.Array
     iterations: jax.Array
     start_converged: jax.Array
+    status: jax.Array
+
+    @property
+    def statuses(self) -> tuple:
+        """The status of each problem as `IKStatus` members (reads the array back)."""
+        return tuple(IKStatus(int(x)) for x in np.asarray(self.status).reshape(-1))
 
 
 class _State(NamedTuple):
@@ -98,6 +129,7 @@ class IKOptions:
     position_only: bool = False
     prune: bool = True  # False: no pruning, every start iterates until its problem is solved (one GPU kernel)
     backend: str = "auto"
+    prefer: str = "auto"  # which converged start is returned: "nearest" (to the current state), "cost", "auto"
     block: int = 128
     num_warps: int = 4
     interpret: bool = False
@@ -148,6 +180,8 @@ class IKOptions:
         for k in ("prune", "position_only", "interpret"):
             if not isinstance(getattr(self, k), (bool, np.bool_)):
                 raise ValueError(f"IK option {k} must be True or False, got {getattr(self, k)!r}")
+        if self.prefer not in PREFER:
+            raise ValueError(f"IK option prefer must be one of {PREFER}, got {self.prefer!r}")
         if self.backend not in BACKENDS:
             raise ValueError(f"IK option backend must be one of {BACKENDS}, got {self.backend!r}")
         if self.block & (self.block - 1):
@@ -155,6 +189,8 @@ class IKOptions:
 
 
 BACKENDS = ("auto", "xla", "pallas")
+PREFER = ("auto", "nearest", "cost")  # auto: nearest when a current state q0 (dof,) / (P, dof) is given
+LIMIT_TOL = 1e-6  # [of the joint's range] a joint this close to its bound counts as on it (LIMIT_BLOCKED)
 
 
 class _Spec(NamedTuple):
@@ -568,7 +604,15 @@ class IK:
             lo = np.where(np.isfinite(lo), lo, home - np.pi)
             hi = np.where(np.isfinite(hi), hi, home + np.pi)
         self.box = (lo, hi)
-        self._run = jax.jit(self._solve)
+        self.reach = kin.reach(robot, frame)  # (base point, bound): UNREACHABLE targets
+        self._run = jax.jit(self._solve, static_argnames=("nearest",))
+        # from the current state: the drawn starts with the first replaced by q_now (P, dof), one call
+        self._run_now = jax.jit(
+            lambda pos, quat, q_now, key, from_seed: self._solve(
+                pos, quat, *self._draw_now(key, q_now, from_seed), nearest=True
+            ),
+            static_argnums=4,
+        )
         # draw and solve in one compiled call (one dispatch: at a few problems the call's fixed
         # cost is the whole time), from a seed (uint32) or a typed PRNG key
         self._run_drawn = jax.jit(
@@ -594,8 +638,10 @@ class IK:
             return "pallas" if jax.default_backend() == "gpu" else "xla"
         return b
 
-    def _solve(self, pos, quat, q0, keys):
-        """pos (P, 3), quat (P, 4), q0 (P, S, dof), keys (P, 2) uint32 (restart draws) → IKResult over P."""
+    def _solve(self, pos, quat, q0, keys, nearest=False):
+        """pos (P, 3), quat (P, 4), q0 (P, S, dof), keys (P, 2) uint32 (restart draws) → IKResult over P.
+        nearest: q0[:, 0] is the current state; that start is never pruned, and of the converged
+        starts the one nearest to it (joint distance in units of each joint's range) is returned."""
         o = self.options
         dt = q0.dtype
         spec = self._spec(dt)
@@ -633,7 +679,9 @@ class IK:
             if o.first_iters:
                 st = iterations(spec, st, tgt, o.first_iters)
             # seed pruning: the `keep` lowest costs of each problem go on, with their starts' seeds
-            _, idx = jax.lax.top_k(-st.cost, o.keep)  # (P, keep)
+            # (from the current state, its start always goes on)
+            rank = -st.cost if not nearest else jnp.where(jnp.arange(S) == 0, jnp.inf, -st.cost)
+            _, idx = jax.lax.top_k(rank, o.keep)  # (P, keep)
             kept = lambda x: jnp.take_along_axis(x, idx, axis=-1)  # noqa: E731
             st = jax.tree.map(kept, st)
             tgt = target(o.keep)
@@ -648,17 +696,38 @@ class IK:
         else:
             half = 0.5 * jnp.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
             rot = 2.0 * jnp.arcsin(jnp.minimum(half, 1.0))
-        score = jnp.where(conv, 0.0, 1.0) + jnp.minimum(_cost(spec, e), 0.5)
+        span = [max(h - l, 1e-12) for l, h in zip(spec.lo, spec.hi)]
+        if nearest:  # converged starts by their distance to the current state, in [0, 1): before any other
+            d = sum(((x - q0[:, :1, j]) / span[j]) ** 2 for j, x in enumerate(st.q))
+            score = jnp.where(conv, d / (1.0 + d), 1.0 + jnp.minimum(_cost(spec, e), 0.5))
+        else:
+            score = jnp.where(conv, 0.0, 1.0) + jnp.minimum(_cost(spec, e), 0.5)
         b = jnp.argmin(score, axis=-1)
         pick = lambda x: jnp.take_along_axis(x, b[:, None], axis=-1)[:, 0]  # noqa: E731
         q_best = jnp.stack([pick(x) for x in st.q], axis=-1)
+        converged = pick(conv)
+        # why: out of reach (the chain's bound), converged, on a joint bound, or a local minimum
+        base, bound = self.reach
+        far = jnp.sum((pos - jnp.asarray(base, dt)) ** 2, axis=-1) > jnp.asarray(bound, dt) ** 2 * (1 + 1e-6)
+        lo_a, hi_a, span_a = (jnp.asarray(x, dt) for x in (spec.lo, spec.hi, span))
+        on_bound = jnp.any((q_best - lo_a <= LIMIT_TOL * span_a) | (hi_a - q_best <= LIMIT_TOL * span_a), axis=-1)
+        status = jnp.where(
+            converged,
+            int(IKStatus.CONVERGED),
+            jnp.where(
+                far,
+                int(IKStatus.UNREACHABLE),
+                jnp.where(on_bound, int(IKStatus.LIMIT_BLOCKED), int(IKStatus.LOCAL_MINIMUM)),
+            ),
+        ).astype(jnp.int32)
         return IKResult(
             q=q_best,
             pos_error=pick(pe),
             rot_error=pick(rot),
-            converged=pick(conv),
+            converged=converged,
             iterations=pick(st.it).astype(jnp.int32),
             start_converged=jnp.mean(conv.astype(dt), axis=-1),
+            status=status,
         )
 
     def starts_for(self, P: int, key, dtype) -> jax.Array:
@@ -668,6 +737,10 @@ class IK:
         return jnp.asarray(lo, dtype) + u * jnp.asarray(hi - lo, dtype)
 
     def __call__(self, pos, quat=None, *, key=None, q0=None, dtype=None, devices=None) -> IKResult:
+        """Solve for pos (3,) / (P, 3) [m] and quat (4,) / (P, 4). q0: the current state (dof,) or
+        (P, dof) — one start per problem, the other `starts` − 1 drawn, the converged answer
+        nearest to it returned (prefer="auto") — or every start (S, dof) shared / (P, S, dof).
+        A target row holding NaN or inf is not solved: its status is INVALID and its q NaN."""
         dtype = jnp.dtype(dtype or jnp.result_type(float))
         if not jnp.issubdtype(dtype, jnp.floating):
             raise TypeError(f"dtype must be a floating type, got {dtype}")
@@ -677,6 +750,8 @@ class IK:
         if pos.ndim != 2 or pos.shape[1] != 3:
             raise ValueError(f"pos must have shape (3,) or (P, 3), got {np.shape(pos)}")
         P = pos.shape[0]
+        if P == 0:
+            raise ValueError("pos holds no target: shape (0, 3)")
         if self.options.position_only:
             quat = np.tile([1.0, 0.0, 0.0, 0.0], (P, 1))
         else:
@@ -685,49 +760,115 @@ class IK:
             quat = np.atleast_2d(np.asarray(quat, dtype=np.float64))
             if quat.shape != (P, 4):
                 raise ValueError(f"quat must have shape (4,) or (P, 4) matching pos (P = {P}), got {quat.shape}")
-            nrm = np.linalg.norm(quat, axis=1)
-            if np.any(~np.isfinite(nrm)) or np.any(np.abs(nrm - 1.0) > 1e-3):
-                raise ValueError("every quat must be a finite unit quaternion (η, εx, εy, εz), |‖quat‖ − 1| ≤ 1e-3")
-            quat = quat / nrm[:, None]
-        if not np.all(np.isfinite(pos)):
-            raise ValueError("pos must be finite")
+        # rows with a non-finite number are INVALID: solved for a stand-in target, reported as NaN
+        invalid = ~(np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(quat), axis=1))
+        if invalid.any():
+            pos, quat = pos.copy(), quat.copy()
+            pos[invalid], quat[invalid] = self.reach[0], [1.0, 0.0, 0.0, 0.0]
+        nrm = np.linalg.norm(quat, axis=1)
+        if np.any(np.abs(nrm - 1.0) > 1e-3):
+            bad = int(np.argmax(np.abs(nrm - 1.0)))
+            raise ValueError(
+                f"every quat must be a unit quaternion (η, εx, εy, εz), |‖quat‖ − 1| ≤ 1e-3: row {bad} has norm {nrm[bad]:.6g}"
+            )
+        quat = quat / nrm[:, None]
         mesh = _shard.mesh_of(devices)
         pos_d, quat_d = pos.astype(dtype), quat.astype(dtype)
-        if q0 is None:
+        seeded = key is None or (isinstance(key, (int, np.integer)) and 0 <= key < 2**32)
+        if seeded:  # drawn as from jax.random.key(key)
+            key = np.uint32(0 if key is None else key)
+        elif isinstance(key, (int, np.integer)):
+            key = jax.random.key(key)
+        q_now = None
+        if q0 is not None:
+            q0 = np.asarray(q0, np.float64)
+            dof = self.robot.dof
+            if q0.shape == (dof,) or (q0.ndim == 2 and q0.shape == (P, dof) and self.options.prefer != "cost"):
+                q_now = np.broadcast_to(q0, (P, dof))
+            elif q0.ndim == 2 and q0.shape[1:] == (dof,):
+                q0 = np.broadcast_to(q0, (P,) + q0.shape)
+            if q_now is None and (q0.ndim != 3 or q0.shape[0] != P or q0.shape[2:] != (dof,)):
+                raise ValueError(
+                    f"q0 must be the current state ({dof},) or ({P}, {dof}), or the starts (S, {dof}) or "
+                    f"({P}, S, {dof}); got {q0.shape}"
+                )
+            if not np.all(np.isfinite(q0)):
+                raise ValueError("q0 must be finite")
+            if q_now is None and q0.shape[1] < self.options.keep:
+                raise ValueError(f"q0 has {q0.shape[1]} starts per problem, fewer than keep = {self.options.keep}")
+        if q_now is not None:
+            q_now_d = jnp.asarray(q_now, dtype)
+            if mesh is None:
+                out = self._run_now(pos_d, quat_d, q_now_d, key, seeded)
+                return self._finish(out, invalid, single)
+            q0, keys = self._draw_now(key, q_now_d, seeded)
+        elif q0 is None:
             # the starts and the restart keys are drawn on the device (eager random ops and
             # conversions cost ~1 ms of dispatch per call, more than a small batch's solve), by
             # the same `_draw` for the one-device and the sharded run, so their answers agree bit
             # for bit; on one device the draw is part of the solve's compiled call
-            seeded = key is None or (isinstance(key, (int, np.integer)) and 0 <= key < 2**32)
-            if seeded:  # drawn as from jax.random.key(key)
-                key = np.uint32(0 if key is None else key)
-            elif isinstance(key, (int, np.integer)):
-                key = jax.random.key(key)
             if mesh is None:
                 out = self._run_drawn(pos_d, quat_d, key, seeded)
-                return self._first(out) if single else out
+                return self._finish(out, invalid, single)
             q0, keys = self._draw_jit(key, P, dtype, seeded)
         else:
-            key = jax.random.key(0) if key is None else (jax.random.key(key) if isinstance(key, int) else key)
-            q0 = jnp.asarray(q0, dtype)
-            if q0.ndim == 2:
-                q0 = jnp.broadcast_to(q0, (P,) + q0.shape)
-            if q0.shape[0] != P or q0.shape[2:] != (self.robot.dof,) or q0.ndim != 3:
-                raise ValueError(
-                    f"q0 must have shape (S, {self.robot.dof}) or ({P}, S, {self.robot.dof}), got {q0.shape}"
-                )
-            if q0.shape[1] < self.options.keep:
-                raise ValueError(f"q0 has {q0.shape[1]} starts per problem, fewer than keep = {self.options.keep}")
-            if not bool(jnp.all(jnp.isfinite(q0))):
-                raise ValueError("q0 must be finite")
-            keys = _problem_keys(key, P)
+            k = jax.random.key(key) if seeded else key
+            q0, keys = jnp.asarray(q0, dtype), _problem_keys(k, P)
+        nearest = q_now is not None
         if mesh is None:
-            out = self._run(pos_d, quat_d, q0, keys)
+            out = self._run(pos_d, quat_d, q0, keys, nearest=nearest)
         else:
-            if mesh not in self._sharded:
-                self._sharded[mesh] = _shard.sharded(self._solve, mesh, 4)
-            out = _shard.run(self._sharded[mesh], mesh, (pos_d, quat_d, np.asarray(q0), np.asarray(keys)))
+            if (mesh, nearest) not in self._sharded:
+                self._sharded[mesh, nearest] = _shard.sharded(lambda *a: self._solve(*a, nearest=nearest), mesh, 4)
+            out = _shard.run(self._sharded[mesh, nearest], mesh, (pos_d, quat_d, np.asarray(q0), np.asarray(keys)))
+        return self._finish(out, invalid, single)
+
+    def _finish(self, out: IKResult, invalid, single) -> IKResult:
+        if invalid.any():  # INVALID rows: no answer
+            bad = jnp.asarray(invalid)
+            nan = lambda x: jnp.where(bad.reshape((-1,) + (1,) * (x.ndim - 1)), jnp.nan, x)  # noqa: E731
+            out = dataclasses.replace(
+                out,
+                q=nan(out.q),
+                pos_error=nan(out.pos_error),
+                rot_error=nan(out.rot_error),
+                converged=out.converged & ~bad,
+                status=jnp.where(bad, int(IKStatus.INVALID), out.status).astype(jnp.int32),
+            )
         return self._first(out) if single else out
+
+    def _draw_now(self, key, q_now, from_seed=False):
+        """`_draw`, with each problem's first start replaced by its current state q_now (P, dof)."""
+        q0, keys = self._draw(key, q_now.shape[0], q_now.dtype, from_seed)
+        return q0.at[:, 0].set(q_now), keys
+
+    def explain(self, out: IKResult, pos) -> list[str]:
+        """One line per problem that did not converge: its status and the numbers behind it."""
+        pos = np.atleast_2d(np.asarray(pos, np.float64))
+        base, bound = self.reach
+        lines = []
+        for i, st in enumerate(np.asarray(out.status).reshape(-1)):
+            st = IKStatus(int(st))
+            if st == IKStatus.CONVERGED:
+                continue
+            if st == IKStatus.INVALID:
+                why = "the target holds NaN or inf"
+            elif st == IKStatus.UNREACHABLE:
+                d = float(np.linalg.norm(pos[i] - base))
+                why = (
+                    f"the target is {d:.4g} m from the chain's base point, beyond its reach bound {bound:.4g} m"
+                    " (a target in millimetres?)"
+                )
+            else:
+                pe, re = (
+                    float(np.asarray(out.pos_error).reshape(-1)[i]),
+                    float(np.asarray(out.rot_error).reshape(-1)[i]),
+                )
+                why = f"best start ends {pe:.3g} m / {re:.3g} rad from the target" + (
+                    " with a joint on its bound" if st == IKStatus.LIMIT_BLOCKED else ", inside the joint box"
+                )
+            lines.append(f"problem {i}: {st.name.lower()}: {why}")
+        return lines
 
     def _draw(self, key, P, dtype, from_seed=False):
         """The uniform starts (P, S, dof) and the per-problem restart keys (P, 2) of a typed PRNG key
@@ -795,19 +936,42 @@ def _hash_robot(robot: kin.Robot) -> str:
 
 
 def solve_ik(
-    robot: kin.Robot, frame: str, pos, quat=None, *, key=None, q0=None, dtype=None, devices=None, **options
+    robot: kin.Robot,
+    frame: str,
+    pos,
+    quat=None,
+    *,
+    key=None,
+    q0=None,
+    dtype=None,
+    devices=None,
+    throw: bool = False,
+    **options,
 ) -> IKResult:
     """Solve IK for one target (pos (3,), quat (4,)) or many (P, 3), (P, 4) in one call.
 
-    Returns an `IKResult` (the best start per target, its errors, whether it converged). The
-    compiled solver is cached per (robot, frame, options): later calls with the same shapes
-    compile nothing. Options: the fields of `IKOptions` (starts, keep, iters, tol_pos, tol_rot,
-    rot_weight, position_only, …). Joint limits are hard: every returned q is inside the box.
-    devices: a `jax.sharding.Mesh` or a list of devices to split the problems over (see `IK`).
+    Returns an `IKResult` (the chosen start per target, its errors, whether it converged, and an
+    `IKStatus` saying why). q0: the robot's current state (dof,) or (P, dof): one start per
+    problem, and the converged answer nearest to it is returned (see `IK.__call__` for starts).
+    throw=True raises `IKError` naming each problem that did not converge and why. The compiled
+    solver is cached per (robot, frame, options): later calls with the same shapes compile
+    nothing. Options: the fields of `IKOptions` (starts, keep, iters, tol_pos, tol_rot,
+    rot_weight, position_only, prefer, …); keep defaults to min(4, starts). Joint limits are hard:
+    every returned q is inside the box. devices: a `jax.sharding.Mesh` or a list of devices to
+    split the problems over (see `IK`).
     """
+    if "starts" in options and "keep" not in options and isinstance(options["starts"], (int, np.integer)):
+        options["keep"] = max(1, min(IKOptions.keep, int(options["starts"])))
     opts = IKOptions(**options)
     k = (_fingerprint(robot), frame, opts)
     ik = _CACHE.get(k)
     if ik is None:
         ik = _CACHE[k] = IK(robot, frame, opts)
-    return ik(pos, quat, key=key, q0=q0, dtype=dtype, devices=devices)
+    out = ik(pos, quat, key=key, q0=q0, dtype=dtype, devices=devices)
+    if throw and not bool(np.all(np.asarray(out.converged))):
+        lines = ik.explain(out, pos)
+        more = f"\n… and {len(lines) - 10} more" if len(lines) > 10 else ""
+        raise IKError(
+            f"{len(lines)} of {np.size(out.converged)} IK problems did not converge:\n" + "\n".join(lines[:10]) + more
+        )
+    return out

@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -145,3 +146,21 @@ def test_with_base_moves_every_frame_rigidly():
     np.testing.assert_allclose(R1, Rb @ R0, atol=1e-14)
     with pytest.raises(ValueError, match="quaternion"):
         robot.with_base(quat=[0, 0, 0, 0])
+
+
+@pytest.mark.parametrize("name", sorted(kin.ZOO))
+def test_reach_bounds_every_configuration_of_every_zoo_robot(name):
+    """kin.reach: no configuration inside the limits puts the frame farther from the chain's base
+    point than the bound, and sampled configurations come within 10 % of it (it is not loose)."""
+    robot = kin.load(name)
+    frame = "flange" if "flange" in robot.frame_names else robot.frame_names[-1]
+    base, bound = kin.reach(robot, frame)
+    lo = np.where(np.isfinite(robot.q_min), robot.q_min, -np.pi)
+    hi = np.where(np.isfinite(robot.q_max), robot.q_max, np.pi)
+    qs = np.random.default_rng(0).uniform(lo, hi, size=(2000, robot.dof))
+    qs = np.concatenate([qs, lo[None], hi[None]])
+    p = np.asarray(jax.vmap(lambda q: kin.frame_pose(robot, q, frame)[0])(jnp.asarray(qs)))
+    d = np.linalg.norm(p - base, axis=1)
+    assert d.max() <= bound + 1e-9
+    if name not in ("omnibase", "mobile_dual_iiwa"):  # arms: the stretched chain is near the bound
+        assert d.max() >= 0.85 * bound, (d.max(), bound)

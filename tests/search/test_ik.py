@@ -2,6 +2,7 @@
 answer is inside the joint limits, reachable targets are reached (checked by MuJoCo C), the
 Pallas kernel (interpret mode here) gives the XLA path's answers, bad input is refused."""
 
+import dataclasses
 import functools
 from pathlib import Path
 
@@ -254,11 +255,9 @@ def test_bad_input_is_refused_at_the_boundary():
         ik(pos, quat[:2])
     with pytest.raises(ValueError, match="unit quaternion"):
         ik(pos, 2 * quat)
-    with pytest.raises(ValueError, match="finite"):
-        ik(np.where(np.arange(3) == 1, np.nan, pos), quat)
     with pytest.raises(ValueError, match="quat is required"):
         ik(pos)
-    with pytest.raises(ValueError, match="q0 must have shape"):
+    with pytest.raises(ValueError, match="q0 must be the current state"):
         ik(pos, quat, q0=np.zeros((P, 4, 3)))
     with pytest.raises(ValueError, match="fewer than keep"):
         ik(pos, quat, q0=np.zeros((1, robot.dof)))
@@ -276,3 +275,57 @@ def test_bad_input_is_refused_at_the_boundary():
     ):
         with pytest.raises(ValueError):
             search.IKOptions(**bad)
+
+
+# --- the daily loop: from the current state, statuses that say why ------------------------------
+DAILY = dict(SMALL, backend="xla")
+
+
+def test_from_the_current_state_the_answer_is_the_converged_one_nearest_to_it():
+    robot = kin.load("panda")
+    q_now = np.asarray(kin.home(robot), np.float64)
+    p0, quat = kin.frame_pose(robot, jnp.asarray(q_now), "flange")
+    pos = np.asarray(p0) + np.array([0.05, 0.0, 0.0])  # home + 5 cm
+    near = search.solve_ik(robot, "flange", pos, np.asarray(quat), q0=q_now, key=3, **DAILY)
+    cold = search.solve_ik(robot, "flange", pos, np.asarray(quat), key=3, **DAILY)
+    assert near.status == search.IKStatus.CONVERGED and bool(near.converged)
+    span = robot.q_max - robot.q_min
+    dist = lambda q: float(np.sum(((np.asarray(q) - q_now) / span) ** 2))  # noqa: E731
+    assert dist(near.q) <= dist(cold.q) + 1e-12
+    assert np.max(np.abs(np.asarray(near.q) - q_now)) < 0.5  # a small motion, not another branch
+    # (P, dof): one current state per problem; starts=1 solves from it alone (keep follows starts)
+    one = search.solve_ik(
+        robot,
+        "flange",
+        pos[None],
+        np.asarray(quat)[None],
+        q0=q_now[None],
+        starts=1,
+        **{k: v for k, v in DAILY.items() if k not in ("starts", "keep")},
+    )
+    assert one.statuses == (search.IKStatus.CONVERGED,)
+    np.testing.assert_allclose(np.asarray(one.q)[0], np.asarray(near.q), atol=0.2)
+
+
+def test_statuses_say_unreachable_invalid_and_limit_blocked_with_their_numbers():
+    robot = kin.load("panda")
+    q = np.asarray(kin.home(robot), np.float64)
+    p0, quat = (np.asarray(x) for x in kin.frame_pose(robot, jnp.asarray(q), "flange"))
+    base, bound = kin.reach(robot, "flange")
+    pos = np.stack([p0, p0 * 1000.0, np.full(3, np.nan)])  # fine; in millimetres; not a number
+    quats = np.stack([quat] * 3)
+    out = search.solve_ik(robot, "flange", pos, quats, key=1, **DAILY)
+    assert out.statuses == (search.IKStatus.CONVERGED, search.IKStatus.UNREACHABLE, search.IKStatus.INVALID)
+    assert np.all(np.isnan(np.asarray(out.q)[2])) and not bool(np.asarray(out.converged)[2])
+    with pytest.raises(search.IKError) as err:
+        search.solve_ik(robot, "flange", pos, quats, key=1, throw=True, **DAILY)
+    msg = str(err.value)
+    d = np.linalg.norm(pos[1] - base)
+    assert "2 of 3" in msg and "problem 1: unreachable" in msg and f"{d:.4g} m" in msg and f"{bound:.4g} m" in msg
+    assert "problem 2: invalid" in msg
+    # every joint boxed to home ± 0.05 rad and a target 30 cm away: the box blocks the task
+    pt = p0 + np.array([0.3, 0.0, 0.0])
+    boxed = dataclasses.replace(robot, q_min=q - 0.05, q_max=q + 0.05)
+    out = search.solve_ik(boxed, "flange", pt, quat, key=2, **DAILY)
+    assert out.status == search.IKStatus.LIMIT_BLOCKED and not bool(out.converged)
+    assert np.all(np.asarray(out.q) >= boxed.q_min) and np.all(np.asarray(out.q) <= boxed.q_max)

@@ -132,8 +132,10 @@ def test_task_figure_draws_same_named_constraints_apart_with_their_robot_and_deg
     """Two constraints of one name (the joint targets of two robots, as in the demo's approach and
     retreat phases) are two panels, every row drawn, each panel naming its robot; angles in degrees."""
     system = kin.System((kin.load("kr6r900"), kin.load("dkp400", base_pos=[1.2, 0, 0])))
-    zero = lambda r: (lambda t: np.zeros(system.robot(r).dof))  # noqa: E731
-    levels = [[task.joint_target(system, "kr6r900", zero("kr6r900")), task.joint_target(system, "dkp400", zero("dkp400"))]]
+    zero = lambda r: lambda t: np.zeros(system.robot(r).dof)  # noqa: E731
+    levels = [
+        [task.joint_target(system, "kr6r900", zero("kr6r900")), task.joint_target(system, "dkp400", zero("dkp400"))]
+    ]
     ro = sim.Rollout(system, levels, T=T)
     assert [c.name for c in ro.constraints] == ["joint_target", "joint_target"]
     m = sum(c.dim for c in ro.constraints)
