@@ -206,18 +206,50 @@ def task_figure(rollout, log, title="", top=TOP_PAIRS):
         ax.set_title(
             f"level {lvl + 1}: {name}{of} ({c.kind}, {c.dim} row{'s' if c.dim > 1 else ''})", fontsize=8, loc="left"
         )
-        ax.set_ylabel(f"{sym} [{unit}]" if unit else sym, fontsize=8)
+        finite = y[np.isfinite(y)]
+        big = float(np.max(np.abs(finite))) if finite.size else 1.0
+        if unit and 0 < big < 1e-2 or big >= 1e4:  # no "1e−5" multiplier over the title: engineering prefixes
+            from matplotlib.ticker import EngFormatter
+
+            ax.yaxis.set_major_formatter(EngFormatter(unit=unit.split(" | ")[0] if unit else "", places=1))
+            ax.set_ylabel(sym, fontsize=8)
+        else:
+            ax.set_ylabel(f"{sym} [{unit}]" if unit else sym, fontsize=8)
         if c.dim > 1 or c.row_names:
-            ax.legend(
-                handles=lines + ([band] if band is not None else []),
-                fontsize=6,
-                loc="upper right",
-                ncol=min(len(lines) + (band is not None), 4),
-            )
+            handles = lines + ([band] if band is not None else [])
+            longest = max(len(h.get_label()) for h in handles)
+            # as many columns as fit inside the axes (a legend wider than its panel covers the y ticks)
+            ncol = max(1, min(len(handles), 4, 72 // max(longest + 4, 1)))
+            ax.legend(handles=handles, fontsize=6, loc="upper right", ncol=ncol)
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(title)
     fig.tight_layout()
+    for ax in axes[:, 0]:
+        _legend_above_data(ax)
     return fig
+
+
+def _legend_above_data(ax, margin=0.04):
+    """Raise the top of the y range so that every data point lies below the legend (kept in the
+    upper right, inside the axes): a legend never covers a curve."""
+    leg = ax.get_legend()
+    if leg is None:
+        return
+    fig = ax.figure
+    fig.canvas.draw()
+    inv = ax.transAxes.inverted()
+    (x0, y0), _ = inv.transform(leg.get_window_extent())
+    lo, hi = ax.get_ylim()
+    if not (np.isfinite(lo) and np.isfinite(hi)) or hi <= lo or y0 <= 0.2:
+        return
+    data_hi = max(
+        [float(np.nanmax(ln.get_ydata())) for ln in ax.get_lines() if np.size(ln.get_ydata())]
+        + [float(np.nanmax(col.get_paths()[0].vertices[:, 1])) for col in ax.collections if col.get_paths()],
+        default=hi,
+    )
+    frac = (data_hi - lo) / (hi - lo)  # where the highest point sits now, in axes fractions
+    if frac > y0 - margin:
+        ax.set_ylim(lo, lo + (data_hi - lo) / (y0 - margin))
 
 
 def solver_figure(log, us_per_cycle=None, title=""):
@@ -379,3 +411,28 @@ def render(
     imgs = [Image.fromarray(f) for f in frames_rgb]
     imgs[0].save(str(path), save_all=True, append_images=imgs[1:], duration=int(1000 / fps), loop=0)
     return path
+
+
+def unlabelled_panels(fig) -> list[str]:
+    """The panels of `fig` that draw more than one data line with a line no legend entry names
+    (each a title, or its index): what a figure a reader can trust must not have. Lines whose
+    label starts with "_" (matplotlib's unlabelled default, reference lines such as bounds drawn
+    with axhline) count as data only when they are not horizontal or vertical rules."""
+    bad = []
+    for k, ax in enumerate(fig.axes):
+        lines = [ln for ln in ax.get_lines() if not _is_rule(ln)]
+        if len(lines) < 2:
+            continue
+        leg = ax.get_legend()
+        for other in fig.axes:  # a twin axis may carry the legend of both
+            if leg is None and other is not ax and other.bbox.bounds == ax.bbox.bounds:
+                leg = other.get_legend()
+        named = {t.get_text() for t in leg.get_texts()} if leg is not None else set()
+        if any(ln.get_label().startswith("_") or ln.get_label() not in named for ln in lines):
+            bad.append(ax.get_title() or ax.get_title(loc="left") or f"axes {k}")
+    return bad
+
+
+def _is_rule(line) -> bool:
+    x, y = (np.asarray(v, dtype=float) for v in (line.get_xdata(), line.get_ydata()))
+    return x.size <= 2 and (np.ptp(x) == 0 or np.ptp(y) == 0)

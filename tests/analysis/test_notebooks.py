@@ -156,4 +156,7 @@ def test_notebook_executes_and_its_closing_numbers_hold(name):
     assert images(nb) >= FIGURES[name], f"{name} displays {images(nb)} figures, promises {FIGURES[name]}"
     res = closing_numbers(nb)
     assert res["notebook"] == Path(name).stem and res["full"] is False
+    # every multi-line panel of the closing figure names its lines in a legend (plot.unlabelled_panels)
+    if name in ("esns_tour.ipynb", "approach_search.ipynb"):
+        assert res["unlabelled_panels"] == [], res["unlabelled_panels"]
     CHECKS[name](res)

@@ -2,6 +2,7 @@
 names a curve of the same colour, and that curve plots the data of the row the label names (a
 legend made from labels alone, as before, labels the limit band and lines instead)."""
 
+from pathlib import Path
 from types import SimpleNamespace
 
 import matplotlib
@@ -105,6 +106,31 @@ def test_task_figure_panels_are_the_task_constraints_labelled_with_what_they_plo
     np.testing.assert_allclose(curve.get_ydata(), expect)
 
 
+def test_task_figure_legends_stay_inside_their_panels(task_fig):
+    """Also with long row names: the own-robot example's collision pairs (three columns of them
+    used to run over the y ticks)."""
+    robot = kin.from_file(Path(__file__).resolve().parents[2] / "examples" / "own_robot" / "three_link.urdf")
+    system = kin.System((robot,))
+    ro = sim.Rollout(system, [[task.self_collision(system, robot.name)]], T=T)
+    m = sum(c.dim for c in ro.constraints)
+    own = plot.task_figure(ro, _log(system, np.linspace(0.05, 0.6, m)[None].repeat(S, 0)))
+    for fig in (task_fig[2], own):
+        fig.canvas.draw()
+        for ax in fig.axes:
+            leg = ax.get_legend()
+            if leg is not None:
+                lb, ab = leg.get_window_extent(), ax.get_window_extent()
+                assert lb.x0 >= ab.x0 - 1 and lb.x1 <= ab.x1 + 1, ax.get_title(loc="left")
+                assert lb.y0 >= ab.y0 - 1 and lb.y1 <= ab.y1 + 1, ax.get_title(loc="left")
+                for ln in ax.get_lines():  # no data point under the legend
+                    xy = ax.transData.transform(np.c_[ln.get_xdata(), ln.get_ydata()])
+                    xy = xy[np.all(np.isfinite(xy), axis=1)]
+                    inside = (xy[:, 0] > lb.x0) & (xy[:, 0] < lb.x1) & (xy[:, 1] > lb.y0) & (xy[:, 1] < lb.y1)
+                    assert not inside.any(), (ax.get_title(loc="left"), ln.get_label())
+            assert "e" not in ax.yaxis.get_offset_text().get_text()  # no "1e−5" multiplier over the title
+    plt.close(own)
+
+
 def test_task_figure_names_the_closest_collision_pairs_and_bands_the_rest(task_fig):
     ro, log, fig = task_fig
     sl = {name: s for _, name, s in ro.rows}
@@ -149,4 +175,19 @@ def test_task_figure_draws_same_named_constraints_apart_with_their_robot_and_deg
         for i, (label, line) in enumerate(entries):
             np.testing.assert_allclose(line.get_ydata(), np.degrees(e[:, sl][:, i]), err_msg=label)
         assert ax.get_ylabel() == "e [deg]"
+    plt.close(fig)
+
+
+def test_unlabelled_panels_finds_a_multi_line_panel_without_names_and_only_that():
+    fig, (a, b, c) = plt.subplots(1, 3)
+    t = np.linspace(0, 1, 5)
+    a.plot(t, np.c_[t, 2 * t])  # two data lines, no legend
+    a.set_title("bare")
+    b.plot(t, np.c_[t, 2 * t], label=["x", "y"])
+    b.legend()
+    b.axhline(0.5)  # a rule, not data
+    c.plot(t, t)  # one line needs no legend
+    assert plot.unlabelled_panels(fig) == ["bare"]
+    b.plot(t, 3 * t)  # a third, unnamed line
+    assert len(plot.unlabelled_panels(fig)) == 2
     plt.close(fig)
