@@ -7,6 +7,7 @@ from .ksmg import approach_targets, plan_to_first, tracking_levels
 from .planning import PLANNERS, Path, Trajectory, check_path, collision_free, densify, plan, time_parameterise
 from .sampling import SAMPLERS, halton, joint_box, roberts, starts
 from .select import CRITERIA, first_plannable, select, targets
+from .track import track_ik
 
 __all__ = [
     "Approach",
@@ -18,6 +19,7 @@ __all__ = [
     "IKResult",
     "IKStatus",
     "solve_ik",
+    "track_ik",
     "SAMPLERS",
     "halton",
     "joint_box",

@@ -168,7 +168,7 @@ def test_task_figure_draws_same_named_constraints_apart_with_their_robot_and_deg
     e = np.cumsum(np.random.default_rng(2).normal(size=(S, m)), axis=0) * 0.01 + np.linspace(0.05, 0.6, m)
     fig = plot.task_figure(ro, _log(system, e))
     assert len(fig.axes) == 2
-    for ax, c, (_, _, sl), robot in zip(fig.axes, ro.constraints, ro.rows, ("kr6r900", "dkp400")):
+    for ax, (_, _, sl), robot in zip(fig.axes, ro.rows, ("kr6r900", "dkp400")):
         assert f"joint_target of {robot} " in ax.get_title(loc="left"), ax.get_title(loc="left")
         entries = _legend_curves(ax)
         assert [label for label, _ in entries] == list(system.robot(robot).joint_names)  # every row
