@@ -9,8 +9,9 @@ pose moved by a random offset of 5 cm (seed 0), same orientation. Per Python cal
 p50 / p99 wall time, the largest position / rotation error, the statuses, and how near the
 answer is: the joint distance to q_now (in units of each joint's range) against that of the
 answer of 64 cold uniform starts (prefer="cost", no q0) for the same target. Rows: 64 starts
-(one of them q_now) and `starts=1` (from q_now alone). Prints a markdown table; --append adds it
-to BENCHMARKS.md.
+(one of them q_now) and `starts=1` (from q_now alone). Then `search.track_ik` of 1000 poses on a
+5 cm circle (p50 of 20 whole-path calls, violations of the limits and velocity bounds). Prints a
+markdown table; --append adds it to BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -66,6 +67,28 @@ def main():
             f"{np.median([dist(o.q) for o in outs]):.2g} | {np.median([dist(c.q) for c in cold]):.2g} | {nearer:.3f} |"
         )
         print(rows[-1], flush=True)
+    # track_ik: 1000 poses on a 5 cm circle (10 s at 10 ms), from home
+    N = 1000
+    th = np.linspace(0.0, 2 * np.pi, N)
+    path = p0 + 0.05 * np.stack([np.zeros(N), np.sin(th), 1 - np.cos(th)], axis=1)
+    quats = np.tile(quat, (N, 1))
+    search.track_ik(robot, "flange", path, quats, q_now, dt=0.01)  # compiles
+    ts = []
+    for _ in range(20):
+        t0 = time.perf_counter()
+        tr = search.track_ik(robot, "flange", path, quats, q_now, dt=0.01)
+        jax.block_until_ready(tr.q)
+        ts.append(time.perf_counter() - t0)
+    q = np.asarray(tr.q)
+    dq = np.abs(np.diff(np.vstack([q_now, q]), axis=0))
+    viol = int(np.sum(dq > robot.qd_max * 0.01 * (1 + 1e-12)) + np.sum((q < robot.q_min) | (q > robot.q_max)))
+    track_row = (
+        f"track_ik, 1000 poses on a 5 cm circle, dt = 10 ms: p50 {np.percentile(ts, 50) * 1e3:.1f} ms per path "
+        f"(p99 {np.percentile(ts, 99) * 1e3:.1f} ms), converged {np.mean(np.asarray(tr.converged)):.3f}, "
+        f"max pos err {np.max(np.asarray(tr.pos_error)):.2g} m, mean iterations {np.mean(np.asarray(tr.iterations)):.2f}, "
+        f"limit or velocity-bound violations {viol}"
+    )
+    print(track_row, flush=True)
     head = (
         f"### ik_daily — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores, load {load:.1f} "
         f"before the run), jax {jax.__version__}, {jax.devices()[0].device_kind}, float64, Panda flange, "
@@ -74,7 +97,7 @@ def main():
         "median joint dist² to q_now | same, 64 cold starts | answers at least as near as cold |\n"
         "|---|---|---|---|---|---|---|---|---|\n"
     )
-    table = head + "\n".join(rows) + "\n"
+    table = head + "\n".join(rows) + "\n\n" + track_row + "\n"
     print(table)
     if args.append:
         with open(ROOT / "BENCHMARKS.md", "a") as fh:
