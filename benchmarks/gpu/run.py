@@ -192,23 +192,15 @@ def goals(work: Path) -> list[tuple[str, str, str]]:
                     "met" if auto["time_ms"] < GOAL_IK_1000_MS else "missed",
                 )
             )
-    for r in ik:  # a kernel's first call, per shape
-        if "pallas" in r["solver"] or r["solver"] == "jcbp (auto)":
-            if r["first_s"] > GOAL_FIRST_CALL_S:
-                rows.append(
-                    (
-                        f"first call ≤ {GOAL_FIRST_CALL_S:g} s",
-                        f"{r['solver']} P={r['P']}: {r['first_s']:.1f} s",
-                        "missed",
-                    )
-                )
-    firsts = [r["first_s"] for r in ik if "pallas" in r["solver"] or r["solver"] == "jcbp (auto)"]
-    if firsts:
+    kern_ik = [r for r in ik if "pallas" in r["solver"] or r["solver"] == "jcbp (auto)"]
+    if kern_ik:  # a kernel's first call (trace + Triton compile + run), the worst shape named
+        worst = max(kern_ik, key=lambda r: r["first_s"])
         rows.append(
             (
                 f"IK kernel first call ≤ {GOAL_FIRST_CALL_S:g} s (every shape)",
-                f"{min(firsts):.1f} … {max(firsts):.1f} s",
-                "met" if max(firsts) <= GOAL_FIRST_CALL_S else "missed",
+                f"{min(r['first_s'] for r in kern_ik):.1f} … {worst['first_s']:.1f} s "
+                f"(worst: {worst['solver']} at {worst['P']} problems)",
+                "met" if worst["first_s"] <= GOAL_FIRST_CALL_S else "missed",
             )
         )
     es = load(work / "esns_throughput", "esns_throughput.json")
