@@ -45,6 +45,7 @@ def main():
     ap.add_argument("--method", default="fast")
     ap.add_argument("--no-append", action="store_true")
     args = ap.parse_args()
+    load_before = os.getloadavg()[0]  # read before the measurements (they load the machine themselves)
     if args.core >= 0:
         os.sched_setaffinity(0, {args.core})  # before JAX starts its thread pools
     import jax
@@ -65,7 +66,7 @@ def main():
     cores = sorted(os.sched_getaffinity(0))
     head = (
         f"## esns_latency — {datetime.date.today()} — {platform.node()} ({os.cpu_count()} cores, pinned to "
-        f"{cores}; load average before {os.getloadavg()[0]:.1f}), {dev.platform}, float64, "
+        f"{cores}; load average before {load_before:.1f}), {dev.platform}, float64, "
         f"eSNS method={args.method}, jax {jax.__version__}, mink {_version('mink')}\n\n"
         "| case | scope | solver | mode | p50 [µs] | p99 [µs] | max [µs] | samples | mink p50 / this | "
         "quadprog p50 / this |\n|---|---|---|---|---|---|---|---|---|---|\n"
