@@ -159,4 +159,5 @@ def test_notebook_executes_and_its_closing_numbers_hold(name):
     # every multi-line panel of the closing figure names its lines in a legend (plot.unlabelled_panels)
     if name in ("esns_tour.ipynb", "approach_search.ipynb"):
         assert res["unlabelled_panels"] == [], res["unlabelled_panels"]
+        assert res["legends_over_data"] == [], res["legends_over_data"]  # plot.legends_over_data
     CHECKS[name](res)

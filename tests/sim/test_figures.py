@@ -115,20 +115,29 @@ def test_task_figure_legends_stay_inside_their_panels(task_fig):
     m = sum(c.dim for c in ro.constraints)
     own = plot.task_figure(ro, _log(system, np.linspace(0.05, 0.6, m)[None].repeat(S, 0)))
     for fig in (task_fig[2], own):
-        fig.canvas.draw()
+        assert plot.legends_over_data(fig) == []  # inside its panel, no data point under it
         for ax in fig.axes:
-            leg = ax.get_legend()
-            if leg is not None:
-                lb, ab = leg.get_window_extent(), ax.get_window_extent()
-                assert lb.x0 >= ab.x0 - 1 and lb.x1 <= ab.x1 + 1, ax.get_title(loc="left")
-                assert lb.y0 >= ab.y0 - 1 and lb.y1 <= ab.y1 + 1, ax.get_title(loc="left")
-                for ln in ax.get_lines():  # no data point under the legend
-                    xy = ax.transData.transform(np.c_[ln.get_xdata(), ln.get_ydata()])
-                    xy = xy[np.all(np.isfinite(xy), axis=1)]
-                    inside = (xy[:, 0] > lb.x0) & (xy[:, 0] < lb.x1) & (xy[:, 1] > lb.y0) & (xy[:, 1] < lb.y1)
-                    assert not inside.any(), (ax.get_title(loc="left"), ln.get_label())
             assert "e" not in ax.yaxis.get_offset_text().get_text()  # no "1e−5" multiplier over the title
     plt.close(own)
+
+
+def test_legends_over_data_finds_a_legend_on_a_curve():
+    fig, ax = plt.subplots()
+    t = np.linspace(0, 1, 50)
+    ax.plot(t, np.ones_like(t), label="flat at the top")
+    ax.plot(t, np.zeros_like(t), label="flat at the bottom")
+    ax.legend(loc="upper right")
+    ax.set_ylim(0, 1.02)
+    assert plot.legends_over_data(fig) == ["axes 0"]
+    plot.legend_above_data(ax)
+    assert plot.legends_over_data(fig) == []
+    twin = ax.twinx()  # a twin axis's curve under the legend counts too, and is raised with it
+    twin.plot(t, np.ones_like(t), color="k")
+    twin.set_ylim(0, 1.02)
+    assert plot.legends_over_data(fig) == ["axes 0"]
+    plot.legend_above_data(ax)
+    assert plot.legends_over_data(fig) == []
+    plt.close(fig)
 
 
 def test_task_figure_names_the_closest_collision_pairs_and_bands_the_rest(task_fig):
