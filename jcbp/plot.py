@@ -259,6 +259,167 @@ def _twins(ax):
     return [ax] + [a for a in ax.figure.axes if a is not ax and a.get_position().bounds == ax.get_position().bounds]
 
 
+def solver_figure(log, us_per_cycle=None, title=""):
+    """Task scales per level (Fig. 4.9/4.16) and iterations per cycle (Fig. 4.17)."""
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 4.6), sharex=True)
+    for k in range(log.scales.shape[1]):
+        a.plot(log.t, log.scales[:, k], label=f"level {k + 1}")
+    a.set_ylim(-0.05, 1.05)
+    a.set_ylabel("task scale s_k")
+    a.legend(fontsize=7)
+    b.plot(log.t, log.iterations.sum(axis=1), color="k", linewidth=0.8)
+    b.set_ylabel("iterations / cycle")
+    b.set_xlabel("t [s]")
+    if us_per_cycle is not None:
+        b.set_title(f"{us_per_cycle:.1f} µs per cycle (median, problem build + solve + step, this machine)", fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def _draw_system(ax, system, q, alpha=0.5):
+    pts = []
+    for r, qr in zip(system.robots, system.split(q)):
+        for a, b, rad, rgba in _geom_segments(r, qr):
+            ax.plot(
+                *np.stack([a, b]).T, color=rgba[:3], alpha=alpha, linewidth=max(2.0, 120 * rad), solid_capstyle="round"
+            )
+            pts.append(np.stack([a, b]))
+    return np.concatenate(pts) if pts else np.zeros((1, 3))
+
+
+def animate(system, log, path, points=None, frames=60, title="", fps=12):
+    """GIF of the robots along the log (matplotlib 3-D). points: {label: (S, 3) array} drawn as
+    moving markers with their trail (targets, tool tips). Returns the path written."""
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    idx = np.unique(np.linspace(0, len(log.t) - 1, frames).astype(int))
+    fig = plt.figure(figsize=(5.5, 5.5))
+    ax = fig.add_subplot(projection="3d")
+    all_pts = np.concatenate([_draw_system(ax, system, log.q[i]) for i in idx[:: max(1, len(idx) // 4)]])
+    points = points or {}
+
+    def draw(i):
+        ax.cla()
+        _draw_system(ax, system, log.q[i])
+        for (label, P), c in zip(points.items(), "mgyk"):
+            ax.plot(*P[: i + 1].T, color=c, linewidth=1.0)  # NaN rows (point not defined then) are gaps
+            if np.all(np.isfinite(P[i])):
+                ax.scatter(*P[i], color=c, s=18, label=label)
+        _set_equal(ax, all_pts)
+        ax.set_title(f"{title}  t = {log.t[i]:.2f} s", fontsize=9)
+        if points:
+            ax.legend(fontsize=7, loc="upper left")
+        return []
+
+    anim = FuncAnimation(fig, draw, frames=list(idx), blit=False)
+    anim.save(str(path), writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return path
+
+
+def render(
+    scene,
+    q,
+    path=None,
+    points=None,
+    t=None,
+    frames=60,
+    fps=12,
+    size=(480, 360),
+    azimuth=135.0,
+    elevation=-25.0,
+    distance=None,
+    lookat=None,
+    marker=0.012,
+):
+    """MuJoCo offscreen rendering of a `kin.Scene` (robots, tools, obstacles) along joint
+    trajectories q (S, dof) (or one configuration (dof,)): GIF at `path` when given, else the RGB
+    frames (F, H, W, 3). points: {label: (S, 3)} task geometry drawn as spheres with their trail
+    (NaN rows are skipped), spheres of radius `marker` [m]. A floor is drawn at z = 0 (unless the
+    scene has a plane obstacle), under a sky gradient and two lights (`kin.Scene`). Raises RuntimeError when no OpenGL backend is available (MUJOCO_GL:
+    egl, osmesa or a display); `animate` is the matplotlib fallback."""
+    import mujoco
+
+    q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+    m = scene.model
+    if q.shape[1] != m.nq:
+        raise ValueError(f"render: q must have {m.nq} columns (the scene's DoF), got {q.shape}")
+    idx = np.unique(np.linspace(0, len(q) - 1, min(frames, len(q))).astype(int))
+    points = {k: np.asarray(v, dtype=np.float64) for k, v in (points or {}).items()}
+    try:
+        r = mujoco.Renderer(m, height=size[1], width=size[0])
+    except Exception as err:  # no GL context: MUJOCO_GL unset/unsupported, no EGL/OSMesa library
+        raise RuntimeError(
+            f"MuJoCo offscreen rendering is not available here ({type(err).__name__}: {err}); "
+            "set MUJOCO_GL=egl or osmesa, or use plot.animate"
+        ) from err
+    floor = not any(o.type == "plane" for o in scene.obstacles)  # a visual floor unless the scene has one
+    half = 1.5 * float(m.stat.extent)
+    cam = mujoco.MjvCamera()
+    cam.azimuth, cam.elevation = azimuth, elevation
+    cam.distance = distance if distance is not None else 1.6 * m.stat.extent
+    cam.lookat[:] = lookat if lookat is not None else m.stat.center
+    d = mujoco.MjData(m)
+    colours = [(1, 0, 1, 1), (0.1, 0.8, 0.1, 1), (1, 0.8, 0, 1), (0, 0, 0, 1)]
+    out = []
+    try:
+        for i in idx:
+            d.qpos[:] = q[i]
+            mujoco.mj_kinematics(m, d)
+            r.update_scene(d, camera=cam)
+            sc = r.scene
+            if floor and sc.ngeom < sc.maxgeom:  # z = 0, where the robots stand; drawn only, no contacts
+                mujoco.mjv_initGeom(
+                    sc.geoms[sc.ngeom],
+                    mujoco.mjtGeom.mjGEOM_PLANE,
+                    np.array([half, half, 0.1]),
+                    np.array([m.stat.center[0], m.stat.center[1], -1e-3]),
+                    np.eye(3).ravel(),
+                    np.array([0.85, 0.85, 0.82, 1.0], np.float32),
+                )
+                sc.ngeom += 1
+            for (label, P), rgba in zip(points.items(), colours):
+                trail = P[: i + 1][np.all(np.isfinite(P[: i + 1]), axis=1)]
+                for a, b in zip(trail[:-1:2], trail[1::2]):
+                    if sc.ngeom < sc.maxgeom and np.linalg.norm(b - a) > 1e-9:
+                        g = sc.geoms[sc.ngeom]
+                        mujoco.mjv_initGeom(
+                            g,
+                            mujoco.mjtGeom.mjGEOM_CAPSULE,
+                            np.zeros(3),
+                            np.zeros(3),
+                            np.eye(3).ravel(),
+                            np.array(rgba, np.float32) * [1, 1, 1, 0.6],
+                        )
+                        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.003, a, b)
+                        sc.ngeom += 1
+                if np.all(np.isfinite(P[i])) and sc.ngeom < sc.maxgeom:
+                    mujoco.mjv_initGeom(
+                        sc.geoms[sc.ngeom],
+                        mujoco.mjtGeom.mjGEOM_SPHERE,
+                        np.array([marker, 0, 0]),
+                        P[i],
+                        np.eye(3).ravel(),
+                        np.array(rgba, np.float32),
+                    )
+                    sc.ngeom += 1
+            out.append(r.render().copy())
+    finally:
+        r.close()
+    frames_rgb = np.stack(out)
+    if path is None:
+        return frames_rgb
+    from PIL import Image
+
+    imgs = [Image.fromarray(f) for f in frames_rgb]
+    imgs[0].save(str(path), save_all=True, append_images=imgs[1:], duration=int(1000 / fps), loop=0)
+    return path
+
+
 def unlabelled_panels(fig) -> list[str]:
     """The panels of `fig` that draw more than one data line with a line no legend entry names
     (each a title, or its index): what a figure a reader can trust must not have. Lines whose
