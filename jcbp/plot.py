@@ -430,10 +430,7 @@ def unlabelled_panels(fig) -> list[str]:
         lines = [ln for ln in ax.get_lines() if not _is_rule(ln)]
         if len(lines) < 2:
             continue
-        leg = ax.get_legend()
-        for other in fig.axes:  # a twin axis may carry the legend of both
-            if leg is None and other is not ax and other.bbox.bounds == ax.bbox.bounds:
-                leg = other.get_legend()
+        leg = next((a.get_legend() for a in _twins(ax) if a.get_legend() is not None), None)  # a twin's counts
         named = {t.get_text() for t in leg.get_texts()} if leg is not None else set()
         if any(ln.get_label().startswith("_") or ln.get_label() not in named for ln in lines):
             bad.append(ax.get_title() or ax.get_title(loc="left") or f"axes {k}")

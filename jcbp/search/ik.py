@@ -254,6 +254,28 @@ def _converged(spec: _Spec, e):
     return ok
 
 
+def _errors(e):
+    """(position error [m], rotation angle [rad]) of error rows e (3 or 6 list); 0 rad without
+    rotation rows (position_only)."""
+    pe = jnp.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+    if len(e) == 3:
+        return pe, jnp.zeros_like(pe)
+    half = 0.5 * jnp.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
+    return pe, 2.0 * jnp.arcsin(jnp.minimum(half, 1.0))
+
+
+def _status(converged, far, q, lo, hi):
+    """The `IKStatus` codes (int32) of answers q (…, dof) in the box [lo, hi] (dof,): converged,
+    else out of reach (`far`), else on a joint bound (within LIMIT_TOL of its range), else a local
+    minimum."""
+    span = jnp.maximum(hi - lo, 1e-12)
+    on_bound = jnp.any((q - lo <= LIMIT_TOL * span) | (hi - q <= LIMIT_TOL * span), axis=-1)
+    blocked = jnp.where(on_bound, int(IKStatus.LIMIT_BLOCKED), int(IKStatus.LOCAL_MINIMUM))
+    return jnp.where(converged, int(IKStatus.CONVERGED), jnp.where(far, int(IKStatus.UNREACHABLE), blocked)).astype(
+        jnp.int32
+    )
+
+
 def _step(spec: _Spec, q, e, J, lam):
     """The damped SNS candidate q + α Δq (dof list), inside the box: joints the step would push out
     of the box are saturated at their bound and the task re-solved with the others (Alg. 4.1's
@@ -690,12 +712,7 @@ class IK:
         # report: the best kept start of each problem (converged ones first, then lowest cost)
         e, _ = _residual(outer, st.q, tgt)
         conv = _converged(spec, e)
-        pe = jnp.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-        if o.position_only:
-            rot = jnp.zeros_like(pe)
-        else:
-            half = 0.5 * jnp.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
-            rot = 2.0 * jnp.arcsin(jnp.minimum(half, 1.0))
+        pe, rot = _errors(e)
         span = [max(h - l, 1e-12) for l, h in zip(spec.lo, spec.hi)]
         if nearest:  # converged starts by their distance to the current state, in [0, 1): before any other
             d = sum(((x - q0[:, :1, j]) / span[j]) ** 2 for j, x in enumerate(st.q))
@@ -709,17 +726,7 @@ class IK:
         # why: out of reach (the chain's bound), converged, on a joint bound, or a local minimum
         base, bound = self.reach
         far = jnp.sum((pos - jnp.asarray(base, dt)) ** 2, axis=-1) > jnp.asarray(bound, dt) ** 2 * (1 + 1e-6)
-        lo_a, hi_a, span_a = (jnp.asarray(x, dt) for x in (spec.lo, spec.hi, span))
-        on_bound = jnp.any((q_best - lo_a <= LIMIT_TOL * span_a) | (hi_a - q_best <= LIMIT_TOL * span_a), axis=-1)
-        status = jnp.where(
-            converged,
-            int(IKStatus.CONVERGED),
-            jnp.where(
-                far,
-                int(IKStatus.UNREACHABLE),
-                jnp.where(on_bound, int(IKStatus.LIMIT_BLOCKED), int(IKStatus.LOCAL_MINIMUM)),
-            ),
-        ).astype(jnp.int32)
+        status = _status(converged, far, q_best, *(jnp.asarray(x, dt) for x in (spec.lo, spec.hi)))
         return IKResult(
             q=q_best,
             pos_error=pick(pe),

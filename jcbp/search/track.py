@@ -21,16 +21,17 @@ import numpy as np
 from .. import kin
 from .ik import (
     IK,
-    LIMIT_TOL,
     IKOptions,
     IKResult,
-    IKStatus,
     _converged,
     _cost,
+    _errors,
+    _fingerprint,
     _quat_rows_to_mat,
     _residual,
     _run_iterations,
     _State,
+    _status,
 )
 
 
@@ -76,12 +77,11 @@ def track_ik(
     if qd.shape not in ((), (robot.dof,)) or np.any(~(qd > 0)):
         raise ValueError(f"qd_max must be > 0, a scalar or ({robot.dof},), got {qd_max!r}")
     dtype = jnp.dtype(dtype or jnp.result_type(float))
-    ik = IK(robot, frame, IKOptions(**options, starts=1, keep=1, backend="xla"))
+    ik, run = _compiled(robot, frame, IKOptions(**options, starts=1, keep=1, backend="xla"), int(iters))
     lo, hi = ik.box
     if np.any(q0 < lo) or np.any(q0 > hi):
         raise ValueError("q0 must be inside the joint limits")
     step = np.broadcast_to(qd * dt, (robot.dof,))
-    run = _compiled(ik, int(iters))
     return run(
         jnp.asarray(pos, dtype),
         jnp.asarray(quat / nrm[:, None], dtype),
@@ -90,24 +90,22 @@ def track_ik(
     )
 
 
-_RUNS: dict = {}
+_RUNS: dict = {}  # (robot fingerprint, frame, options, iters) → (IK, compiled path solve), as solve_ik's cache
 
 
-def _compiled(ik: IK, iters: int):
-    key = (id(ik.robot), ik.frame, ik.options, iters)
+def _compiled(robot, frame, opts, iters: int):
+    key = (_fingerprint(robot), frame, opts, iters)
     hit = _RUNS.get(key)
-    if hit is not None and hit[0] is ik.robot:
-        return hit[1]
-    fn = jax.jit(lambda pos, quat, q0, step: _track(ik, iters, pos, quat, q0, step))
-    _RUNS[key] = (ik.robot, fn)
-    return fn
+    if hit is None:
+        ik = IK(robot, frame, opts)
+        hit = _RUNS[key] = (ik, jax.jit(lambda pos, quat, q0, step: _track(ik, iters, pos, quat, q0, step)))
+    return hit
 
 
 def _track(ik: IK, iters: int, pos, quat, q0, step):
     dt = q0.dtype
     base = ik._spec(dt)
     lo_l, hi_l = jnp.asarray(base.lo, dt), jnp.asarray(base.hi, dt)
-    span = jnp.maximum(hi_l - lo_l, 1e-12)
     R_all = jnp.moveaxis(_quat_rows_to_mat(quat.T), -1, 0)  # (N, 3, 3)
 
     def sample(q_prev, xs):
@@ -129,16 +127,9 @@ def _track(ik: IK, iters: int, pos, quat, q0, step):
         e, _ = _residual(spec, st.q, tgt)
         conv = _converged(spec, e)[0]
         q_new = jnp.stack([x[0] for x in st.q])
-        pe = jnp.sqrt(e[0][0] ** 2 + e[1][0] ** 2 + e[2][0] ** 2)
-        if len(e) > 3:
-            rot = 2.0 * jnp.arcsin(jnp.minimum(0.5 * jnp.sqrt(e[3][0] ** 2 + e[4][0] ** 2 + e[5][0] ** 2), 1.0))
-        else:
-            rot = jnp.zeros_like(pe)
-        on_bound = jnp.any((q_new - lo <= LIMIT_TOL * span) | (hi - q_new <= LIMIT_TOL * span))
-        status = jnp.where(
-            conv, int(IKStatus.CONVERGED), jnp.where(on_bound, int(IKStatus.LIMIT_BLOCKED), int(IKStatus.LOCAL_MINIMUM))
-        )
-        out = (q_new, pe, rot, conv, st.it[0].astype(jnp.int32), status.astype(jnp.int32))
+        pe, rot = (x[0] for x in _errors(e))
+        status = _status(conv, False, q_new, lo, hi)  # the box of this sample: position and velocity bounds
+        out = (q_new, pe, rot, conv, st.it[0].astype(jnp.int32), status)
         return q_new, out
 
     _, (q, pe, rot, conv, it, status) = jax.lax.scan(sample, q0, (pos, R_all))
