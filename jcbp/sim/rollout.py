@@ -156,6 +156,9 @@ class Rollout:
         self.gains, self.overrides, self.torque_limits, self.max_iter = gains, overrides, torque_limits, max_iter
         self.plant = plant
         self._metric, self._u_ref = _metric_fn(metric), _u_ref_fn(u_ref)
+        # at velocity level M is computed only for a metric or u_ref that reads it ('mass',
+        # 'inverse_mass', a function of (q, q̇, M)); XLA drops it where a function ignores it
+        self._needs_mass = (isinstance(metric, str) and metric != "identity") or callable(metric) or callable(u_ref)
         self.constraints = tuple(c for lvl in self.levels for c in lvl)
         rows, r = [], 0
         for k, lvl in enumerate(self.levels):
@@ -166,12 +169,17 @@ class Rollout:
         self._run = jax.jit(self._scan, static_argnames=("steps",))
 
     # one controller evaluation ------------------------------------------------------------
-    def controller(self, q, qd, t, warm=None):
-        """(u, q̈ applied, τ, Solution) at state (q, q̇, t)."""
-        M = h = None
-        if self.control != "velocity":
-            M, h = system_dynamics(self.system, q, qd)
-        prob = task.to_problem(
+    def _dynamics(self, q, qd):
+        if self.control != "velocity" or self._needs_mass:
+            return system_dynamics(self.system, q, qd)
+        return None, None
+
+    def problem(self, q, qd, t, dynamics=None) -> esns.Problem:
+        """The Tab. 4.1 problem this loop solves at state (q, q̇, t): what `controller` passes to
+        `esns.solve` (e.g. for `esns.compile_step` or `codegen.c_step`). dynamics: (M, h) if the
+        caller has them, else computed here where the control level or the metric needs them."""
+        M, h = self._dynamics(q, qd) if dynamics is None else dynamics
+        return task.to_problem(
             self.system,
             self.levels,
             q,
@@ -185,6 +193,11 @@ class Rollout:
             torque_limits=self.torque_limits,
             dynamics=None if M is None else (M, h),
         )
+
+    def controller(self, q, qd, t, warm=None):
+        """(u, q̈ applied, τ, Solution) at state (q, q̇, t)."""
+        M, h = self._dynamics(q, qd)
+        prob = self.problem(q, qd, t, dynamics=(M, h))
         sol = esns.solve(
             prob, method=self.method, max_iter=self.max_iter, warm=warm if self.method in esns.WARM_METHODS else None
         )

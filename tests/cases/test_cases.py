@@ -3,7 +3,6 @@ are cheap; `jcbp demo --short`, `jcbp list` and `jcbp reproduce` end to end."""
 
 import json
 
-import numpy as np
 import pytest
 
 from jcbp import cases, cli
@@ -70,12 +69,10 @@ def test_435a_velocity_level_keeps_position_and_velocity_limits_at_scale_one(rep
     assert rep["max_abs_e_final"] < 1e-4
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="not reproduced: in simulation the velocity-level star run stays within "
-    "the acceleration limits; Fig. 4.3 (real robot) shows them exceeded",
-)
 def test_435a_velocity_level_exceeds_the_acceleration_limits_as_fig_4_3(reports):
+    """With the thesis's metric H = M the velocity-level run exceeds the acceleration limits, as
+    Fig. 4.3 shows (velocity-level eSNS has no acceleration rows); with H = I, which the package
+    used by mistake until 2026-12-21 (metric='mass' was ignored at velocity level), it did not."""
     rep, _ = reports("4.3.5-A-velocity")
     assert rep["acceleration_limit_violated"]
 

@@ -6,9 +6,9 @@ e⁺ = Σ_{i≤4} (−kT)^i/i! e with RK4 (4.60); acceleration level ë = −D �
 (e, ė)⁺ = [[1, T], [−KT, 1 − DT]] (e, ė) with Euler.
 """
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
-import jax.numpy as jnp
 
 from jcbp import kin, sim, task
 
@@ -154,3 +154,28 @@ def test_rollout_rejects_bad_input(setup):
         ro(np.full(6, np.nan), steps=3)
     with pytest.raises(ValueError, match="steps"):
         ro(q0, steps=0)
+
+
+def test_velocity_level_mass_metric_weights_the_solution_by_m():
+    """metric='mass' at velocity level minimises q̇ᵀ M q̇ (4.3.5-A's H = M): the solution meets the
+    task rows and M q̇ lies in the row space of the task Jacobian (the optimality condition of the
+    M-weighted least-norm step); H = I gives another, Euclidean, least-norm step."""
+    system = kin.System((kin.load("kr6r900"),))
+    q0 = np.array([0.3, -1.2, 1.4, 0.2, 0.9, -0.4])
+    p0, _ = kin.system_frame_pose(system, jnp.asarray(q0), "kr6r900", "tcp")
+    goal = np.asarray(p0) + np.array([0.05, -0.03, 0.02])
+    tcp = task.Point(np.zeros(3), ("kr6r900", "tcp"))
+    target = task.coincident(tcp, task.Point(goal))
+    us = {}
+    for metric in ("mass", None):
+        ro = sim.Rollout(system, [[target]], T=T, gains=task.Gains(K=5.0), metric=metric)
+        log, _ = ro(q0, steps=1)
+        us[metric] = np.asarray(log.u[0])
+    J = np.asarray(task.linearise(system, (target,), jnp.asarray(q0), 0.0).J_c)
+    M, _ = kin.mass_matrix_and_bias(system.robots[0], q0, np.zeros(6))
+    for u in us.values():
+        np.testing.assert_allclose(J @ u, J @ us[None], atol=1e-12)  # both meet the 3 task rows
+    Mu = np.asarray(M) @ us["mass"]
+    in_rows = J.T @ np.linalg.lstsq(J.T, Mu, rcond=None)[0]
+    np.testing.assert_allclose(in_rows, Mu, atol=1e-10 * np.abs(Mu).max())
+    assert np.abs(us["mass"] - us[None]).max() > 1e-3 * np.abs(us[None]).max()
