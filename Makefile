@@ -13,7 +13,7 @@ ALL_DIRS   := $(sort $(dir $(wildcard tests/*/test_*.py)))
 FIRST_DIRS := $(foreach d,$(LONG_DIRS),$(filter tests/$(d)/,$(ALL_DIRS)))
 TEST_DIRS  := $(FIRST_DIRS) $(filter-out $(FIRST_DIRS),$(ALL_DIRS))
 
-.PHONY: demo test test-all bench lint install install-test clean gpu-bundle docs notebooks
+.PHONY: demo test test-all bench lint install install-test clean gpu-bundle docs notebooks c-example
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -73,6 +73,16 @@ docs: $(STAMP_TEST)
 
 notebooks: $(STAMP_TEST)
 	$(BIN)/python docs/execute_notebooks.py
+
+# The iiwa star controller of 4.3.5-A as a C program (examples/c_controller): jcbp.codegen writes
+# the control step's C, gcc builds it with MuJoCo C (the wheel's libmujoco, for M(q)), it runs
+# 10 s at 1 kHz against an integrating plant, and compare.py prints JAX's closed loop beside it.
+C_OUT := build/c_controller
+c-example: $(STAMP_CORE)
+	$(BIN)/python examples/c_controller/generate.py --out $(C_OUT)
+	$(MAKE) --no-print-directory -C examples/c_controller run OUT=$(CURDIR)/$(C_OUT) \
+	  MUJOCO_FLAGS="$$($(BIN)/python examples/c_controller/generate.py --flags)"
+	$(BIN)/python examples/c_controller/compare.py $(C_OUT)/summary.json
 
 bench: $(STAMP_TEST)
 	$(BIN)/python benchmarks/kin_fk_jacobian.py

@@ -120,12 +120,13 @@ def time_scan(fn, X, calls):
     return percentiles(out), reps * S
 
 
-def run_case(name, case, mink_case, S, calls, peer_calls, method):
+def case_steps(case, S, method):
+    """The case's S states and its two compiled steps: (robot, states, full step state → u, its
+    packed inputs (S, ·), the solve-only step problem → u, its packed inputs, the S problems)."""
     import jax
     import jax.numpy as jnp
 
     from jcbp import esns, kin, task
-    from jcbp.esns import reference as ref
 
     sys_ = case.system()
     robot = sys_.robots[0]
@@ -149,7 +150,19 @@ def run_case(name, case, mink_case, S, calls, peer_calls, method):
         lambda *xs: jax.tree.unflatten(treedef, xs), tuple(x[0] for x in leaves), method=method
     )
     X_solve = np.concatenate([x.reshape(S, -1).astype(float) for x in leaves], axis=1)
+    singles = [
+        esns.Problem(levels=p.levels, metric=p.metric, u_ref=p.u_ref)
+        for p in (jax.tree.unflatten(treedef, [x[i] for x in leaves]) for i in range(S))
+    ]
+    return robot, states, full, X_full, solve_only, X_solve, singles
 
+
+def run_case(name, case, mink_case, S, calls, peer_calls, method):
+    import jax.numpy as jnp
+
+    from jcbp.esns import reference as ref
+
+    robot, states, full, X_full, solve_only, X_solve, singles = case_steps(case, S, method)
     res = {}
     for scope, step, X in (("state → u", full, X_full), ("problem → u", solve_only, X_solve)):
         res[(scope, "scan")] = time_scan(step.fn, jnp.asarray(X), calls)
@@ -160,10 +173,6 @@ def run_case(name, case, mink_case, S, calls, peer_calls, method):
         for i in range(0, S, max(1, S // 20))
     )
 
-    singles = [
-        esns.Problem(levels=p.levels, metric=p.metric, u_ref=p.u_ref)
-        for p in (jax.tree.unflatten(treedef, [x[i] for x in leaves]) for i in range(S))
-    ]
     qp = time_calls(lambda p: ref.solve_hierarchy(p, big_m=1e6, solver="quadprog"), singles, peer_calls)
     mink_fn, mink_inputs = mink_case(robot, states)
     mk = time_calls(mink_fn, mink_inputs, peer_calls)

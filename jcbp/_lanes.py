@@ -431,7 +431,8 @@ def _binop(ctx, name, x, y, dtype):
 
 def _reduce(ctx, x, axes, name, dtype, identity):
     keep = [d for d in range(x.ndim) if d not in axes]
-    y = np.transpose(x, keep + list(axes)).reshape([x.shape[d] for d in keep] + [-1])
+    n_red = int(np.prod([x.shape[d] for d in axes], dtype=int))  # 0 for an empty axis: the identity
+    y = np.transpose(x, keep + list(axes)).reshape([x.shape[d] for d in keep] + [n_red])
     out = np.empty(y.shape[:-1], dtype=object)
     for idx in np.ndindex(out.shape):
         acc = None
@@ -544,6 +545,8 @@ def _apply(ctx, eqn, ins):
     if name in ("custom_jvp_call", "custom_vjp_call", "custom_vjp_call_jaxpr"):
         # call_jaxpr takes every input, the num_consts leading ones included (custom_derivatives.py)
         return _closed_eval(ctx, p.get("call_jaxpr", p.get("fun_jaxpr")), ins)
+    if name == "device_put":  # placement only: each operand passes through
+        return [np.array(x) for x in ins]
     if name == "broadcast_in_dim":
         return [_broadcast_in_dim(ins[0], p["shape"], p["broadcast_dimensions"])]
     if name == "reshape":
@@ -644,7 +647,31 @@ def _apply(ctx, eqn, ins):
         return _scan(ctx, p, ins)
     if name == "cond":
         return _cond(ctx, p, ins, avals)
+    folded = _fold_constant_eqn(eqn, ins)
+    if folded is not None:
+        return folded
     raise NotImplementedError(f"lanes: no rule for primitive {name!r}")
+
+
+def _fold_constant_eqn(eqn, ins):
+    """The outputs of an equation whose every input element is a constant (index bookkeeping such
+    as MJX's sort of static body ids), computed by XLA itself on those constants; None otherwise."""
+    if eqn.params.get("jaxpr") is not None or not all(
+        (isinstance(x, np.ndarray) and all(_is_c(e) for e in x.ravel())) or _is_c(x) for x in ins
+    ):
+        return None
+    vals = [np.asarray(np.asarray(x, object).tolist(), dtype=v.aval.dtype) for x, v in zip(ins, eqn.invars)]
+    with jax.ensure_compile_time_eval():  # evaluated now, not staged into the trace being built
+        outs = eqn.primitive.bind(*vals, **eqn.params)
+    outs = outs if eqn.primitive.multiple_results else [outs]
+    res = []
+    for o, v in zip(outs, eqn.outvars):
+        o = np.asarray(o, dtype=v.aval.dtype)
+        arr = np.empty(o.shape, dtype=object)
+        for idx in np.ndindex(o.shape):
+            arr[idx] = _const(o[idx], o.dtype)
+        res.append(arr)
+    return res
 
 
 def _sqrt(ctx, x, dtype):

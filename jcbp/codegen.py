@@ -28,7 +28,7 @@ import numpy as np
 
 from . import _lanes
 
-__all__ = ["CodegenError", "c_function", "c_step", "scalar_jaxpr"]
+__all__ = ["CodegenError", "c_function", "c_solve", "c_step", "scalar_jaxpr"]
 
 
 class CodegenError(NotImplementedError):
@@ -532,3 +532,28 @@ def c_step(problem_builder, example_state, name: str, *, method: str = "fast", m
     j = Path(out_dir) / f"{name}.json"
     j.write_text(json.dumps(spec, indent=1))
     return h, c, j
+
+
+def c_solve(example_problem, name: str, *, method: str = "fast", max_iter=None, out_dir="."):
+    """The bare solve `esns.solve(problem, method)` for problems of example_problem's shapes (one
+    problem, concrete arrays) as C: name.h, name.c and name.json as `c_step` writes them, the
+    inputs being the problem's arrays in `jax.tree` order, each named by its path in name.json
+    (e.g. "levels[0].A"). A field that is None in the example (no metric: H = I) stays None."""
+    from .esns.problem import Problem
+
+    if not isinstance(example_problem, Problem):
+        raise TypeError(
+            f"codegen.c_solve: example_problem must be an esns.Problem, got {type(example_problem).__name__}"
+        )
+    paths, treedef = jax.tree_util.tree_flatten_with_path(example_problem)
+    leaves = [np.asarray(x) for _, x in paths]
+    names = [jax.tree_util.keystr(p).lstrip(".") for p, _ in paths]
+    return c_step(
+        lambda *xs: jax.tree_util.tree_unflatten(treedef, xs),
+        tuple(leaves),
+        name,
+        method=method,
+        max_iter=max_iter,
+        names=names,
+        out_dir=out_dir,
+    )

@@ -139,15 +139,16 @@ def test_an_unknown_primitive_is_refused_by_name(tmp_path):
 
 
 def test_the_17_dof_three_level_step_in_c_equals_jax_within_its_own_rounding(tmp_path):
-    """The 4.3.5-C mobile dual-arm step (17 DoF, three levels, Fast-eSNS) on 200 states: 1e-10
+    """The 4.3.5-C mobile dual-arm step (17 DoF, three levels, Fast-eSNS) on 1000 states: 1e-10
     relative, except at states where JAX's own answer moves by more than 1e-11 when the input moves
-    by one ulp (ill-conditioned scaled levels: 4 of the 200 here); there the C answer is within 10×
-    that sensitivity (libm's sin/cos and XLA's differ in the last bits)."""
+    by one ulp (ill-conditioned scaled levels: a few in a hundred; the largest move over four
+    one-ulp perturbations); there the C answer is within 10× that sensitivity (libm's sin/cos and
+    XLA's differ in the last bits). The statuses are the same at every state."""
     from jcbp.cases import mobile_dual
 
     sys_ = mobile_dual.system()
     levels, overrides = mobile_dual.task_levels(sys_, np.asarray(np.concatenate([kin.home(r) for r in sys_.robots])))
-    ts = np.linspace(0.0, 8.0, 200)
+    ts = np.linspace(0.0, 8.0, 1000)
     X = np.array(
         [
             np.concatenate([q, qd, [t]])
@@ -162,12 +163,25 @@ def test_the_17_dof_three_level_step_in_c_equals_jax_within_its_own_rounding(tmp
     step = esns.compile_step(build, (X[0, :n], X[0, n : 2 * n], 0.0), method="fast", names=("q", "qd", "t"))
     call = _build(step.fn, (np.zeros(step.layout.size),), "dual_velocity", tmp_path)
     fn = jax.jit(jax.vmap(step.fn))
-    ref, ref_ulp = np.asarray(fn(X)), np.asarray(fn(np.nextafter(X, np.inf)))
-    sens = np.max(np.abs(ref_ulp - ref) / (1.0 + np.abs(ref)), axis=1)
+    ref = np.asarray(fn(X))
+    # JAX's own sensitivity: the largest change of its answer over four one-ulp moves of the input
+    # (all up, all down, two random sign patterns)
+    signs = np.random.default_rng(5).choice([-1.0, 1.0], size=(2,) + X.shape)
+    sens = np.zeros(len(X))
+    for to in (np.full(X.shape, np.inf), np.full(X.shape, -np.inf), *(sg * np.inf for sg in signs)):
+        moved = np.asarray(fn(np.nextafter(X, to)))
+        sens = np.maximum(sens, np.max(np.abs(moved - ref) / (1.0 + np.abs(ref)), axis=1))
     assert np.mean(ref[:, step.layout.n : step.layout.n + 3] < 1) > 0.1  # scaled levels present
+    N = len(levels)
+    within = 0
     for x, r, s in zip(X, ref, sens):
         c = call(x)
-        assert np.max(np.abs(c - r) / (1.0 + np.abs(r))) < max(REL, 10.0 * s)
+        err = np.max(np.abs(c - r) / (1.0 + np.abs(r)))
+        assert err < max(REL, 10.0 * s)
+        np.testing.assert_array_equal(c[n + N : n + 2 * N], r[n + N : n + 2 * N])  # statuses
+        within += err < REL
+    print(f"17-DoF step: {within} of {len(X)} states within {REL:g}")
+    assert within >= 0.9 * len(X)
 
 
 def test_c_step_returns_the_saturation_set_and_writes_its_layout(tmp_path):
@@ -271,3 +285,53 @@ def test_integer_and_signed_zero_edge_cases_follow_xla(tmp_path):
             np.testing.assert_array_equal(out[:7], ref[:7])
             np.testing.assert_array_equal(np.signbit(out[7:11]), np.signbit(ref[7:11]))
             np.testing.assert_array_equal(out[7:], ref[7:])
+
+
+def test_constant_only_equations_are_folded_and_device_put_passes_through(tmp_path):
+    """An equation whose inputs are all constants (a sort of static ids, as MJX does) is computed by
+    XLA at generation time, whatever its primitive; device_put is placement only."""
+
+    def f(x):
+        order = jnp.argsort(jnp.array([3, 1, 2]))  # constants: folded, no sort in the C
+        return jax.device_put(x)[order] * jnp.sort(jnp.array([2.0, 0.5, 1.0]))
+
+    call = _build(f, (np.zeros(3),), "folded", tmp_path)
+    assert "sort" not in (tmp_path / "folded.c").read_text()
+    x = np.array([0.3, -1.2, 2.5])
+    np.testing.assert_array_equal(call(x), np.asarray(jax.jit(f)(x)))
+    with pytest.raises(codegen.CodegenError, match="sort"):  # a sort of variables is still refused by name
+        codegen.c_function(lambda x: jnp.sort(x), (np.ones(3),), "nosort", out_dir=tmp_path)
+
+
+def test_c_solve_writes_the_bare_solve_of_a_problem_shape_with_named_inputs(tmp_path):
+    import json
+
+    rng = np.random.default_rng(4)
+    n = 5
+
+    def problem(k):
+        r = np.random.default_rng(k)
+        box = esns.Level(C=np.eye(n), lower=-r.uniform(0.1, 1, n), upper=r.uniform(0.1, 1, n))
+        task_ = esns.Level(A=r.normal(size=(3, n)), b=r.normal(size=3) * (3.0 if k % 2 else 0.3))
+        return esns.Problem((box, task_), metric=np.diag(r.uniform(0.5, 2.0, n)), u_ref=r.normal(size=n))
+
+    h, c, j = codegen.c_solve(problem(0), "bare", method="opt", out_dir=tmp_path)
+    spec = json.loads(j.read_text())
+    names = [x["name"] for x in spec["inputs"]]
+    assert "levels[1].A" in names and "metric" in names
+    so = tmp_path / "bare.so"
+    subprocess.run([GCC, *FLAGS, "-o", str(so), str(c), "-lm"], check=True, capture_output=True)
+    f = ctypes.CDLL(str(so)).bare
+    solve = jax.jit(lambda p: esns.solve(p, method="opt"))
+    scaled = 0
+    for k in range(200):
+        p = problem(k)
+        x = np.concatenate([np.ravel(np.asarray(a, np.float64)) for a in jax.tree.leaves(p)])
+        out = np.zeros(int(next(line for line in h.read_text().splitlines() if "_OUT " in line).split()[-1]))
+        f(np.ascontiguousarray(x).ctypes.data_as(P), out.ctypes.data_as(P))
+        sol = solve(p)
+        _close(out[: n + 4], np.concatenate([sol.u, sol.scales, sol.status]))
+        scaled += int(sol.scales[1] < 1)
+    assert 0 < scaled < 200
+    with pytest.raises(TypeError, match="esns.Problem"):
+        codegen.c_solve({"A": np.ones(2)}, "bad", out_dir=tmp_path)
