@@ -306,7 +306,6 @@ def test_constant_only_equations_are_folded_and_device_put_passes_through(tmp_pa
 def test_c_solve_writes_the_bare_solve_of_a_problem_shape_with_named_inputs(tmp_path):
     import json
 
-    rng = np.random.default_rng(4)
     n = 5
 
     def problem(k):
