@@ -210,7 +210,8 @@ def run_files(
     scene_path: Path, task_path: Path, out: Path, short: bool = False, animate: bool = True, check: bool = False
 ) -> int:
     """`jcbp run`: exit status 0, or 2 with one clear line on stderr (bad file, no target, no path);
-    check: the conflict diagnosis only, exit status 1 when it finds anything."""
+    check: the conflict diagnosis only, exit status 1 when it finds an error (an unreachable
+    constraint or a contradiction; warnings and information are printed, exit status 0)."""
     import time
 
     from .ksmg import TaskFileError, load_tasks
@@ -235,7 +236,7 @@ def run_files(
         found = False
         for name, diag in check_tasks(loaded, tasks).items():
             print(f"check {name}: " + diag.report().replace("\n", "\n  "))
-            found = found or bool(diag)
+            found = found or diag.failed
         return 1 if found else 0
     try:
         phases = run(loaded, tasks, short=short, progress=lambda msg: print("  " + msg, flush=True))
@@ -406,7 +407,7 @@ def main(argv=None) -> int:
         "--check",
         action="store_true",
         help="load and compile the files, print the task and its conflict diagnosis "
-        "(exit status 1 when there are findings); no motion",
+        "(exit status 1 on an unreachable constraint or a contradiction); no motion",
     )
     p_view = sub.add_parser("view", help="the web viewer (viser): scene, task primitives, a motion on a time slider")
     p_view.add_argument("scene", type=Path, nargs="?", default=None, help="scene file (TOML)")

@@ -11,28 +11,37 @@ from .constraints import (
     check_against,
     coincident,
     coincident_frames,
+    collision,
     equal_distances,
     evaluate,
     inside_sphere,
     joint_acceleration_limits,
     joint_position_limits,
-    joint_velocity_limits,
     joint_target,
+    joint_velocity_limits,
     linearise,
     link_position,
     link_velocity,
     parallel,
-    tangent,
-    point_on_line,
     point_distance,
+    point_on_line,
     second_order,
-    collision,
     self_collision,
     signed_distance,
+    tangent,
 )
-from .diagnose import CONTRADICTION, DEPENDENT, SACRIFICED, Diagnosis, Finding, diagnose
-from .levels import CONTROLS, Gains, system_dynamics, to_problem
+from .diagnose import (
+    CONTRADICTION,
+    DEPENDENT,
+    REDUNDANT,
+    SACRIFICED,
+    UNREACHABLE,
+    Diagnosis,
+    Finding,
+    diagnose,
+)
 from .geometry import Cylinder, Frame, Line, Plane, Point, Segment, Sphere, resolve
+from .levels import CONTROLS, Gains, system_dynamics, to_problem
 from .paths import circle_path, polyline_path, segment_path, star_path
 from .profiles import sinusoidal, trapezoidal, trapezoidal_duration
 from .references import (

@@ -3,26 +3,44 @@ geometric constraints … strategies could be developed to … promptly detect a
 
 `diagnose(system, levels, q_region | trajectory)` samples configurations (uniformly in a box, by
 default the joint limits, at the given times) or takes the (t, q) pairs of a trajectory, and reports
-three kinds of finding, each naming its constraints (by `sources[name]`, e.g. "task.task:21", or by
-name) and the samples where it happens:
+findings of three severities, each naming its constraints (by `sources[name]`, e.g. "task.task:21",
+or by name), the samples where it happens, and what to change (`Finding.fix`):
 
-* dependent — equality rows of one level that are linearly dependent: a constraint whose own rows
-  are (rank(J_c) < dim), or two constraints sharing directions (rank [J_a; J_b] < rank J_a + rank J_b),
-  when the pair can hold together (else it is a contradiction). The solver copes (its rank tests
-  compare with the task's own rank), but the task says less than it seems to.
-* contradiction — two constraints that cannot hold together: each alone is met by a damped
-  Gauss-Newton projection from the sample (inequalities: the distance to their band), the pair is not.
-  Two coincidences of one point with different targets, an inequality band the equality forces the
-  value out of. Only pairs that share directions are tried (the others hold together locally).
+errors (`Diagnosis.failed`, `jcbp run --check` exits 1):
+
+* unreachable — a constraint that alone is not met anywhere the search looks: from every sample of
+  one sample time (the starts), a box-bounded Levenberg-Marquardt search of its residual over the
+  box (the joint limits, or `q_region`) ends farther than `CONFLICT_TOL`. The closest residual found
+  is quoted. The search is local: when it meets a constraint that proves the constraint reachable
+  in the box; when it does not, that is evidence from N starts, not a proof (a small or oddly
+  shaped reachable set can be missed), and the residual quoted is the smallest found, an upper
+  bound of the true miss distance, not a lower one.
+* contradiction — two constraints that cannot hold together: each alone is met by the same search
+  from the sample (inequalities: the distance to their band), the pair is not. Two coincidences of
+  one point with different targets, an inequality band the equality forces the value out of. Only
+  pairs that share directions are tried (the others hold together locally); pairs with an
+  unreachable member are not (that finding comes first).
+
+warnings (printed, exit status 0):
+
 * sacrificed — a constraint of level k whose directions the equality rows of levels 1..k−1 take,
   with P_{k−1} their null-space projector (4.25): an equality with rank(J_c P_{k−1}) < rank(J_c) is
   met at most partly; an inequality with a row r where r P_{k−1} = 0 cannot be enforced when that
   row becomes active (rows are enforced one at a time, so a multi-row band such as the joint limits
   below a task is not sacrificed as a whole). The higher constraints that take them are named.
 
-A finding is reported when it holds at ≥ `min_fraction` of the usable samples (structural, not a
-singular configuration met by chance). Bounds on ė or ë (`bound_on` ≠ "value") are left out of
-the contradiction test: they say nothing about where e can be.
+information:
+
+* redundant — two equalities of one level sharing directions (rank [J_a; J_b] < rank J_a + rank J_b)
+  that the search meets together: consistent, one repeats (part of) the other. The solver copes.
+* dependent — equality rows that are linearly dependent and whose consistency was not shown: a
+  constraint whose own rows are (rank(J_c) < dim), or a pair sharing directions that the search
+  could not try or did not meet together at enough samples.
+
+A finding from samples is reported when it holds at ≥ `min_fraction` of the usable samples
+(structural, not a singular configuration met by chance); unreachable is decided per sample time
+(no start of that time meets it). Bounds on ė or ë (`bound_on` ≠ "value") are left out of the
+reachability and contradiction tests: they say nothing about where e can be.
 """
 
 from __future__ import annotations
@@ -37,20 +55,25 @@ import numpy as np
 from .. import kin
 from .constraints import EQUALITY, linearise
 
-DEPENDENT, CONTRADICTION, SACRIFICED = "dependent", "contradiction", "sacrificed"
+UNREACHABLE, CONTRADICTION, SACRIFICED = "unreachable", "contradiction", "sacrificed"
+REDUNDANT, DEPENDENT = "redundant", "dependent"
+ERROR, WARNING, INFO = "error", "warning", "info"
+SEVERITY = {UNREACHABLE: ERROR, CONTRADICTION: ERROR, SACRIFICED: WARNING, REDUNDANT: INFO, DEPENDENT: INFO}
 RANK_TOL = 1e-7  # singular values of row-normalised Jacobians below this count as zero
-MET_TOL = 1e-6  # [m | rad]: a projection ended within this meets the constraint(s)
-CONFLICT_TOL = 1e-4  # [m | rad]: a pair's projection that ends farther than this does not
-LM_DAMPING = 1e-6
-LM_STEP_MAX = 0.5  # [rad | m]: the projection's step is clipped to this norm (large first steps diverge)
+MET_TOL = 1e-6  # [m | rad]: a search that ended within this meets the constraint(s)
+CONFLICT_TOL = 1e-4  # [m | rad]: a search that ended farther than this does not
+LM_DAMPING = (1e-3, 1e-12, 1e6)  # Levenberg-Marquardt λ: start, floor, ceiling (÷3 on success, ×10 on failure)
+LM_STEP_MAX = 0.5  # [rad | m]: the search's step is clipped to this norm (large first steps diverge)
 EXAMPLES = 2  # samples quoted per finding
 
 
 @dataclass(frozen=True)
 class Finding:
-    """kind: DEPENDENT / CONTRADICTION / SACRIFICED; level: 1-based level of the (lower-priority)
-    constraint; constraints: labels (file:line or name); message: one sentence; where: up to
-    EXAMPLES (t, q) samples where it happens; fraction: of the usable samples."""
+    """kind: UNREACHABLE / CONTRADICTION / SACRIFICED / REDUNDANT / DEPENDENT; level: 1-based level
+    of the (lower-priority) constraint; constraints: labels (file:line or name); message: one
+    sentence; fix: what to change (which bound, which priority level), one sentence; where: up to
+    EXAMPLES (t, q) samples where it happens (unreachable: the closest configurations found);
+    fraction: of the usable samples (unreachable: of the sample times)."""
 
     kind: str
     level: int
@@ -58,19 +81,36 @@ class Finding:
     message: str
     where: tuple
     fraction: float
+    fix: str = ""
+
+    @property
+    def severity(self) -> str:
+        return SEVERITY[self.kind]
 
     def __str__(self):
         at = "; ".join(f"t = {t:.3g} s, q = [{', '.join(f'{x:.2f}' for x in q)}]" for t, q in self.where)
-        return f"{self.kind}: {self.message} (at {self.fraction:.0%} of the samples, e.g. {at})"
+        scope = (
+            f"at {self.fraction:.0%} of the sample times, closest at {at}"
+            if self.kind == UNREACHABLE
+            else f"at {self.fraction:.0%} of the samples, e.g. {at}"
+        )
+        return f"{self.kind} ({self.severity}): {self.message} ({scope}). Fix: {self.fix}"
 
 
 @dataclass(frozen=True)
 class Diagnosis:
+    """findings: sorted errors first; samples: how many (t, q) samples were used. `bool(d)`: any
+    finding at all; `d.failed`: any error (unreachable or contradiction), what `--check` fails on."""
+
     findings: tuple
     samples: int
 
     def __bool__(self):
         return bool(self.findings)
+
+    @property
+    def failed(self) -> bool:
+        return any(f.severity == ERROR for f in self.findings)
 
     def kinds(self):
         return tuple(f.kind for f in self.findings)
@@ -103,12 +143,7 @@ def _nullspace(J):
     return np.eye(n) - np.swapaxes(V, -1, -2) @ V
 
 
-def _samples(system, q_region, trajectory, times, samples, seed):
-    if trajectory is not None:
-        ts, Q = (np.asarray(x, float) for x in trajectory)
-        if Q.ndim != 2 or Q.shape[1] != system.dof or ts.shape != (Q.shape[0],):
-            raise ValueError(f"trajectory must be (t (S,), q (S, {system.dof})), got {ts.shape} and {Q.shape}")
-        return ts, Q
+def _box(system, q_region):
     lo, hi = (
         (np.asarray(system.limits("q_min"), float), np.asarray(system.limits("q_max"), float))
         if q_region is None
@@ -116,43 +151,91 @@ def _samples(system, q_region, trajectory, times, samples, seed):
     )
     if lo.shape != (system.dof,) or hi.shape != (system.dof,) or np.any(lo > hi) or not np.all(np.isfinite(lo - hi)):
         raise ValueError(f"q_region must be two finite ({system.dof},) arrays with lower ≤ upper")
+    return lo, hi
+
+
+def _samples(system, q_region, trajectory, times, samples, seed):
+    if trajectory is not None:
+        ts, Q = (np.asarray(x, float) for x in trajectory)
+        if Q.ndim != 2 or Q.shape[1] != system.dof or ts.shape != (Q.shape[0],):
+            raise ValueError(f"trajectory must be (t (S,), q (S, {system.dof})), got {ts.shape} and {Q.shape}")
+        return ts, Q
+    lo, hi = _box(system, q_region)
     rng = np.random.default_rng(seed)
     times = np.atleast_1d(np.asarray(times, float))
     Q = lo + (hi - lo) * rng.uniform(size=(samples, system.dof))
     return times[np.arange(samples) % len(times)], Q
 
 
-def _residual_fn(system, cons):
-    """(q, t, mask) → (r, J): the residual of the masked rows (equalities: e; inequalities: the
-    distance to the band) and its Jacobian."""
+def _bounds(cons):
     lower = np.concatenate([np.zeros(c.dim) if c.kind == EQUALITY else c.lower for c in cons])
     upper = np.concatenate([np.zeros(c.dim) if c.kind == EQUALITY else c.upper for c in cons])
-
-    def res(q, t, mask):
-        lin = linearise(system, cons, q, t)
-        r = lin.e - jnp.clip(lin.e, lower, upper)
-        on = mask & (r != 0.0)
-        return jnp.where(on, r, 0.0), jnp.where(on[:, None], lin.J_c, 0.0)
-
-    return res
+    return lower, upper
 
 
-def _projector(system, cons, iterations):
-    """Damped Gauss-Newton from q on the masked rows; returns the final residual norm."""
-    res = _residual_fn(system, cons)
+def _search(system, cons, iterations, lo, hi):
+    """Box-bounded Levenberg-Marquardt on the masked rows' residual (equalities: e; inequalities:
+    the distance to the band), from q at time t: a step on the joints that are not held at a bound
+    by the gradient, clipped to the box, kept when it lowers the residual (then λ ÷ 3) and dropped
+    otherwise (λ × 10), so the residual never rises and q never leaves [lo, hi]. Returns, per mask
+    and sample, the final residual norm over the masked rows, e of every row at the end (m,) and
+    the final q (n,)."""
+    lower, upper = _bounds(cons)
+    lam0, lam_min, lam_max = LM_DAMPING
     n = system.dof
+    lo, hi = jnp.asarray(lo), jnp.asarray(hi)
+
+    def signed(e):
+        return e - jnp.clip(e, lower, upper)
 
     def run(q, t, mask):
-        def step(_, q):
-            r, J = res(q, t, mask)
-            dq = -jnp.linalg.solve(J.T @ J + LM_DAMPING * jnp.eye(n), J.T @ r)
-            nrm = jnp.linalg.norm(dq)
-            return q + dq * jnp.minimum(1.0, LM_STEP_MAX / jnp.maximum(nrm, 1e-300))
+        def lin(q):
+            lin = linearise(system, cons, q, t)
+            r = signed(lin.e)
+            on = mask & (r != 0.0)
+            return jnp.where(on, r, 0.0), jnp.where(on[:, None], lin.J_c, 0.0), lin.e
 
-        qf = jax.lax.fori_loop(0, iterations, step, q)
-        return jnp.linalg.norm(res(qf, t, mask)[0])
+        def trial(q, r, J, lam):
+            g = J.T @ r
+            free = ~(((q <= lo) & (g > 0.0)) | ((q >= hi) & (g < 0.0)))
+            Jf = jnp.where(free[None, :], J, 0.0)
+            dq = -jnp.linalg.solve(Jf.T @ Jf + lam * jnp.eye(n), Jf.T @ r)
+            dq = dq * jnp.minimum(1.0, LM_STEP_MAX / jnp.maximum(jnp.linalg.norm(dq), 1e-300))
+            return jnp.clip(q + dq, lo, hi)
+
+        def step(_, state):  # one linearisation per iteration: at the trial point, kept if better
+            q, r, J, e, lam, qt = state
+            rt, Jt, et = lin(qt)
+            better = rt @ rt < r @ r
+            q, r, J, e = (jnp.where(better, new, old) for new, old in ((qt, q), (rt, r), (Jt, J), (et, e)))
+            lam = jnp.where(better, jnp.maximum(lam / 3.0, lam_min), jnp.minimum(lam * 10.0, lam_max))
+            return q, r, J, e, lam, trial(q, r, J, lam)
+
+        q = jnp.clip(q, lo, hi)
+        r, J, e = lin(q)
+        lam = jnp.asarray(lam0, q.dtype)
+        q, r, _, e, _, _ = jax.lax.fori_loop(0, iterations, step, (q, r, J, e, lam, trial(q, r, J, lam)))
+        return jnp.linalg.norm(r), e, q
 
     return jax.jit(jax.vmap(jax.vmap(run, in_axes=(0, 0, None)), in_axes=(None, None, 0)))
+
+
+def _fmt(x):
+    return "inf" if np.isposinf(x) else "-inf" if np.isneginf(x) else f"{x:.3g}"
+
+
+def _band_fix(c, label, e):
+    """What to change in inequality c so that its values e (dim,) fall in its band: "raise the upper
+    bound (row) from U to ≥ e" per row outside it."""
+    r = e - np.clip(e, c.lower, c.upper)
+    parts = []
+    for j in np.flatnonzero(np.abs(r) > CONFLICT_TOL):
+        row = f" ({c.row_names[j]})" if c.row_names else (f" (row {j + 1})" if c.dim > 1 else "")
+        if r[j] > 0:
+            parts.append(f"raise the upper bound of {label}{row} from {_fmt(c.upper[j])} to ≥ {e[j]:.3g}")
+        else:
+            parts.append(f"lower the lower bound of {label}{row} from {_fmt(c.lower[j])} to ≤ {e[j]:.3g}")
+    return ", ".join(parts)
 
 
 def diagnose(
@@ -168,11 +251,14 @@ def diagnose(
     min_fraction: float = 0.75,
     iterations: int = 60,
 ) -> Diagnosis:
-    """Report dependent, contradictory and sacrificed constraints of `levels` (highest priority first).
+    """Report unreachable, contradictory, sacrificed, redundant and dependent constraints of `levels`
+    (highest priority first), each with what to change.
 
-    q_region: (q_lower, q_upper) (n,) box to sample `samples` configurations in (default the joint
-    limits), paired with `times` in turn; or trajectory: (t (S,), q (S, n)) samples to use as they are.
-    sources: {constraint name: label} (a task file's file:line, `ksmg.Task.sources`).
+    q_region: (q_lower, q_upper) (n,) box to sample `samples` configurations in and to search within
+    (default the joint limits), paired with `times` in turn; or trajectory: (t (S,), q (S, n))
+    samples to use as they are (searched within the joint limits). The samples of one time are the
+    starts of the reachability search at that time. sources: {constraint name: label} (a task
+    file's file:line, `ksmg.Task.sources`).
     """
     levels = [tuple(lvl) for lvl in levels]
     if not levels or not all(levels):
@@ -184,6 +270,7 @@ def diagnose(
     sources = sources or {}
     label = [f"{c.name} ({sources[c.name]})" if c.name in sources else c.name for c in cons]
     ts, Q = _samples(system, q_region, trajectory, times, samples, seed)
+    lo, hi = _box(system, None if trajectory is not None else q_region)
     S = len(ts)
     offs = np.concatenate([[0], np.cumsum([c.dim for c in cons])])
     rows = [slice(a, b) for a, b in itertools.pairwise(offs)]
@@ -193,6 +280,8 @@ def diagnose(
     Jc = [J[:, sl] for sl in rows]
     rank_c = [_rank(x) for x in Jc]
     eq = [c.kind == EQUALITY for c in cons]
+    value = [c.bound_on == "value" for c in cons]
+    unit = [f" {c.unit}" if c.unit else "" for c in cons]
 
     def where(hit):
         idx = np.flatnonzero(hit)[:EXAMPLES]
@@ -208,32 +297,105 @@ def diagnose(
             if hit.any():
                 shared[(a, b)] = hit
 
-    # contradictions: each alone met, the pair not
-    tested = [(a, b) for (a, b) in shared if all(cons[i].bound_on == "value" for i in (a, b))]
-    contradicted = {}
-    if tested:
+    # one search per constraint alone and per candidate pair, from every sample
+    singles = [i for i in range(C) if value[i]]
+    tested = [(a, b) for (a, b) in shared if value[a] and value[b]]
+    resid = np.zeros((0, S))
+    if singles:
         m = int(offs[-1])
-        masks = [np.zeros(m, bool) for _ in range(C)] + [np.zeros(m, bool) for _ in tested]
-        for i in range(C):
-            masks[i][rows[i]] = True
+        masks = np.zeros((len(singles) + len(tested), m), bool)
+        for k, i in enumerate(singles):
+            masks[k, rows[i]] = True
         for k, (a, b) in enumerate(tested):
-            masks[C + k][rows[a]] = True
-            masks[C + k][rows[b]] = True
-        resid = np.asarray(
-            _projector(system, cons, iterations)(jnp.asarray(Q), jnp.asarray(ts), jnp.asarray(np.stack(masks)))
+            masks[len(singles) + k, rows[a]] = True
+            masks[len(singles) + k, rows[b]] = True
+        resid, e_end, q_end = (
+            np.asarray(x)
+            for x in _search(system, cons, iterations, lo, hi)(jnp.asarray(Q), jnp.asarray(ts), jnp.asarray(masks))
         )
-        alone_met = resid[:C] < MET_TOL
-        for k, (a, b) in enumerate(tested):
-            usable = alone_met[a] & alone_met[b]
-            hit = usable & (resid[C + k] > CONFLICT_TOL)
-            if usable.any() and hit.sum() >= min_fraction * usable.sum():
-                contradicted[(a, b)] = (hit, hit.sum() / usable.sum(), float(np.median(resid[C + k][hit])))
-
+    alone = {i: k for k, i in enumerate(singles)}
+    pair = {ab: len(singles) + k for k, ab in enumerate(tested)}
     out = []
-    for (a, b), (hit, frac, gap) in contradicted.items():
+
+    # unreachable: at some sample time, no start meets the constraint alone
+    uniq_t = np.unique(ts)
+    unreachable = set()
+    for i in singles:
+        res_i = resid[alone[i]]
+        best = [np.flatnonzero(ts == tt)[np.argmin(res_i[ts == tt])] for tt in uniq_t]
+        bad = [s for s in best if res_i[s] > CONFLICT_TOL]
+        if not bad:
+            continue
+        unreachable.add(i)
+        worst = max(bad, key=lambda s: res_i[s])
+        starts = int(np.min([np.sum(ts == tt) for tt in uniq_t]))
+        when = "at t = " + ", ".join(f"{ts[s]:.3g}" for s in bad[:4]) + (" …" if len(bad) > 4 else "") + " s"
+        what = "target" if eq[i] else "band"
+        msg = (
+            f"{label[i]} (level {level_of[i] + 1}) is not reached within the joint box {when}: from "
+            f"{starts} start(s) each, a bounded search came no closer than {res_i[worst]:.3g}{unit[i]} "
+            f"(the smallest residual found, a local search: not a proof that it cannot be reached)"
+        )
+        if eq[i]:
+            fix = (
+                f"move the {what} of {label[i]} by about {res_i[worst]:.3g}{unit[i]} towards what the robot "
+                f"reaches (or the robot's base towards it), or widen the joint limits / q_region"
+            )
+        else:
+            fix = _band_fix(cons[i], label[i], e_end[alone[i], worst, rows[i]]) + " (the closest values found)"
+        out.append(
+            Finding(
+                UNREACHABLE,
+                level_of[i] + 1,
+                (label[i],),
+                msg,
+                tuple((float(ts[s]), tuple(float(x) for x in q_end[alone[i], s])) for s in bad[:EXAMPLES]),
+                len(bad) / len(uniq_t),
+                fix,
+            )
+        )
+
+    # contradictions: each alone met from the sample, the pair not
+    contradicted, together = {}, {}
+    alone_met = {i: resid[alone[i]] < MET_TOL for i in singles}
+    for (a, b), k in pair.items():
+        if a in unreachable or b in unreachable:
+            continue
+        usable = alone_met[a] & alone_met[b]
+        if not usable.any():
+            continue
+        hit = usable & (resid[k] > CONFLICT_TOL)
+        if hit.sum() >= min_fraction * usable.sum():
+            contradicted[(a, b)] = (hit, hit.sum() / usable.sum(), float(np.median(resid[k][hit])), usable)
+        together[(a, b)] = (usable & (resid[k] < CONFLICT_TOL)).sum() / usable.sum()
+
+    for (a, b), (hit, frac, gap, usable) in contradicted.items():
         lv = (level_of[a] + 1, level_of[b] + 1)
         kinds = " and ".join(("equality" if eq[i] else "inequality band") + f" {label[i]}" for i in (a, b))
         lvl_txt = f"level {lv[0]}" if lv[0] == lv[1] else f"levels {lv[0]} and {lv[1]}"
+        fixes = []
+        for keep, give in ((a, b), (b, a)):
+            if eq[give]:
+                continue
+            # the band's values where `keep` alone was met: the bound it would need, the closest one found
+            ee = e_end[alone[keep]][:, rows[give]]
+            miss = np.linalg.norm(ee - np.clip(ee, cons[give].lower, cons[give].upper), axis=-1)
+            s = np.flatnonzero(usable)[np.argmin(miss[usable])]
+            if miss[s] > CONFLICT_TOL:
+                fixes.append(_band_fix(cons[give], label[give], ee[s]) + f" (its value where {label[keep]} holds)")
+        low = b if level_of[b] >= level_of[a] else a
+        if lv[0] == lv[1]:
+            fixes.append(
+                f"or put {label[low]} on level {level_of[low] + 2} (priority={level_of[low] + 2}) so that it "
+                f"gives way to {label[a if low == b else b]}"
+            )
+        else:
+            fixes.append(
+                f"or drop {label[low]}: while {label[a if low == b else b]} holds, level {level_of[low] + 1} "
+                f"never meets it"
+            )
+        if eq[a] and eq[b]:
+            fixes.insert(0, f"move the target of {label[a]} or {label[b]} so that they agree")
         out.append(
             Finding(
                 CONTRADICTION,
@@ -243,36 +405,65 @@ def diagnose(
                 f"least-squares residual stays {gap:.3g} [m | rad]",
                 where(hit),
                 float(frac),
+                "; ".join(fixes[:-1]) + " " + fixes[-1] if len(fixes) > 1 else fixes[0].removeprefix("or "),
             )
         )
 
-    # dependent equality rows within a level
+    # dependent equality rows within a constraint
     for i in range(C):
         if eq[i]:
             hit = rank_c[i] < cons[i].dim
             if hit.mean() >= min_fraction:
+                rk = int(np.median(rank_c[i]))
                 out.append(
                     Finding(
                         DEPENDENT,
                         level_of[i] + 1,
                         (label[i],),
-                        f"the {cons[i].dim} equality rows of {label[i]} (level {level_of[i] + 1}) have "
-                        f"rank {int(np.median(rank_c[i]))}",
+                        f"the {cons[i].dim} equality rows of {label[i]} (level {level_of[i] + 1}) have rank {rk}",
                         where(hit),
                         float(hit.mean()),
+                        f"nothing needed (the solver compares with the task's own rank); {cons[i].dim - rk} of "
+                        f"its rows repeat the others",
                     )
                 )
+    # equalities of one level sharing directions: redundant when met together, else dependent
     for (a, b), hit in shared.items():
-        if eq[a] and eq[b] and level_of[a] == level_of[b] and (a, b) not in contradicted and hit.mean() >= min_fraction:
+        if not (eq[a] and eq[b] and level_of[a] == level_of[b]) or (a, b) in contradicted:
+            continue
+        if a in unreachable or b in unreachable or hit.mean() < min_fraction:
+            continue
+        lv = level_of[a] + 1
+        if together.get((a, b), 0.0) >= min_fraction:
+            out.append(
+                Finding(
+                    REDUNDANT,
+                    lv,
+                    (label[a], label[b]),
+                    f"equalities {label[a]} and {label[b]} (level {lv}) constrain the same directions and "
+                    f"are consistent: the search meets them together at {together[(a, b)]:.0%} of the "
+                    f"samples where each alone is met",
+                    where(hit),
+                    float(hit.mean()),
+                    f"nothing needed (the solver copes); drop {label[b]} if it was not meant to repeat (part of) {label[a]}",
+                )
+            )
+        else:
+            why = (
+                "their consistency was not tested (no sample where each alone is met)"
+                if (a, b) not in together
+                else f"the search meets them together at only {together[(a, b)]:.0%} of the samples"
+            )
             out.append(
                 Finding(
                     DEPENDENT,
-                    level_of[a] + 1,
+                    lv,
                     (label[a], label[b]),
-                    f"equalities {label[a]} and {label[b]} (level {level_of[a] + 1}) constrain the same "
-                    f"directions (linearly dependent rows)",
+                    f"equalities {label[a]} and {label[b]} (level {lv}) constrain the same directions "
+                    f"(linearly dependent rows); {why}",
                     where(hit),
                     float(hit.mean()),
+                    f"check that {label[a]} and {label[b]} agree; if they do, nothing needed",
                 )
             )
 
@@ -294,7 +485,7 @@ def diagnose(
         if hit.mean() < min_fraction:
             continue
         takers = [
-            label[j]
+            j
             for j in above
             if (min(i, j), max(i, j)) in shared and shared[(min(i, j), max(i, j))].mean() >= min_fraction
         ]
@@ -308,15 +499,20 @@ def diagnose(
                 f"inequality {label[i]} (level {k + 1}) has {int(np.median(locked[hit].sum(-1)))} of its "
                 f"{cons[i].dim} rows locked (not enforceable when active)"
             )
+        names = ", ".join(label[j] for j in takers)
+        top = min((level_of[j] for j in takers), default=0) + 1
         out.append(
             Finding(
                 SACRIFICED,
                 k + 1,
-                (label[i],) + tuple(takers),
-                f"{what} under the equalities of levels 1..{k}" + (f" ({', '.join(takers)})" if takers else ""),
+                (label[i],) + tuple(label[j] for j in takers),
+                f"{what} under the equalities of levels 1..{k}" + (f" ({names})" if takers else ""),
                 where(hit),
                 float(hit.mean()),
+                f"if {label[i]} must hold, put it on level {top} (priority={top})"
+                + (f" with {names}, so that they are solved (and diagnosed) together," if takers else "")
+                + " or drop the directions it shares with the levels above; if it may give way, nothing needed",
             )
         )
-    order = {CONTRADICTION: 0, SACRIFICED: 1, DEPENDENT: 2}
+    order = {UNREACHABLE: 0, CONTRADICTION: 1, SACRIFICED: 2, REDUNDANT: 3, DEPENDENT: 4}
     return Diagnosis(tuple(sorted(out, key=lambda f: (order[f.kind], f.level))), S)
