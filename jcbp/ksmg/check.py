@@ -1,6 +1,7 @@
 """`jcbp run --check`: the conflict diagnosis (jcbp.task.diagnose) of every task of a task file on its
 scene, before any motion: configurations sampled within the joint limits, at times over the task's
-duration (up to its Stop Condition), findings named by the constraints' file:line."""
+duration (up to its Stop Condition), findings named by the constraints' file:line. The samples of one
+time (SAMPLES / TIMES = 8) are the starts of the reachability search at that time."""
 
 from __future__ import annotations
 

@@ -143,12 +143,16 @@ def _nullspace(J):
     return np.eye(n) - np.swapaxes(V, -1, -2) @ V
 
 
-def _box(system, q_region):
+def _box(system, q_region, finite=True):
+    """(lower, upper) (n,): q_region, default the joint limits; finite=False lets joint limits be ±inf
+    (a search box may be unbounded, a sampling box not)."""
     lo, hi = (
         (np.asarray(system.limits("q_min"), float), np.asarray(system.limits("q_max"), float))
         if q_region is None
         else (np.asarray(x, float) for x in q_region)
     )
+    if q_region is None and not finite:
+        return lo, hi
     if lo.shape != (system.dof,) or hi.shape != (system.dof,) or np.any(lo > hi) or not np.all(np.isfinite(lo - hi)):
         raise ValueError(f"q_region must be two finite ({system.dof},) arrays with lower ≤ upper")
     return lo, hi
@@ -270,7 +274,7 @@ def diagnose(
     sources = sources or {}
     label = [f"{c.name} ({sources[c.name]})" if c.name in sources else c.name for c in cons]
     ts, Q = _samples(system, q_region, trajectory, times, samples, seed)
-    lo, hi = _box(system, None if trajectory is not None else q_region)
+    lo, hi = _box(system, None, finite=False) if trajectory is not None else _box(system, q_region)
     S = len(ts)
     offs = np.concatenate([[0], np.cumsum([c.dim for c in cons])])
     rows = [slice(a, b) for a, b in itertools.pairwise(offs)]
@@ -330,15 +334,16 @@ def diagnose(
         worst = max(bad, key=lambda s: res_i[s])
         starts = int(np.min([np.sum(ts == tt) for tt in uniq_t]))
         when = "at t = " + ", ".join(f"{ts[s]:.3g}" for s in bad[:4]) + (" …" if len(bad) > 4 else "") + " s"
-        what = "target" if eq[i] else "band"
+        box = "the joint box" if q_region is None or trajectory is not None else "q_region"
+        worst_t = f" (at t = {ts[worst]:.3g} s, the worst of those times)" if len(bad) > 1 else ""
         msg = (
-            f"{label[i]} (level {level_of[i] + 1}) is not reached within the joint box {when}: from "
-            f"{starts} start(s) each, a bounded search came no closer than {res_i[worst]:.3g}{unit[i]} "
+            f"{label[i]} (level {level_of[i] + 1}) is not reached within {box} {when}: from {starts} "
+            f"start(s) each, a bounded search came no closer than {res_i[worst]:.3g}{unit[i]}{worst_t} "
             f"(the smallest residual found, a local search: not a proof that it cannot be reached)"
         )
         if eq[i]:
             fix = (
-                f"move the {what} of {label[i]} by about {res_i[worst]:.3g}{unit[i]} towards what the robot "
+                f"move the target of {label[i]} by about {res_i[worst]:.3g}{unit[i]} towards what the robot "
                 f"reaches (or the robot's base towards it), or widen the joint limits / q_region"
             )
         else:
@@ -395,7 +400,7 @@ def diagnose(
                 f"never meets it"
             )
         if eq[a] and eq[b]:
-            fixes.insert(0, f"move the target of {label[a]} or {label[b]} so that they agree")
+            fixes.insert(0, f"change {label[a]} or {label[b]} (a target, a primitive) so that they agree")
         out.append(
             Finding(
                 CONTRADICTION,

@@ -34,7 +34,7 @@ def test_check_names_the_contradiction_added_to_the_thesis_deburring_task(capsys
     assert len(lines) == 1, out
     assert f"tangent_eq ({bad}:22)" in lines[0] and f"parallel ({bad}:23)" in lines[0]
     assert "cannot hold together" in lines[0] and "at 100% of the samples" in lines[0]
-    assert f"Fix: move the target of tangent_eq ({bad}:22) or parallel ({bad}:23) so that they agree" in lines[0]
+    assert f"Fix: change tangent_eq ({bad}:22) or parallel ({bad}:23) (a target, a primitive) so that" in lines[0]
 
 
 def test_check_reports_each_kind_of_conflict_by_file_and_line(capsys):

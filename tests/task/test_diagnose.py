@@ -1,9 +1,12 @@
 """task.diagnose on hand-made conflicting tasks, one per kind of finding, on the iiwa7, and on a
-consistent task (no finding); unreachable and redundant constraints share one diagnosis (one compile). The shipped examples and the thesis deburring task with an added
-contradiction are in tests/ksmg/test_check.py (through `jcbp run --check`)."""
+consistent task (no finding); the unreachable and redundant cases share one diagnosis (one compile).
+The shipped examples and the thesis deburring task with an added contradiction are in
+tests/ksmg/test_check.py (through `jcbp run --check`)."""
 
 import dataclasses
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -39,7 +42,7 @@ def test_two_coincidences_of_one_point_with_different_targets_are_a_contradictio
     assert f.constraints == ("tcp_at_A (mine.py:1)", "tcp_at_B") and f.fraction == 1.0
     assert "0.141" in f.message  # |A − B| / √2: where the pair's least-squares projection ends
     assert len(f.where) == 2 and len(f.where[0][1]) == 7
-    assert "move the target of tcp_at_A (mine.py:1) or tcp_at_B" in f.fix
+    assert "change tcp_at_A (mine.py:1) or tcp_at_B (a target, a primitive) so that they agree" in f.fix
     assert "put tcp_at_B on level 2 (priority=2)" in f.fix
 
 
@@ -79,28 +82,27 @@ def mixed(sys_):
     return _diag(sys_, [(AT_A, AT_A2, ON_PLANE, FAR, HIGH, beyond)], sources={"tcp_3m_away": "mine.py:4"})
 
 
-def _reach(sys_):
+@pytest.fixture(scope="module")
+def reach(sys_):
     """Σ of the iiwa7's link lengths from the shoulder to the TCP, checked to be constant (each is
     between two points of one rigid body) and the shoulder to be fixed; |TCP − shoulder| ≤ this for
     every q, with equality at q = 0 (the arm straight), so 3 m − reach is the exact miss distance."""
     robot = sys_.robots[0]
     frames = ("link2", "link3", "link4", "link5", "link6", "link7", "tcp")
-    Q = np.random.default_rng(1).uniform(robot.q_min, robot.q_max, (4, 7))
-    lengths, straight = [], None
-    for q in np.vstack([np.zeros(7), Q]):
-        P = [np.asarray(kin.frame_pose(robot, q, f)[0]) for f in frames]
-        np.testing.assert_allclose(P[0], SHOULDER, atol=1e-12)
-        lengths.append([np.linalg.norm(b - a) for a, b in zip(P, P[1:])])
-        straight = np.linalg.norm(P[-1] - P[0]) if straight is None else straight
+    fk = jax.jit(jax.vmap(lambda q: jnp.stack([kin.frame_pose(robot, q, f)[0] for f in frames])))
+    Q = np.vstack([np.zeros(7), np.random.default_rng(1).uniform(robot.q_min, robot.q_max, (4, 7))])
+    P = np.asarray(fk(jnp.asarray(Q)))  # (5, 7, 3)
+    np.testing.assert_allclose(P[:, 0], np.broadcast_to(SHOULDER, (5, 3)), atol=1e-12)
+    lengths = np.linalg.norm(np.diff(P, axis=1), axis=-1)  # (5, 6)
     np.testing.assert_allclose(lengths, np.broadcast_to(lengths[0], (5, 6)), atol=1e-12)
-    np.testing.assert_allclose(straight, sum(lengths[0]), atol=1e-12)
-    return sum(lengths[0])
+    np.testing.assert_allclose(np.linalg.norm(P[0, -1] - P[0, 0]), lengths[0].sum(), atol=1e-12)
+    return float(lengths[0].sum())
 
 
-def test_a_target_out_of_reach_is_unreachable_with_its_miss_distance(sys_, mixed):
+def test_a_target_out_of_reach_is_unreachable_with_its_miss_distance(sys_, mixed, reach):
     """Found alone, though no pair is involved (the old pairwise test missed it); the closest
     residual is the exact miss distance 3 m − reach to the search's tolerance."""
-    miss = 3.0 - _reach(sys_)
+    miss = 3.0 - reach
     (f,) = [f for f in mixed.findings if f.constraints == ("tcp_3m_away (mine.py:4)",)]
     assert f.kind == task.UNREACHABLE and f.severity == "error" and f.level == 1 and f.fraction == 1.0
     assert f"no closer than {miss:.3g} m" in f.message and "not a proof" in f.message
@@ -111,11 +113,11 @@ def test_a_target_out_of_reach_is_unreachable_with_its_miss_distance(sys_, mixed
     assert np.all(np.abs(q) <= sys_.robots[0].q_max)
 
 
-def test_an_unreachable_band_names_the_bound_to_change(sys_, mixed):
+def test_an_unreachable_band_names_the_bound_to_change(mixed, reach):
     """The TCP rises at most to shoulder + reach = 1.366 m: the band's lower bound 2 m must come down."""
     (f,) = [f for f in mixed.findings if f.constraints == ("tcp_above_2m",)]
-    assert f.kind == task.UNREACHABLE and f"no closer than {2.0 - 0.34 - _reach(sys_):.3g} m" in f.message
-    assert f.fix.startswith(f"lower the lower bound of tcp_above_2m from 2 to ≤ {0.34 + _reach(sys_):.3g}")
+    assert f.kind == task.UNREACHABLE and f"no closer than {2.0 - 0.34 - reach:.3g} m" in f.message
+    assert f.fix.startswith(f"lower the lower bound of tcp_above_2m from 2 to ≤ {0.34 + reach:.3g}")
 
 
 def test_a_joint_target_past_a_limit_misses_by_exactly_the_excess(mixed):
