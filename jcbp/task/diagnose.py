@@ -233,7 +233,7 @@ def _band_fix(c, label, e):
     bound (row) from U to ≥ e" per row outside it."""
     r = e - np.clip(e, c.lower, c.upper)
     parts = []
-    for j in np.flatnonzero(np.abs(r) > CONFLICT_TOL):
+    for j in np.flatnonzero(np.abs(r) > MET_TOL):
         row = f" ({c.row_names[j]})" if c.row_names else (f" (row {j + 1})" if c.dim > 1 else "")
         if r[j] > 0:
             parts.append(f"raise the upper bound of {label}{row} from {_fmt(c.upper[j])} to ≥ {e[j]:.3g}")
