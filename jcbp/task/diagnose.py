@@ -388,7 +388,8 @@ def diagnose(
             s = np.flatnonzero(usable)[np.argmin(miss[usable])]
             if miss[s] > CONFLICT_TOL:
                 fixes.append(_band_fix(cons[give], label[give], ee[s]) + f" (its value where {label[keep]} holds)")
-        low = b if level_of[b] >= level_of[a] else a
+        # the one to give way: the lower level's; in one level the band (an equality pair: the second)
+        low = (a if not eq[a] and eq[b] else b) if lv[0] == lv[1] else (b if lv[1] > lv[0] else a)
         if lv[0] == lv[1]:
             fixes.append(
                 f"or put {label[low]} on level {level_of[low] + 2} (priority={level_of[low] + 2}) so that it "

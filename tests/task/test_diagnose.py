@@ -52,9 +52,9 @@ def test_an_inequality_band_that_contradicts_an_equality_is_found(sys_):
     d = _diag(sys_, [(AT_A, above)])
     assert d.kinds() == (task.CONTRADICTION,)
     assert "inequality band tcp_above_0.6" in d.findings[0].message
-    assert (
-        "lower the lower bound of tcp_above_0.6 from 0.6 to ≤ 0.5 (its value where tcp_at_A holds)" in d.findings[0].fix
-    )
+    fix = d.findings[0].fix
+    assert "lower the lower bound of tcp_above_0.6 from 0.6 to ≤ 0.5 (its value where tcp_at_A holds)" in fix
+    assert fix.endswith("or put tcp_above_0.6 on level 2 (priority=2) so that it gives way to tcp_at_A")
 
 
 def test_consistent_dependent_equalities_in_one_level_are_redundant_information(sys_):
