@@ -47,8 +47,10 @@ class Size:
         "qlmpvic_no_lyapunov",
         "qlmpvic_band",
         "mbrlc",
-        "mbrlc_assist",
+        "mbrlc_z",
+        "mbrlc_hold",
         "fixed",
+        "fixed_tick",
     )
 
 
@@ -73,6 +75,7 @@ SIZES = {
 }
 
 AUTHORS_BAND = ((0.48, 2.0), (0.52, 3.0))  # the clip of h in the authors' public code (h₁ [m], h₂)
+REFERENCES = ("mbrlc", "fixed", "fixed_tick")  # paired differences diff_vs_<ref> in statistics()
 INDICATORS = ("mean_abs_force", "peak_abs_force", "rms_jerk", "oscillations", "setpoint_force_lag")
 
 
@@ -102,17 +105,23 @@ def variant_controllers(size: Size, tb: tbm.Testbed) -> dict:
         "qlmpvic_no_lyapunov": dataclasses.replace(q, lyapunov=False),
         "qlmpvic_band": dataclasses.replace(q, sontag_band=AUTHORS_BAND),
     }
-    mv = {"mbrlc": m, "mbrlc_assist": m.assist()}
+    mv = {
+        "mbrlc": m,  # the authors' code: x_d = x - 0.1 f_h / K at 1 kHz, K and ζ on a rotation axis
+        "mbrlc_z": dataclasses.replace(m, impedance_axis="z"),  # the same, K and ζ on z (the paper's text)
+        "mbrlc_hold": m.held(),  # the former baseline: x_d = x held over Δ, K and ζ on z
+        "mbrlc_assist": m.assist(),
+    }
+    fixed = {"fixed": session.fixed_controller(), "fixed_tick": session.fixed_controller(tick=True)}
     out = {}
     for name in size.variants:
         if name in qv:
             out[name] = ("qlmpvic", session.qlmpvic_controller(qv[name], tb.stiffness), qv[name])
         elif name in mv:
             out[name] = ("mbrlc", session.mbrlc_controller(mv[name]), mv[name])
-        elif name == "fixed":
-            out[name] = (None, session.fixed_controller(), None)
+        elif name in fixed:
+            out[name] = (None, fixed[name], None)
         else:
-            raise ValueError(f"unknown variant {name!r}; known: {', '.join([*qv, *mv, 'fixed'])}")
+            raise ValueError(f"unknown variant {name!r}; known: {', '.join([*qv, *mv, *fixed])}")
     if "mbrlc" not in out:
         raise ValueError("the variants must include 'mbrlc' (the reference of the win fractions)")
     return out
@@ -183,9 +192,9 @@ def _population_run(tb, ctrl, cstates, users, key, n_blocks, learn, motions, bat
     )
 
 
-def explore(tb, impedance, u_min, u_max, users, key, motions, n_h=5):
+def explore(tb, impedance, u_min, u_max, users, key, motions, n_h=5, tick_gain=None):
     """Transitions from random-input sessions (data for the model pre-fit): z, u, z_next (N, ·)."""
-    ctrl = session.random_controller(u_min, u_max, impedance, n_h)
+    ctrl = session.random_controller(u_min, u_max, impedance, n_h, tick_gain)
     dur = float(hm.max_session_duration(motions))
     nb = session.n_blocks_for(tb, n_h, dur)
     _, log, _ = _population_run(tb, ctrl, None, users, key, nb, False, motions, False)
@@ -250,8 +259,8 @@ def model_fit(out: Path, size: Size, key, tb=tbm.Testbed(), plot=True) -> tuple[
         "qlmpvic_test_loss": [float(qte[0]), float(qte[-1])],
     }
     for name, mc in mconfs.items():
-        m_imp = lambda u, z, mc=mc: (mbrlc.setpoint(z, u[0], mc), u[0], u[1])  # noqa: E731
-        mdata = explore(tb, m_imp, mc.u_min, mc.u_max, users, k[2], size.motions)
+        m_imp = lambda u, z, mc=mc: mbrlc.impedance(u, z, mc)  # noqa: E731
+        mdata = explore(tb, m_imp, mc.u_min, mc.u_max, users, k[2], size.motions, tick_gain=mc.tick_gain)
         ma = mbrlc.init(k[3], mc)
         ma_q = qlmpvic.Agent(ma.model, ma.model_opt, qa.actor, qa.actor_opt, qa.critic, qa.critic_opt, ma.norm)
         ma_q, mtr, mte, _ = fit(ma_q, mdata, k[5], qc, size.fit_epochs)
@@ -310,6 +319,14 @@ def _metrics_all(log, users, tb, motions):
         h = jax.tree_util.tree_map(lambda l: l[i], users)
         rows.append(metrics.session_metrics(li, tb.dt, tb.hl_dt, float(hm.session_duration(h, motions)), motions))
     return rows
+
+
+def _force_by_motion(log, users, tb, motions) -> list:
+    """Population mean |f_hand| per up-down motion of the session (online learning on). (motions,)"""
+    f = np.asarray(log.ticks.f_hand)
+    dur = np.asarray(hm.session_duration(users, motions))  # (users,)
+    rows = [metrics.force_by_window(f[i], tb.dt, float(dur[i]), motions) for i in range(f.shape[0])]
+    return np.mean(rows, 0).tolist()
 
 
 def _summary(rows):
@@ -384,6 +401,7 @@ def compare_seed(size: Size, key, tb=tbm.Testbed(), fitted=None, keep_logs: bool
             _, log, info = _population_run(tb, ctrl, agents[name], users, k[4], nb, True, size.motions, False)
             jax.block_until_ready(log)
             scen[name] = {"wall_s": time.perf_counter() - t0, **_summary(_metrics_all(log, users, tb, size.motions))}
+            scen[name]["mean_abs_force_by_motion"] = _force_by_motion(log, users, tb, size.motions)
             if "finite" in info:  # training blocks whose update (model, critic, actor, CEM) was non-finite
                 bad = np.asarray(~info["finite"])
                 scen[name]["nonfinite_blocks"] = bad.reshape(bad.shape[0] * bad.shape[1], -1).sum(0).tolist()
@@ -396,6 +414,7 @@ def compare_seed(size: Size, key, tb=tbm.Testbed(), fitted=None, keep_logs: bool
                     )
                 )
                 scen[name]["lyapunov_box_collapsed_frac"] = box_collapsed_fraction(log.box)
+                scen[name]["applied_in_box_frac"] = metrics.applied_in_box_fraction(log.u, log.box)
             if keep_logs and not payload:
                 logs[name] = jax.tree_util.tree_map(lambda l: np.asarray(l[0]), log)  # user 0
         res["scenarios"][scen_name] = scen
@@ -416,26 +435,35 @@ def _ci95(x):
 def statistics(seed_results: list) -> dict:
     """Over seeds, per scenario, variant and indicator: population mean ± 95 % CI (the seed is the
     independent unit: users of one seed share its trained agents), the per-user win fraction against
-    MBRLC (the same user and session keys; ties do not count as wins) and the paired difference to MBRLC."""
+    MBRLC (the same user and session keys; ties do not count as wins) and the paired differences to every
+    reference variant present (REFERENCES: MBRLC and the fixed-impedance controllers), `diff_vs_<ref>`."""
     out = {}
     for scen in seed_results[0]["scenarios"]:
         out[scen] = {}
-        for name in seed_results[0]["scenarios"][scen]:
+        names = list(seed_results[0]["scenarios"][scen])
+        for name in names:
             row = {}
             for ind in INDICATORS:
                 per = [r["scenarios"][scen][name][ind]["per_user"] for r in seed_results]
-                ref = [r["scenarios"][scen]["mbrlc"][ind]["per_user"] for r in seed_results]
                 row[ind] = _ci95([np.mean(p) for p in per])
-                if name != "mbrlc":
-                    row[ind]["win_frac_vs_mbrlc"] = _ci95(
-                        [np.mean(np.array(p) < np.array(q)) for p, q in zip(per, ref)]
-                    )
-                    row[ind]["diff_vs_mbrlc"] = _ci95([np.mean(p) - np.mean(q) for p, q in zip(per, ref)])
+                for rname in REFERENCES:
+                    if rname == name or rname not in names:
+                        continue
+                    ref = [r["scenarios"][scen][rname][ind]["per_user"] for r in seed_results]
+                    if rname == "mbrlc":
+                        row[ind]["win_frac_vs_mbrlc"] = _ci95(
+                            [np.mean(np.array(p) < np.array(q)) for p, q in zip(per, ref)]
+                        )
+                    row[ind][f"diff_vs_{rname}"] = _ci95([np.mean(p) - np.mean(q) for p, q in zip(per, ref)])
             if "lyapunov_box_collapsed_frac" in seed_results[0]["scenarios"][scen][name]:
                 row["lyapunov_box_collapsed_frac"] = [
                     _ci95([r["scenarios"][scen][name]["lyapunov_box_collapsed_frac"][i] for r in seed_results])
                     for i in range(2)
                 ]
+            if "applied_in_box_frac" in seed_results[0]["scenarios"][scen][name]:
+                row["applied_in_box_frac"] = _ci95(
+                    [r["scenarios"][scen][name]["applied_in_box_frac"]["both"] for r in seed_results]
+                )
             out[scen][name] = row
     return out
 
@@ -469,23 +497,56 @@ def compare(out: Path, size: Size, key, tb=tbm.Testbed(), seeds: int | None = No
         "agents": per_seed[0]["agents"],
         "session_logs": per_seed[0]["session_logs"],
     }
+    save_session_logs(out, res["session_logs"])
     if plot:
         plot_indicators(out, res["stats"])
         plot_session(out, res["session_logs"], tb)
     return res
 
 
+SESSION_FIELDS = ("x_d", "stiffness", "zeta", "u")
+TICK_FIELDS = ("x", "f_hand", "x_d")
+
+
+def save_session_logs(out: Path, logs: dict):
+    """The Fig. 10 session logs (seed 0, user 0) as `session_logs.npz`, so the figure can be redrawn
+    without the run (`load_session_logs`)."""
+    arrays = {f"{n}/{f}": np.asarray(getattr(log, f)) for n, log in logs.items() for f in SESSION_FIELDS}
+    arrays.update({f"{n}/ticks.{f}": np.asarray(getattr(log.ticks, f)) for n, log in logs.items() for f in TICK_FIELDS})
+    np.savez_compressed(out / "session_logs.npz", **arrays)
+
+
+def load_session_logs(path: Path) -> dict:
+    """name → a namespace with the fields of SESSION_FIELDS and ticks.TICK_FIELDS (what plot_session reads)."""
+    from types import SimpleNamespace
+
+    d = np.load(path)
+    names = dict.fromkeys(k.split("/")[0] for k in d.files)
+    return {
+        n: SimpleNamespace(
+            **{f: d[f"{n}/{f}"] for f in SESSION_FIELDS},
+            ticks=SimpleNamespace(**{f: d[f"{n}/ticks.{f}"] for f in TICK_FIELDS}),
+        )
+        for n in names
+    }
+
+
 def table(stats_: dict) -> str:
-    """The comparison as text: mean ± 95 % CI over seeds, and the per-user win fraction against MBRLC."""
+    """The comparison as text: mean ± 95 % CI over seeds, the per-user win fraction against MBRLC and
+    (Q-LMPVIC variants) the fraction of steps whose applied action lies in the Lyapunov box Ū of (87)."""
     lines = [
-        f"{'scenario':10s} {'variant':20s} " + " ".join(f"{i:>22s}" for i in INDICATORS) + f" {'win|f| vs MBRLC':>16s}"
+        f"{'scenario':10s} {'variant':20s} "
+        + " ".join(f"{i:>22s}" for i in INDICATORS)
+        + f" {'win|f| vs MBRLC':>16s} {'applied in Ū':>16s}"
     ]
     for scen, sc in stats_.items():
         for name, row in sc.items():
             cells = " ".join(f"{row[i]['mean']:12.4g} ± {row[i]['ci95']:<7.3g}" for i in INDICATORS)
             w = row["mean_abs_force"].get("win_frac_vs_mbrlc")
             wins = f"{w['mean']:8.2f} ± {w['ci95']:<5.2f}" if w else f"{'—':>16s}"
-            lines.append(f"{scen:10s} {name:20s} {cells} {wins}")
+            c = row.get("applied_in_box_frac")
+            cov = f"{c['mean']:8.3f} ± {c['ci95']:<5.3f}" if c else f"{'—':>16s}"
+            lines.append(f"{scen:10s} {name:20s} {cells} {wins} {cov}")
     return "\n".join(lines)
 
 
@@ -627,14 +688,25 @@ def _jsonable(d):
 EXPERIMENTS = ("fields", "model", "compare", "training", "all")
 
 
-def run(experiment: str, out: Path, size: str = "small", seed: int = 0, seeds: int | None = None) -> dict:
+def run(
+    experiment: str,
+    out: Path,
+    size: str = "small",
+    seed: int = 0,
+    seeds: int | None = None,
+    variants: tuple | None = None,
+) -> dict:
+    """`variants` (names of variant_controllers) replaces the size's list; it must include "mbrlc"."""
     if experiment not in EXPERIMENTS:
         raise ValueError(f"unknown phrc experiment {experiment!r}; known: {', '.join(EXPERIMENTS)}")
     if size not in SIZES:
         raise ValueError(f"unknown size {size!r}; known: {', '.join(SIZES)}")
+    sz = SIZES[size]
+    if variants is not None:
+        sz = dataclasses.replace(sz, variants=tuple(variants))
+        variant_controllers(sz, tbm.Testbed())  # unknown names and a missing "mbrlc" fail here, before any work
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    sz = SIZES[size]
     key = jax.random.PRNGKey(seed)
     k = jax.random.split(key, 4)
     res = {
@@ -677,10 +749,16 @@ def add_arguments(p: argparse.ArgumentParser):
     p.add_argument(
         "--seeds", type=int, default=None, help="repetitions of the comparison (default: the size's, 5 at cpu/full)"
     )
+    p.add_argument(
+        "--variants",
+        default=None,
+        help="comma-separated variants to compare (default: the size's list; must include mbrlc)",
+    )
 
 
 def main(args) -> int:
-    res = run(args.experiment, args.out, args.size, args.seed, args.seeds)
+    variants = None if args.variants is None else tuple(v.strip() for v in args.variants.split(",") if v.strip())
+    res = run(args.experiment, args.out, args.size, args.seed, args.seeds, variants)
     print(json.dumps({k: v for k, v in res.items() if k in ("size", "devices", "wall_s")}, indent=1))
     if "table" in res:
         print(res["table"])

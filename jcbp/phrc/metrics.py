@@ -34,6 +34,23 @@ def setpoint_force_lag(f_hl, x_d_hl, dt_hl, max_lag_s=2.0) -> float:
     return arg * dt_hl
 
 
+def force_by_window(f_hand, dt: float, duration: float, n_windows: int) -> np.ndarray:
+    """Mean |f_hand| [N] over each of n_windows equal windows of the active time t < duration
+    (one per up-down motion when n_windows = n_motions): the within-session learning curve. (n_windows,)"""
+    n = min(int(duration / dt), len(f_hand))
+    edges = np.linspace(0, n, n_windows + 1).astype(int)
+    f = np.abs(np.asarray(f_hand)[:n])
+    return np.array([f[a:b].mean() for a, b in zip(edges[:-1], edges[1:])])
+
+
+def applied_in_box_fraction(u, box, tol: float = 1e-9) -> dict:
+    """Fraction of high-level steps whose applied input u (n, 2) lies in the logged box (n, 4) =
+    [lo₁, lo₂, hi₁, hi₂] (Ū of (87)): per input and for both at once."""
+    u, box = np.asarray(u).reshape(-1, 2), np.asarray(box).reshape(-1, 4)
+    inside = (u >= box[:, :2] - tol) & (u <= box[:, 2:] + tol)
+    return {"both": float(inside.all(1).mean()), "per_input": [float(v) for v in inside.mean(0)]}
+
+
 def session_metrics(log, dt: float, dt_hl: float, duration: float, n_motions: int) -> dict:
     """Indicators over the active window t < duration (one user's log, NumPy arrays)."""
     n = min(int(duration / dt), len(log.ticks.x))

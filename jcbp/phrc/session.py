@@ -30,6 +30,7 @@ class Controller(NamedTuple):
     train: Callable | None
     n_h: int
     diag: Callable | None = None
+    tick_gain: float | None = None
 
 
 def _qlmpvic_box(a, z, cfg):
@@ -50,28 +51,36 @@ def qlmpvic_controller(cfg: qlmpvic.QConfig, stiffness: float = 500.0) -> Contro
 
 @functools.cache
 def mbrlc_controller(cfg: mbrlc.MConfig) -> Controller:
+    """CEM once per high-level step (act); setpoint per tick or held, K, ζ on z or not (mbrlc.impedance)."""
     return Controller(
         lambda a, z, k: mbrlc.act(a, z, k, cfg),
-        lambda u, z: (mbrlc.setpoint(z, u[0], cfg), u[0], u[1]),
+        lambda u, z: mbrlc.impedance(u, z, cfg),
         lambda a, b, k: mbrlc.train(a, b, k, cfg),
         cfg.n_h,
+        None,
+        cfg.tick_gain,
     )
 
 
-def random_controller(u_min, u_max, impedance: Callable, n_h: int = 5) -> Controller:
+def random_controller(u_min, u_max, impedance: Callable, n_h: int = 5, tick_gain: float | None = None) -> Controller:
     """Exploration: u uniform in the box, new every high-level step (data for model pre-training)."""
     lo, hi = jnp.asarray(u_min), jnp.asarray(u_max)
-    return Controller(lambda a, z, k: jax.random.uniform(k, (2,), z.dtype, lo, hi), impedance, None, n_h)
+    return Controller(
+        lambda a, z, k: jax.random.uniform(k, (2,), z.dtype, lo, hi), impedance, None, n_h, None, tick_gain
+    )
 
 
 @functools.cache
-def fixed_controller(zeta: float = 0.7, stiffness: float = 500.0) -> Controller:
-    """Reference without learning: setpoint at the measured position each step, ζ fixed."""
+def fixed_controller(zeta: float = 0.7, stiffness: float = 500.0, tick: bool = False) -> Controller:
+    """Reference without learning, ζ fixed: x_d = the measured position, set at each high-level step
+    and held (tick False), or at every 1 kHz tick (tick True: the spring never acts, a mass-damper)."""
     return Controller(
         lambda a, z, k: jnp.stack([z[1], jnp.asarray(zeta, z.dtype)]),
         lambda u, z: (u[0], jnp.asarray(stiffness, u.dtype), u[1]),
         None,
         5,
+        None,
+        0.0 if tick else None,
     )
 
 
@@ -125,7 +134,7 @@ def run(
             u = ctrl.act(cst, z, ka)
             x_d, K, zeta = ctrl.impedance(u, z)
             box = ctrl.diag(cst, z) if ctrl.diag is not None else jnp.zeros(4, z.dtype)
-            s, ticks = tbm.interval(tb, h, s, x_d, K, zeta, ks, n_motions)
+            s, ticks = tbm.interval(tb, h, s, x_d, K, zeta, ks, n_motions, ctrl.tick_gain)
             z1 = tbm.observe(tb, s)
             return (s, z1), (z, u, z1, x_d, K, zeta, box, ticks)
 

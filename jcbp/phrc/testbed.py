@@ -100,8 +100,21 @@ def observe(tb: Testbed, s: LowLevel) -> jax.Array:
     return jnp.stack([s.v, s.x, deadband(s.f_filt, tb.deadband)])
 
 
-def interval(tb: Testbed, h: hm.Human, s: LowLevel, x_d, stiffness, zeta, key, n_motions: int = hm.N_MOTIONS):
-    """Run `tb.substeps` ticks at constant impedance (x_d [m], stiffness [N/m], damping ratio ζ).
+def interval(
+    tb: Testbed,
+    h: hm.Human,
+    s: LowLevel,
+    x_d,
+    stiffness,
+    zeta,
+    key,
+    n_motions: int = hm.N_MOTIONS,
+    tick_gain: float | None = None,
+):
+    """Run `tb.substeps` ticks at constant stiffness [N/m] and damping ratio ζ.
+    Setpoint: tick_gain None → x_d [m] held for the whole interval; a number c → recomputed at every
+    1 kHz tick from that tick's measurement, x_d = clip(x + c f_meas / K, walls) (x_d argument unused),
+    so the spring adds K (x_d - x) = c f_meas away from the walls (MBRLC's law, mbrlc.py).
     Returns (state, Tick log with leading axis substeps)."""
     D = damping_from_ratio(zeta, stiffness, tb.mass)
     noise = h.noise_std * jax.random.normal(key, (tb.substeps,), dtype=s.x.dtype)
@@ -113,16 +126,17 @@ def interval(tb: Testbed, h: hm.Human, s: LowLevel, x_d, stiffness, zeta, key, n
         f_sensor = f_hand - h.payload * s.a + n
         f_filt = s.f_filt + alpha * (f_sensor - s.f_filt)
         f_meas = deadband(f_filt, tb.deadband)
+        xd = x_d if tick_gain is None else jnp.clip(s.x + tick_gain * f_meas / stiffness, tb.wall_low, tb.wall_high)
         below, above = tb.wall_low - s.x, s.x - tb.wall_high
         f_wall = (
             tb.wall_stiffness * jnp.maximum(below, 0.0)
             - tb.wall_stiffness * jnp.maximum(above, 0.0)
             - tb.wall_damping * s.v * ((below > 0) | (above > 0))
         )
-        a = (f_meas + f_wall - D * s.v - stiffness * (s.x - x_d)) / tb.mass
+        a = (f_meas + f_wall - D * s.v - stiffness * (s.x - xd)) / tb.mass
         v = s.v + a * tb.dt
         x = s.x + v * tb.dt
-        return LowLevel(t=s.t + tb.dt, x=x, v=v, a=a, f_filt=f_filt), Tick(x, v, a, f_hand, f_meas, x_d + 0 * x)
+        return LowLevel(t=s.t + tb.dt, x=x, v=v, a=a, f_filt=f_filt), Tick(x, v, a, f_hand, f_meas, xd + 0 * x)
 
     return jax.lax.scan(tick, s, noise)
 

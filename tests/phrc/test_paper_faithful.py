@@ -145,14 +145,16 @@ def test_analytic_g2_is_the_derivative_in_the_damping_ratio():
 
 
 def test_mbrlc_setpoint_law_sign_and_gain():
-    """Default (the paper's predefined law, our reading): x_d = x, no gain on f_h. Assist variant: the
-    spring adds c_sp · f_h along the push, K (x_d - x) = f_h for c_sp = 1 (upwards for f_h > 0)."""
-    paper, assist = mbrlc.MConfig(), mbrlc.MConfig().assist()
-    assert paper.setpoint_gain == 0.0 and assist.setpoint_gain == 1.0
+    """Default (the authors' controller): x_d = x - 0.1 f_h / K, the spring takes 0.1 f_h off the
+    human's push. `held()` (the former law): x_d = x. Assist variant: K (x_d - x) = f_h for c_sp = 1
+    (upwards for f_h > 0)."""
+    code, held, assist = mbrlc.MConfig(), mbrlc.MConfig().held(), mbrlc.MConfig().assist()
+    assert code.setpoint_gain == -0.1 and held.setpoint_gain == 0.0 and assist.setpoint_gain == 1.0
     for f in (-12.0, -3.0, 0.0, 4.0, 12.0):
         z = jnp.array([0.1, 0.5, f])
         for K in (200.0, 500.0, 1000.0):
-            assert float(mbrlc.setpoint(z, K, paper)) == pytest.approx(0.5)
+            assert float(mbrlc.setpoint(z, K, held)) == pytest.approx(0.5)
+            assert K * (float(mbrlc.setpoint(z, K, code)) - 0.5) == pytest.approx(-0.1 * f, rel=1e-9, abs=1e-9)
             x_d = float(mbrlc.setpoint(z, K, assist))
             assert K * (x_d - 0.5) == pytest.approx(f, rel=1e-9, abs=1e-9)
             assert np.sign(x_d - 0.5) == np.sign(f)
