@@ -482,6 +482,8 @@ def compare(out: Path, size: Size, key, tb=tbm.Testbed(), seeds: int | None = No
         fitted = fitted0 if (i == 0 and fitted0 is not None) else model_fit(out, size, kf, tb, plot=False)[1]
         r = compare_seed(size, kc, tb, fitted, keep_logs=(i == 0))
         per_seed.append(r)
+        if i == 0:
+            save_session_logs(out, r["session_logs"])
         print(f"phrc compare: seed {i + 1}/{n_seeds} done ({time.perf_counter() - t0:.0f} s)", flush=True)
         (out / "phrc_compare_partial.json").write_text(
             json.dumps(_jsonable({"seeds_done": i + 1, "per_seed": per_seed}))
@@ -497,7 +499,6 @@ def compare(out: Path, size: Size, key, tb=tbm.Testbed(), seeds: int | None = No
         "agents": per_seed[0]["agents"],
         "session_logs": per_seed[0]["session_logs"],
     }
-    save_session_logs(out, res["session_logs"])
     if plot:
         plot_indicators(out, res["stats"])
         plot_session(out, res["session_logs"], tb)
@@ -550,23 +551,35 @@ def table(stats_: dict) -> str:
     return "\n".join(lines)
 
 
-LABELS = {
+LABELS = {  # physical measures of the simulated sessions; the paper's Figs. 8/11/14 are questionnaire ratings
     "mean_abs_force": "mean |f_h| [N] (effort)",
     "peak_abs_force": "peak |f_h| [N]",
     "rms_jerk": "RMS jerk [m/s³] (smoothness)",
-    "oscillations": "extra reversals (stability)",
+    "oscillations": "extra velocity reversals (stability)",
     "setpoint_force_lag": "setpoint-force lag [s] (Fig. 10)",
 }
+INDICATOR_TITLE = (
+    "physical measures, mean over seeds ± 95 % CI (the paper's Figs. 8 / 11 / 14 are questionnaire ratings)"
+)
+
+
+def _canvas(fig):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def plot_indicators(out: Path, stats_: dict):
-    """Fig. 8/11-like: one panel per indicator, bars per variant (mean over seeds, 95 % CI whiskers),
-    no payload (scenario i) and payload (scenario ii) side by side."""
-    import matplotlib.pyplot as plt
+    """Fig. 8/11-like, in physical units: one panel per indicator, bars per variant (mean over seeds,
+    95 % CI whiskers), no payload (scenario i) and payload (scenario ii) side by side; the legend is
+    one row below the panels, outside every axes. Returns the Figure."""
+    from matplotlib.figure import Figure  # no pyplot: the caller's backend (a notebook's inline one) stays
 
     scens = list(stats_)
     names = list(stats_[scens[0]])
-    fig, axs = plt.subplots(1, len(INDICATORS), figsize=(4 * len(INDICATORS), 4))
+    fig = _canvas(Figure(figsize=(4 * len(INDICATORS), 4.6)))
+    axs = fig.subplots(1, len(INDICATORS))
     w = 0.8 / len(names)
     for ax, ind in zip(axs, INDICATORS):
         for j, name in enumerate(names):
@@ -575,70 +588,103 @@ def plot_indicators(out: Path, stats_: dict):
             ax.bar(np.arange(len(scens)) + (j - (len(names) - 1) / 2) * w, m, w, yerr=c, capsize=3, label=name)
         ax.set_xticks(range(len(scens)), scens)
         ax.set_title(LABELS[ind], fontsize=9)
-    axs[0].legend(fontsize=7)
-    fig.suptitle("indicators, mean over seeds ± 95 % CI (cf. Fig. 8 / Fig. 11)")
-    fig.tight_layout()
+    handles, labels = axs[0].get_legend_handles_labels()
+    fig.suptitle(INDICATOR_TITLE, fontsize=10)
+    fig.tight_layout(rect=(0, 0.1, 1, 0.95))
+    fig.legend(handles, labels, loc="lower center", ncol=len(names), fontsize=8, frameon=False)
     fig.savefig(out / "fig8_11_indicators.png", dpi=80)
-    plt.close(fig)
+    return fig
 
 
 def plot_session(out: Path, logs: dict, tb=tbm.Testbed()):
-    """Fig. 10-like: one user's session (seed 0, user 0, no payload) per variant: setpoint and hand
-    position, interaction force, K and ζ."""
-    import matplotlib.pyplot as plt
+    """Fig. 10-like: one user's session (seed 0, user 0, no payload), one row per variant (no overlay):
+    the applied setpoint x_d (1 kHz) with the position x, the hand force, ζ and K on z. Returns the Figure."""
+    from matplotlib.figure import Figure
 
-    fig, axs = plt.subplots(4, 1, figsize=(11, 9), sharex=True)
-    for name, log in logs.items():
+    names = list(logs)
+    fig = _canvas(Figure(figsize=(15, 1.8 * len(names) + 0.8)))
+    axs = fig.subplots(len(names), 4, sharex=True, squeeze=False)
+    for r, name in enumerate(names):
+        log = logs[name]
+        t = np.arange(len(log.ticks.x)) * tb.dt
         t_hl = np.arange(len(log.x_d)) * tb.hl_dt
-        line = axs[0].step(t_hl, log.x_d, where="post", lw=1, label=f"{name} x_d")[0]
-        axs[0].plot(np.arange(len(log.ticks.x)) * tb.dt, log.ticks.x, color=line.get_color(), lw=0.5, ls=":")
-        axs[1].plot(
-            np.arange(len(log.ticks.f_hand)) * tb.dt, log.ticks.f_hand, color=line.get_color(), lw=0.6, label=name
-        )
-        axs[2].step(t_hl, log.stiffness, where="post", color=line.get_color(), lw=1)
-        axs[3].step(t_hl, log.zeta, where="post", color=line.get_color(), lw=1)
-    axs[0].set(ylabel="x_d (steps), x (dotted) [m]")
-    axs[1].set(ylabel="f_hand [N]")
-    axs[2].set(ylabel="K [N/m]")
-    axs[3].set(ylabel="ζ", xlabel="t [s]")
-    axs[0].legend(fontsize=7, ncol=3)
-    fig.suptitle("one session (seed 0, user 0, no payload), cf. Fig. 10")
+        axs[r, 0].plot(t, log.ticks.x_d, "C0", lw=0.8, label="x_d")
+        axs[r, 0].plot(t, log.ticks.x, "k:", lw=0.8, label="x")
+        axs[r, 1].plot(t, log.ticks.f_hand, "C3", lw=0.6)
+        axs[r, 2].step(t_hl, log.zeta, "C2", where="post", lw=1)
+        axs[r, 3].step(t_hl, log.stiffness, "C4", where="post", lw=1)
+        axs[r, 0].set_ylabel(name, fontsize=9)
+    for c, title in enumerate(("x_d (—), x (⋯) [m]", "f_hand [N]", "ζ on z", "K on z [N/m]")):
+        axs[0, c].set_title(title, fontsize=9)
+        axs[-1, c].set_xlabel("t [s]")
+    fig.suptitle("one session (seed 0, user 0, no payload), one row per variant, cf. Fig. 10", fontsize=10)
     fig.tight_layout()
     fig.savefig(out / "fig10_session.png", dpi=80)
-    plt.close(fig)
+    return fig
 
 
 def plot_learning(out: Path, per_seed: list, training: dict | None):
-    """Learning curves: mean |f_h| per pre-training session (nominal user; mean over seeds) per variant,
-    and per training-from-scratch session per user (scenario iii)."""
-    import matplotlib.pyplot as plt
+    """Learning curves, one panel each: mean |f_h| per pre-training session (nominal user), per up-down
+    motion of the population session without payload (online learning on; from `compare` alone), both
+    mean ± sd over seeds per variant, and — when scenario iii ran — per training-from-scratch session
+    per user. Returns the Figure."""
+    from matplotlib.figure import Figure
 
-    fig, axs = plt.subplots(1, 2, figsize=(12, 4))
-    for name in per_seed[0]["pretrain_mean_abs_force"]:
+    n_panels = 2 if training is None else 3
+    fig = _canvas(Figure(figsize=(6 * n_panels, 4)))
+    axs = fig.subplots(1, n_panels)
+    for name in per_seed[0].get("pretrain_mean_abs_force", {}):
         h = np.array([r["pretrain_mean_abs_force"][name] for r in per_seed])
         axs[0].errorbar(np.arange(1, h.shape[1] + 1), h.mean(0), yerr=h.std(0), capsize=2, label=name)
-    axs[0].set(
-        xlabel="pre-training session (nominal user)",
-        ylabel="mean |f_h| [N]",
-        title="pre-training, mean ± sd over seeds",
+    axs[0].set(xlabel="pre-training session (nominal user)", ylabel="mean |f_h| [N]", title="pre-training")
+    scen = per_seed[0].get("scenarios", {}).get("no_payload", {})
+    for name in scen:
+        h = np.array([r["scenarios"]["no_payload"][name]["mean_abs_force_by_motion"] for r in per_seed])
+        axs[1].errorbar(np.arange(1, h.shape[1] + 1), h.mean(0), yerr=h.std(0), capsize=2, label=name)
+    axs[1].set(
+        xlabel="up-down motion of the session",
+        ylabel="population mean |f_h| [N]",
+        title="within the population session (no payload)",
     )
-    axs[0].legend(fontsize=7)
+    for ax in axs[:2]:
+        if ax.has_data():
+            ax.legend(fontsize=7)
     if training is not None:
         hist = np.array(training["mean_abs_force_per_session"])
         minutes = np.arange(1, hist.shape[0] + 1) * training["session_s"] / 60
         for i in range(hist.shape[1]):
-            axs[1].plot(minutes, hist[:, i], marker=".", label=f"user {i}")
+            axs[2].plot(minutes, hist[:, i], marker=".", label=f"user {i}")
         if training.get("reference") is not None:
-            axs[1].axhline(1.1 * training["reference"], color="k", ls="--", lw=0.8, label="1.1 × pre-trained")
-        axs[1].legend(fontsize=7)
-    axs[1].set(
-        xlabel="simulated training time [min]",
-        ylabel="session mean |f_h| [N]",
-        title="Q-LMPVIC from scratch (scenario iii)",
-    )
+            axs[2].axhline(1.1 * training["reference"], color="k", ls="--", lw=0.8, label="1.1 × pre-trained")
+        axs[2].legend(fontsize=7)
+        axs[2].set(
+            xlabel="simulated training time [min]",
+            ylabel="session mean |f_h| [N]",
+            title="Q-LMPVIC from scratch (scenario iii)",
+        )
+    fig.suptitle("learning curves, mean ± sd over seeds", fontsize=10)
     fig.tight_layout()
     fig.savefig(out / "learning_curves.png", dpi=80)
-    plt.close(fig)
+    return fig
+
+
+def replot(out: Path, tb=tbm.Testbed()):
+    """Redraw the comparison figures from a finished (or partial) run's files in `out`: the JSON
+    (phrc_<experiment>.json, else phrc_compare_partial.json) and session_logs.npz."""
+    out = Path(out)
+    for name in ("phrc_compare.json", "phrc_all.json"):
+        if (out / name).exists():
+            res = json.loads((out / name).read_text())
+            cmp, training = res["compare"], res.get("training")
+            break
+    else:
+        part = json.loads((out / "phrc_compare_partial.json").read_text())
+        cmp, training = {"per_seed": part["per_seed"], "stats": statistics(part["per_seed"])}, None
+    plot_indicators(out, cmp["stats"])
+    plot_learning(out, cmp["per_seed"], training)
+    if (out / "session_logs.npz").exists():
+        plot_session(out, load_session_logs(out / "session_logs.npz"), tb)
+    return cmp
 
 
 def training_time(size: Size, key, tb=tbm.Testbed(), reference=None) -> dict:
