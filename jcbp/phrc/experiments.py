@@ -468,6 +468,27 @@ def statistics(seed_results: list) -> dict:
     return out
 
 
+def merge_seed_results(base: list, extra: list, rtol: float = 0.0) -> list:
+    """Per-seed results of two runs with the same seeds and keys (`compare` with the same --seed and
+    size), variants of both in one list, for `statistics`. Every variant present in both must agree
+    user by user on every indicator (to rtol; 0: exactly), which shows the two runs simulated the same
+    users with the same pipeline; else ValueError. `extra`'s entries are kept for the shared ones."""
+    if len(base) < len(extra):
+        raise ValueError(f"merge: base has {len(base)} seeds, extra {len(extra)}")
+    merged = []
+    for i, (b, e) in enumerate(zip(base, extra)):
+        r = {"scenarios": {}}
+        for scen, variants in e["scenarios"].items():
+            for name in set(variants) & set(b["scenarios"][scen]):
+                for ind in INDICATORS:
+                    x, y = b["scenarios"][scen][name][ind]["per_user"], variants[name][ind]["per_user"]
+                    if not np.allclose(x, y, rtol=rtol, atol=0.0):
+                        raise ValueError(f"merge: seed {i} {scen} {name} {ind} differs between the runs")
+            r["scenarios"][scen] = {**b["scenarios"][scen], **variants}
+        merged.append(r)
+    return merged
+
+
 def compare(out: Path, size: Size, key, tb=tbm.Testbed(), seeds: int | None = None, fitted0=None, plot=True) -> dict:
     """`seeds` repetitions of model fit + compare_seed (seed i uses fold_in(key, i); seed 0 may reuse the
     fitted models of `fitted0`), statistics over them, figures; a partial JSON after every seed."""

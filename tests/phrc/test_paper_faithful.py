@@ -217,3 +217,19 @@ def test_sontag_h_depends_on_the_ratio_p2_over_p1_not_on_their_scale():
     base = h(sontag.P1, sontag.P2)
     np.testing.assert_allclose(h(10 * sontag.P1, 10 * sontag.P2), base, rtol=1e-3, atol=1e-6)
     assert np.median(np.abs(h(sontag.P1, 10 * sontag.P2) - base)) > 1e-2 * np.median(np.abs(base))
+
+
+def test_statistics_pairs_with_every_reference_and_merge_checks_shared_variants():
+    def seed(vals):
+        return {"scenarios": {"s": {n: {i: {"per_user": v} for i in experiments.INDICATORS} for n, v in vals.items()}}}
+
+    st = experiments.statistics([seed({"mbrlc": [2.0, 2.0], "fixed": [1.0, 3.0], "q": [1.0, 1.0]})] * 2)
+    assert st["s"]["q"]["mean_abs_force"]["diff_vs_fixed"]["mean"] == pytest.approx(-1.0)
+    assert st["s"]["q"]["mean_abs_force"]["diff_vs_mbrlc"]["mean"] == pytest.approx(-1.0)
+    assert "diff_vs_fixed" not in st["s"]["fixed"]["mean_abs_force"]
+    old = [seed({"mbrlc": [2.0, 2.0], "q_old": [5.0, 6.0]})]
+    new = [seed({"mbrlc": [2.0, 2.0], "fixed": [1.0, 3.0]})]
+    merged = experiments.merge_seed_results(old, new)
+    assert set(merged[0]["scenarios"]["s"]) == {"mbrlc", "q_old", "fixed"}
+    with pytest.raises(ValueError, match="differs"):
+        experiments.merge_seed_results(old, [seed({"mbrlc": [2.0, 2.1]})])
