@@ -111,19 +111,24 @@ def variant_controllers(size: Size, tb: tbm.Testbed) -> dict:
         "mbrlc_hold": m.held(),  # the former baseline: x_d = x held over Δ, K and ζ on z
         "mbrlc_assist": m.assist(),
     }
-    fixed = {"fixed": session.fixed_controller(), "fixed_tick": session.fixed_controller(tick=True)}
+    fixed = {"fixed": False, "fixed_tick": True}  # x_d = x held over Δ / at every tick; "<name>@ζ" sets ζ
     out = {}
     for name in size.variants:
+        base, _, zeta = name.partition("@")
         if name in qv:
             out[name] = ("qlmpvic", session.qlmpvic_controller(qv[name], tb.stiffness), qv[name])
         elif name in mv:
             out[name] = ("mbrlc", session.mbrlc_controller(mv[name]), mv[name])
-        elif name in fixed:
-            out[name] = (None, fixed[name], None)
+        elif base in fixed:
+            try:
+                z = float(zeta) if zeta else tb.damping_ratio
+            except ValueError:
+                raise ValueError(f"variant {name!r}: the damping ratio after '@' must be a number") from None
+            if z <= 0:
+                raise ValueError(f"variant {name!r}: the damping ratio must be > 0")
+            out[name] = (None, session.fixed_controller(z, tb.stiffness, fixed[base]), None)
         else:
-            raise ValueError(f"unknown variant {name!r}; known: {', '.join([*qv, *mv, *fixed])}")
-    if "mbrlc" not in out:
-        raise ValueError("the variants must include 'mbrlc' (the reference of the win fractions)")
+            raise ValueError(f"unknown variant {name!r}; known: {', '.join([*qv, *mv, *fixed])} (fixed@ζ too)")
     return out
 
 
@@ -500,7 +505,10 @@ def compare(out: Path, size: Size, key, tb=tbm.Testbed(), seeds: int | None = No
     for i in range(n_seeds):
         ki = jax.random.fold_in(key, i)
         kf, kc = jax.random.split(ki)
-        fitted = fitted0 if (i == 0 and fitted0 is not None) else model_fit(out, size, kf, tb, plot=False)[1]
+        if not any(fam for fam, _, _ in variant_controllers(size, tb).values()):
+            fitted = {}  # nothing learns: no model to fit
+        else:
+            fitted = fitted0 if (i == 0 and fitted0 is not None) else model_fit(out, size, kf, tb, plot=False)[1]
         r = compare_seed(size, kc, tb, fitted, keep_logs=(i == 0))
         per_seed.append(r)
         if i == 0:
@@ -763,7 +771,7 @@ def run(
     seeds: int | None = None,
     variants: tuple | None = None,
 ) -> dict:
-    """`variants` (names of variant_controllers) replaces the size's list; it must include "mbrlc"."""
+    """`variants` (names of variant_controllers) replaces the size's list."""
     if experiment not in EXPERIMENTS:
         raise ValueError(f"unknown phrc experiment {experiment!r}; known: {', '.join(EXPERIMENTS)}")
     if size not in SIZES:
@@ -771,7 +779,7 @@ def run(
     sz = SIZES[size]
     if variants is not None:
         sz = dataclasses.replace(sz, variants=tuple(variants))
-        variant_controllers(sz, tbm.Testbed())  # unknown names and a missing "mbrlc" fail here, before any work
+        variant_controllers(sz, tbm.Testbed())  # unknown names fail here, before any work
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     key = jax.random.PRNGKey(seed)
@@ -819,7 +827,7 @@ def add_arguments(p: argparse.ArgumentParser):
     p.add_argument(
         "--variants",
         default=None,
-        help="comma-separated variants to compare (default: the size's list; must include mbrlc)",
+        help="comma-separated variants to compare (default: the size's list; fixed@0.3: fixed with ζ = 0.3)",
     )
 
 

@@ -152,3 +152,20 @@ def test_fixed_tick_controller_cancels_the_spring():
     x_prev = np.concatenate([[human.WALL_LOW], np.asarray(log.ticks.x[:-1])])
     np.testing.assert_allclose(log.ticks.x_d, np.clip(x_prev, TB.wall_low, TB.wall_high), atol=EXACT)
     assert np.ptp(log.ticks.x_d) > 0.01  # [m] it moved
+
+
+def test_variant_names_select_the_controllers():
+    from jcbp.phrc import experiments
+
+    size = dataclasses.replace(
+        experiments.SIZES["small"], variants=("mbrlc", "mbrlc_z", "mbrlc_hold", "fixed", "fixed_tick@0.3")
+    )
+    v = experiments.variant_controllers(size, TB)
+    assert v["mbrlc"][2].impedance_axis == "rotation" and v["mbrlc_z"][2].impedance_axis == "z"
+    assert v["mbrlc_hold"][2].setpoint_rate == "hold" and v["mbrlc"][1].tick_gain == -0.1
+    assert v["fixed"][1].tick_gain is None and v["fixed_tick@0.3"][1].tick_gain == 0.0
+    z = jnp.array([0.0, 0.4, 3.0])
+    assert float(v["fixed_tick@0.3"][1].act(None, z, None)[1]) == pytest.approx(0.3)
+    for bad in ("fixed@x", "fixed@-1", "mbrlc_fast"):
+        with pytest.raises(ValueError, match="variant"):
+            experiments.variant_controllers(dataclasses.replace(size, variants=(bad,)), TB)
