@@ -75,7 +75,7 @@ SIZES = {
 }
 
 AUTHORS_BAND = ((0.48, 2.0), (0.52, 3.0))  # the clip of h in the authors' public code (h₁ [m], h₂)
-REFERENCES = ("mbrlc", "fixed", "fixed_tick")  # paired differences diff_vs_<ref> in statistics()
+REFERENCES = ("mbrlc", "fixed", "fixed_tick", "fixed_tick@0.3")  # paired differences diff_vs_<ref> in statistics()
 INDICATORS = ("mean_abs_force", "peak_abs_force", "rms_jerk", "oscillations", "setpoint_force_lag")
 
 
@@ -492,6 +492,35 @@ def merge_seed_results(base: list, extra: list, rtol: float = 0.0) -> list:
             r["scenarios"][scen] = {**b["scenarios"][scen], **variants}
         merged.append(r)
     return merged
+
+
+def load_per_seed(path: Path, rename: dict | None = None) -> list:
+    """The per-seed results of a run's JSON (phrc_compare/all.json, a partial JSON, or a compare dict
+    written by hand), variants renamed by `rename` (old → new)."""
+    d = json.loads(Path(path).read_text())
+    per = d["compare"]["per_seed"] if "compare" in d else d["per_seed"]
+    rename = rename or {}
+    return [
+        {"scenarios": {sc: {rename.get(n, n): v for n, v in vs.items()} for sc, vs in r["scenarios"].items()}}
+        for r in per
+    ]
+
+
+def merge_runs(out: Path, runs: list) -> dict:
+    """Join runs [(json path, rename)] with `merge_seed_results` (the seeds all share), write
+    `phrc_merged.json` (stats, table) and the indicator figure to `out`; returns the stats."""
+    per = load_per_seed(*runs[0])
+    for path, rename in runs[1:]:
+        other = load_per_seed(path, rename)
+        n = min(len(per), len(other))
+        per = merge_seed_results(per[:n], other[:n])
+    st = statistics(per)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    res = {"runs": [[str(p), r] for p, r in runs], "seeds": len(per), "stats": st, "table": table(st)}
+    (out / "phrc_merged.json").write_text(json.dumps(_jsonable(res), indent=1))
+    plot_indicators(out, st)
+    return st
 
 
 def compare(out: Path, size: Size, key, tb=tbm.Testbed(), seeds: int | None = None, fitted0=None, plot=True) -> dict:

@@ -233,3 +233,20 @@ def test_statistics_pairs_with_every_reference_and_merge_checks_shared_variants(
     assert set(merged[0]["scenarios"]["s"]) == {"mbrlc", "q_old", "fixed"}
     with pytest.raises(ValueError, match="differs"):
         experiments.merge_seed_results(old, [seed({"mbrlc": [2.0, 2.1]})])
+
+
+def test_merge_runs_renames_checks_and_writes(tmp_path):
+    import json
+
+    def run(vals):
+        scen = {n: {i: {"per_user": v} for i in experiments.INDICATORS} for n, v in vals.items()}
+        return {"per_seed": [{"scenarios": {"no_payload": scen, "payload": scen}}] * 2}
+
+    (tmp_path / "a.json").write_text(json.dumps(run({"mbrlc": [9.0, 9.0], "fixed": [1.0, 3.0], "q": [1.0, 2.0]})))
+    (tmp_path / "b.json").write_text(json.dumps(run({"mbrlc": [2.0, 2.0], "fixed": [1.0, 3.0]})))
+    st = experiments.merge_runs(tmp_path, [(tmp_path / "a.json", {"mbrlc": "mbrlc_old"}), (tmp_path / "b.json", None)])
+    assert set(st["no_payload"]) == {"mbrlc_old", "fixed", "q", "mbrlc"}
+    assert st["no_payload"]["q"]["mean_abs_force"]["diff_vs_mbrlc"]["mean"] == pytest.approx(-0.5)
+    assert (tmp_path / "phrc_merged.json").exists() and (tmp_path / "fig8_11_indicators.png").exists()
+    with pytest.raises(ValueError, match="differs"):  # without the rename the two "mbrlc" disagree
+        experiments.merge_runs(tmp_path, [(tmp_path / "a.json", None), (tmp_path / "b.json", None)])
