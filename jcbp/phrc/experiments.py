@@ -1,8 +1,11 @@
-"""Experiments of issues 8 and 16 (CLI `jcbp phrc <experiment>`): Sontag fields (Fig. 2-4), model fit
-(Fig. 6-7), Q-LMPVIC vs MBRLC over a simulated population with and without payload, repeated over seeds
-(effort, jerk, setpoint-force lag (Fig. 10), oscillations; mean ± 95 % CI over seeds and per-user win
-fractions against MBRLC), training time from scratch. Every run writes a JSON of all numbers and PNG
-figures (Fig. 8/11-like bars, a Fig. 10-like session, learning curves, Sontag fields) to `out`.
+"""Experiments of issues 8, 16 and 35 (CLI `jcbp phrc <experiment>`): Sontag fields (Fig. 2-4), model fit
+(Fig. 6-7), Q-LMPVIC and its variants vs MBRLC as the authors run it (mbrlc.py), its former 167 ms hold
+and the fixed-impedance controllers over a simulated population with and without payload, repeated over
+seeds (effort, peak force, jerk, setpoint-force lag (Fig. 10), extra reversals, the Lyapunov-box coverage
+of the applied action; mean ± 95 % CI over seeds, per-user win fractions against MBRLC, paired
+differences to the references), training time from scratch. Every run writes a JSON of all numbers and
+PNG figures (Fig. 8/11-like bars of physical measures, a Fig. 10-like session, learning curves, Sontag
+fields) to `out`; `merge_runs` joins runs that share seeds and keys.
 
 Sizes: `small` (tests, notebook: tiny nets, few users/motions, 2 seeds), `cpu` (5 seeds × 20 users × 10
 motions with reduced model nets, what this repository's CPU numbers come from), `full` (Tab. 1 sizes
