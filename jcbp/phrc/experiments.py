@@ -1,8 +1,11 @@
-"""Experiments of issues 8 and 16 (CLI `jcbp phrc <experiment>`): Sontag fields (Fig. 2-4), model fit
-(Fig. 6-7), Q-LMPVIC vs MBRLC over a simulated population with and without payload, repeated over seeds
-(effort, jerk, setpoint-force lag (Fig. 10), oscillations; mean ± 95 % CI over seeds and per-user win
-fractions against MBRLC), training time from scratch. Every run writes a JSON of all numbers and PNG
-figures (Fig. 8/11-like bars, a Fig. 10-like session, learning curves, Sontag fields) to `out`.
+"""Experiments of issues 8, 16 and 35 (CLI `jcbp phrc <experiment>`): Sontag fields (Fig. 2-4), model fit
+(Fig. 6-7), Q-LMPVIC and its variants vs MBRLC as the authors run it (mbrlc.py), its former 167 ms hold
+and the fixed-impedance controllers over a simulated population with and without payload, repeated over
+seeds (effort, peak force, jerk, setpoint-force lag (Fig. 10), extra reversals, the Lyapunov-box coverage
+of the applied action; mean ± 95 % CI over seeds, per-user win fractions against MBRLC, paired
+differences to the references), training time from scratch. Every run writes a JSON of all numbers and
+PNG figures (Fig. 8/11-like bars of physical measures, a Fig. 10-like session, learning curves, Sontag
+fields) to `out`; `merge_runs` joins runs that share seeds and keys.
 
 Sizes: `small` (tests, notebook: tiny nets, few users/motions, 2 seeds), `cpu` (5 seeds × 20 users × 10
 motions with reduced model nets, what this repository's CPU numbers come from), `full` (Tab. 1 sizes
@@ -47,8 +50,10 @@ class Size:
         "qlmpvic_no_lyapunov",
         "qlmpvic_band",
         "mbrlc",
-        "mbrlc_assist",
+        "mbrlc_z",
+        "mbrlc_hold",
         "fixed",
+        "fixed_tick",
     )
 
 
@@ -73,6 +78,7 @@ SIZES = {
 }
 
 AUTHORS_BAND = ((0.48, 2.0), (0.52, 3.0))  # the clip of h in the authors' public code (h₁ [m], h₂)
+REFERENCES = ("mbrlc", "fixed", "fixed_tick", "fixed_tick@0.3")  # paired differences diff_vs_<ref> in statistics()
 INDICATORS = ("mean_abs_force", "peak_abs_force", "rms_jerk", "oscillations", "setpoint_force_lag")
 
 
@@ -102,19 +108,30 @@ def variant_controllers(size: Size, tb: tbm.Testbed) -> dict:
         "qlmpvic_no_lyapunov": dataclasses.replace(q, lyapunov=False),
         "qlmpvic_band": dataclasses.replace(q, sontag_band=AUTHORS_BAND),
     }
-    mv = {"mbrlc": m, "mbrlc_assist": m.assist()}
+    mv = {
+        "mbrlc": m,  # the authors' code: x_d = x - 0.1 f_h / K at 1 kHz, K and ζ on a rotation axis
+        "mbrlc_z": dataclasses.replace(m, impedance_axis="z"),  # the same, K and ζ on z (the paper's text)
+        "mbrlc_hold": m.held(),  # the former baseline: x_d = x held over Δ, K and ζ on z
+        "mbrlc_assist": m.assist(),
+    }
+    fixed = {"fixed": False, "fixed_tick": True}  # x_d = x held over Δ / at every tick; "<name>@ζ" sets ζ
     out = {}
     for name in size.variants:
+        base, _, zeta = name.partition("@")
         if name in qv:
             out[name] = ("qlmpvic", session.qlmpvic_controller(qv[name], tb.stiffness), qv[name])
         elif name in mv:
             out[name] = ("mbrlc", session.mbrlc_controller(mv[name]), mv[name])
-        elif name == "fixed":
-            out[name] = (None, session.fixed_controller(), None)
+        elif base in fixed:
+            try:
+                z = float(zeta) if zeta else tb.damping_ratio
+            except ValueError:
+                raise ValueError(f"variant {name!r}: the damping ratio after '@' must be a number") from None
+            if z <= 0:
+                raise ValueError(f"variant {name!r}: the damping ratio must be > 0")
+            out[name] = (None, session.fixed_controller(z, tb.stiffness, fixed[base]), None)
         else:
-            raise ValueError(f"unknown variant {name!r}; known: {', '.join([*qv, *mv, 'fixed'])}")
-    if "mbrlc" not in out:
-        raise ValueError("the variants must include 'mbrlc' (the reference of the win fractions)")
+            raise ValueError(f"unknown variant {name!r}; known: {', '.join([*qv, *mv, *fixed])} (fixed@ζ too)")
     return out
 
 
@@ -183,9 +200,9 @@ def _population_run(tb, ctrl, cstates, users, key, n_blocks, learn, motions, bat
     )
 
 
-def explore(tb, impedance, u_min, u_max, users, key, motions, n_h=5):
+def explore(tb, impedance, u_min, u_max, users, key, motions, n_h=5, tick_gain=None):
     """Transitions from random-input sessions (data for the model pre-fit): z, u, z_next (N, ·)."""
-    ctrl = session.random_controller(u_min, u_max, impedance, n_h)
+    ctrl = session.random_controller(u_min, u_max, impedance, n_h, tick_gain)
     dur = float(hm.max_session_duration(motions))
     nb = session.n_blocks_for(tb, n_h, dur)
     _, log, _ = _population_run(tb, ctrl, None, users, key, nb, False, motions, False)
@@ -250,8 +267,8 @@ def model_fit(out: Path, size: Size, key, tb=tbm.Testbed(), plot=True) -> tuple[
         "qlmpvic_test_loss": [float(qte[0]), float(qte[-1])],
     }
     for name, mc in mconfs.items():
-        m_imp = lambda u, z, mc=mc: (mbrlc.setpoint(z, u[0], mc), u[0], u[1])  # noqa: E731
-        mdata = explore(tb, m_imp, mc.u_min, mc.u_max, users, k[2], size.motions)
+        m_imp = lambda u, z, mc=mc: mbrlc.impedance(u, z, mc)  # noqa: E731
+        mdata = explore(tb, m_imp, mc.u_min, mc.u_max, users, k[2], size.motions, tick_gain=mc.tick_gain)
         ma = mbrlc.init(k[3], mc)
         ma_q = qlmpvic.Agent(ma.model, ma.model_opt, qa.actor, qa.actor_opt, qa.critic, qa.critic_opt, ma.norm)
         ma_q, mtr, mte, _ = fit(ma_q, mdata, k[5], qc, size.fit_epochs)
@@ -310,6 +327,14 @@ def _metrics_all(log, users, tb, motions):
         h = jax.tree_util.tree_map(lambda l: l[i], users)
         rows.append(metrics.session_metrics(li, tb.dt, tb.hl_dt, float(hm.session_duration(h, motions)), motions))
     return rows
+
+
+def _force_by_motion(log, users, tb, motions) -> list:
+    """Population mean |f_hand| per up-down motion of the session (online learning on). (motions,)"""
+    f = np.asarray(log.ticks.f_hand)
+    dur = np.asarray(hm.session_duration(users, motions))  # (users,)
+    rows = [metrics.force_by_window(f[i], tb.dt, float(dur[i]), motions) for i in range(f.shape[0])]
+    return np.mean(rows, 0).tolist()
 
 
 def _summary(rows):
@@ -384,6 +409,7 @@ def compare_seed(size: Size, key, tb=tbm.Testbed(), fitted=None, keep_logs: bool
             _, log, info = _population_run(tb, ctrl, agents[name], users, k[4], nb, True, size.motions, False)
             jax.block_until_ready(log)
             scen[name] = {"wall_s": time.perf_counter() - t0, **_summary(_metrics_all(log, users, tb, size.motions))}
+            scen[name]["mean_abs_force_by_motion"] = _force_by_motion(log, users, tb, size.motions)
             if "finite" in info:  # training blocks whose update (model, critic, actor, CEM) was non-finite
                 bad = np.asarray(~info["finite"])
                 scen[name]["nonfinite_blocks"] = bad.reshape(bad.shape[0] * bad.shape[1], -1).sum(0).tolist()
@@ -396,6 +422,7 @@ def compare_seed(size: Size, key, tb=tbm.Testbed(), fitted=None, keep_logs: bool
                     )
                 )
                 scen[name]["lyapunov_box_collapsed_frac"] = box_collapsed_fraction(log.box)
+                scen[name]["applied_in_box_frac"] = metrics.applied_in_box_fraction(log.u, log.box)
             if keep_logs and not payload:
                 logs[name] = jax.tree_util.tree_map(lambda l: np.asarray(l[0]), log)  # user 0
         res["scenarios"][scen_name] = scen
@@ -416,28 +443,87 @@ def _ci95(x):
 def statistics(seed_results: list) -> dict:
     """Over seeds, per scenario, variant and indicator: population mean ± 95 % CI (the seed is the
     independent unit: users of one seed share its trained agents), the per-user win fraction against
-    MBRLC (the same user and session keys; ties do not count as wins) and the paired difference to MBRLC."""
+    MBRLC (the same user and session keys; ties do not count as wins) and the paired differences to every
+    reference variant present (REFERENCES: MBRLC and the fixed-impedance controllers), `diff_vs_<ref>`."""
     out = {}
     for scen in seed_results[0]["scenarios"]:
         out[scen] = {}
-        for name in seed_results[0]["scenarios"][scen]:
+        names = list(seed_results[0]["scenarios"][scen])
+        for name in names:
             row = {}
             for ind in INDICATORS:
                 per = [r["scenarios"][scen][name][ind]["per_user"] for r in seed_results]
-                ref = [r["scenarios"][scen]["mbrlc"][ind]["per_user"] for r in seed_results]
                 row[ind] = _ci95([np.mean(p) for p in per])
-                if name != "mbrlc":
-                    row[ind]["win_frac_vs_mbrlc"] = _ci95(
-                        [np.mean(np.array(p) < np.array(q)) for p, q in zip(per, ref)]
-                    )
-                    row[ind]["diff_vs_mbrlc"] = _ci95([np.mean(p) - np.mean(q) for p, q in zip(per, ref)])
+                for rname in REFERENCES:
+                    if rname == name or rname not in names:
+                        continue
+                    ref = [r["scenarios"][scen][rname][ind]["per_user"] for r in seed_results]
+                    if rname == "mbrlc":
+                        row[ind]["win_frac_vs_mbrlc"] = _ci95(
+                            [np.mean(np.array(p) < np.array(q)) for p, q in zip(per, ref)]
+                        )
+                    row[ind][f"diff_vs_{rname}"] = _ci95([np.mean(p) - np.mean(q) for p, q in zip(per, ref)])
             if "lyapunov_box_collapsed_frac" in seed_results[0]["scenarios"][scen][name]:
                 row["lyapunov_box_collapsed_frac"] = [
                     _ci95([r["scenarios"][scen][name]["lyapunov_box_collapsed_frac"][i] for r in seed_results])
                     for i in range(2)
                 ]
+            if "applied_in_box_frac" in seed_results[0]["scenarios"][scen][name]:
+                row["applied_in_box_frac"] = _ci95(
+                    [r["scenarios"][scen][name]["applied_in_box_frac"]["both"] for r in seed_results]
+                )
             out[scen][name] = row
     return out
+
+
+def merge_seed_results(base: list, extra: list, rtol: float = 0.0) -> list:
+    """Per-seed results of two runs with the same seeds and keys (`compare` with the same --seed and
+    size), variants of both in one list, for `statistics`. Every variant present in both must agree
+    user by user on every indicator (to rtol; 0: exactly), which shows the two runs simulated the same
+    users with the same pipeline; else ValueError. `extra`'s entries are kept for the shared ones."""
+    if len(base) < len(extra):
+        raise ValueError(f"merge: base has {len(base)} seeds, extra {len(extra)}")
+    merged = []
+    for i, (b, e) in enumerate(zip(base, extra)):
+        r = {"scenarios": {}}
+        for scen, variants in e["scenarios"].items():
+            for name in set(variants) & set(b["scenarios"][scen]):
+                for ind in INDICATORS:
+                    x, y = b["scenarios"][scen][name][ind]["per_user"], variants[name][ind]["per_user"]
+                    if not np.allclose(x, y, rtol=rtol, atol=0.0):
+                        raise ValueError(f"merge: seed {i} {scen} {name} {ind} differs between the runs")
+            r["scenarios"][scen] = {**b["scenarios"][scen], **variants}
+        merged.append(r)
+    return merged
+
+
+def load_per_seed(path: Path, rename: dict | None = None) -> list:
+    """The per-seed results of a run's JSON (phrc_compare/all.json, a partial JSON, or a compare dict
+    written by hand), variants renamed by `rename` (old → new)."""
+    d = json.loads(Path(path).read_text())
+    per = d["compare"]["per_seed"] if "compare" in d else d["per_seed"]
+    rename = rename or {}
+    return [
+        {"scenarios": {sc: {rename.get(n, n): v for n, v in vs.items()} for sc, vs in r["scenarios"].items()}}
+        for r in per
+    ]
+
+
+def merge_runs(out: Path, runs: list) -> dict:
+    """Join runs [(json path, rename)] with `merge_seed_results` (the seeds all share), write
+    `phrc_merged.json` (stats, table) and the indicator figure to `out`; returns the stats."""
+    per = load_per_seed(*runs[0])
+    for path, rename in runs[1:]:
+        other = load_per_seed(path, rename)
+        n = min(len(per), len(other))
+        per = merge_seed_results(per[:n], other[:n])
+    st = statistics(per)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    res = {"runs": [[str(p), r] for p, r in runs], "seeds": len(per), "stats": st, "table": table(st)}
+    (out / "phrc_merged.json").write_text(json.dumps(_jsonable(res), indent=1))
+    plot_indicators(out, st)
+    return st
 
 
 def compare(out: Path, size: Size, key, tb=tbm.Testbed(), seeds: int | None = None, fitted0=None, plot=True) -> dict:
@@ -451,9 +537,14 @@ def compare(out: Path, size: Size, key, tb=tbm.Testbed(), seeds: int | None = No
     for i in range(n_seeds):
         ki = jax.random.fold_in(key, i)
         kf, kc = jax.random.split(ki)
-        fitted = fitted0 if (i == 0 and fitted0 is not None) else model_fit(out, size, kf, tb, plot=False)[1]
+        if not any(fam for fam, _, _ in variant_controllers(size, tb).values()):
+            fitted = {}  # nothing learns: no model to fit
+        else:
+            fitted = fitted0 if (i == 0 and fitted0 is not None) else model_fit(out, size, kf, tb, plot=False)[1]
         r = compare_seed(size, kc, tb, fitted, keep_logs=(i == 0))
         per_seed.append(r)
+        if i == 0:
+            save_session_logs(out, r["session_logs"])
         print(f"phrc compare: seed {i + 1}/{n_seeds} done ({time.perf_counter() - t0:.0f} s)", flush=True)
         (out / "phrc_compare_partial.json").write_text(
             json.dumps(_jsonable({"seeds_done": i + 1, "per_seed": per_seed}))
@@ -475,37 +566,81 @@ def compare(out: Path, size: Size, key, tb=tbm.Testbed(), seeds: int | None = No
     return res
 
 
+SESSION_FIELDS = ("x_d", "stiffness", "zeta", "u")
+TICK_FIELDS = ("x", "f_hand", "x_d")
+
+
+def save_session_logs(out: Path, logs: dict):
+    """The Fig. 10 session logs (seed 0, user 0) as `session_logs.npz`, so the figure can be redrawn
+    without the run (`load_session_logs`)."""
+    arrays = {f"{n}/{f}": np.asarray(getattr(log, f)) for n, log in logs.items() for f in SESSION_FIELDS}
+    arrays.update({f"{n}/ticks.{f}": np.asarray(getattr(log.ticks, f)) for n, log in logs.items() for f in TICK_FIELDS})
+    np.savez_compressed(out / "session_logs.npz", **arrays)
+
+
+def load_session_logs(path: Path) -> dict:
+    """name → a namespace with the fields of SESSION_FIELDS and ticks.TICK_FIELDS (what plot_session reads)."""
+    from types import SimpleNamespace
+
+    d = np.load(path)
+    names = dict.fromkeys(k.split("/")[0] for k in d.files)
+    return {
+        n: SimpleNamespace(
+            **{f: d[f"{n}/{f}"] for f in SESSION_FIELDS},
+            ticks=SimpleNamespace(**{f: d[f"{n}/ticks.{f}"] for f in TICK_FIELDS}),
+        )
+        for n in names
+    }
+
+
 def table(stats_: dict) -> str:
-    """The comparison as text: mean ± 95 % CI over seeds, and the per-user win fraction against MBRLC."""
+    """The comparison as text: mean ± 95 % CI over seeds, the per-user win fraction against MBRLC and
+    (Q-LMPVIC variants) the fraction of steps whose applied action lies in the Lyapunov box Ū of (87)."""
     lines = [
-        f"{'scenario':10s} {'variant':20s} " + " ".join(f"{i:>22s}" for i in INDICATORS) + f" {'win|f| vs MBRLC':>16s}"
+        f"{'scenario':10s} {'variant':20s} "
+        + " ".join(f"{i:>22s}" for i in INDICATORS)
+        + f" {'win|f| vs MBRLC':>16s} {'applied in Ū':>16s}"
     ]
     for scen, sc in stats_.items():
         for name, row in sc.items():
             cells = " ".join(f"{row[i]['mean']:12.4g} ± {row[i]['ci95']:<7.3g}" for i in INDICATORS)
             w = row["mean_abs_force"].get("win_frac_vs_mbrlc")
             wins = f"{w['mean']:8.2f} ± {w['ci95']:<5.2f}" if w else f"{'—':>16s}"
-            lines.append(f"{scen:10s} {name:20s} {cells} {wins}")
+            c = row.get("applied_in_box_frac")
+            cov = f"{c['mean']:8.3f} ± {c['ci95']:<5.3f}" if c else f"{'—':>16s}"
+            lines.append(f"{scen:10s} {name:20s} {cells} {wins} {cov}")
     return "\n".join(lines)
 
 
-LABELS = {
+LABELS = {  # physical measures of the simulated sessions; the paper's Figs. 8/11/14 are questionnaire ratings
     "mean_abs_force": "mean |f_h| [N] (effort)",
     "peak_abs_force": "peak |f_h| [N]",
     "rms_jerk": "RMS jerk [m/s³] (smoothness)",
-    "oscillations": "extra reversals (stability)",
+    "oscillations": "extra velocity reversals (stability)",
     "setpoint_force_lag": "setpoint-force lag [s] (Fig. 10)",
 }
+INDICATOR_TITLE = (
+    "physical measures, mean over seeds ± 95 % CI (the paper's Figs. 8 / 11 / 14 are questionnaire ratings)"
+)
+
+
+def _canvas(fig):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def plot_indicators(out: Path, stats_: dict):
-    """Fig. 8/11-like: one panel per indicator, bars per variant (mean over seeds, 95 % CI whiskers),
-    no payload (scenario i) and payload (scenario ii) side by side."""
-    import matplotlib.pyplot as plt
+    """Fig. 8/11-like, in physical units: one panel per indicator, bars per variant (mean over seeds,
+    95 % CI whiskers), no payload (scenario i) and payload (scenario ii) side by side; the legend is
+    one row below the panels, outside every axes. Returns the Figure."""
+    from matplotlib.figure import Figure  # no pyplot: the caller's backend (a notebook's inline one) stays
 
     scens = list(stats_)
     names = list(stats_[scens[0]])
-    fig, axs = plt.subplots(1, len(INDICATORS), figsize=(4 * len(INDICATORS), 4))
+    fig = _canvas(Figure(figsize=(4 * len(INDICATORS), 4.6)))
+    axs = fig.subplots(1, len(INDICATORS))
     w = 0.8 / len(names)
     for ax, ind in zip(axs, INDICATORS):
         for j, name in enumerate(names):
@@ -514,70 +649,103 @@ def plot_indicators(out: Path, stats_: dict):
             ax.bar(np.arange(len(scens)) + (j - (len(names) - 1) / 2) * w, m, w, yerr=c, capsize=3, label=name)
         ax.set_xticks(range(len(scens)), scens)
         ax.set_title(LABELS[ind], fontsize=9)
-    axs[0].legend(fontsize=7)
-    fig.suptitle("indicators, mean over seeds ± 95 % CI (cf. Fig. 8 / Fig. 11)")
-    fig.tight_layout()
+    handles, labels = axs[0].get_legend_handles_labels()
+    fig.suptitle(INDICATOR_TITLE, fontsize=10)
+    fig.tight_layout(rect=(0, 0.1, 1, 0.95))
+    fig.legend(handles, labels, loc="lower center", ncol=len(names), fontsize=8, frameon=False)
     fig.savefig(out / "fig8_11_indicators.png", dpi=80)
-    plt.close(fig)
+    return fig
 
 
 def plot_session(out: Path, logs: dict, tb=tbm.Testbed()):
-    """Fig. 10-like: one user's session (seed 0, user 0, no payload) per variant: setpoint and hand
-    position, interaction force, K and ζ."""
-    import matplotlib.pyplot as plt
+    """Fig. 10-like: one user's session (seed 0, user 0, no payload), one row per variant (no overlay):
+    the applied setpoint x_d (1 kHz) with the position x, the hand force, ζ and K on z. Returns the Figure."""
+    from matplotlib.figure import Figure
 
-    fig, axs = plt.subplots(4, 1, figsize=(11, 9), sharex=True)
-    for name, log in logs.items():
+    names = list(logs)
+    fig = _canvas(Figure(figsize=(15, 1.8 * len(names) + 0.8)))
+    axs = fig.subplots(len(names), 4, sharex=True, squeeze=False)
+    for r, name in enumerate(names):
+        log = logs[name]
+        t = np.arange(len(log.ticks.x)) * tb.dt
         t_hl = np.arange(len(log.x_d)) * tb.hl_dt
-        line = axs[0].step(t_hl, log.x_d, where="post", lw=1, label=f"{name} x_d")[0]
-        axs[0].plot(np.arange(len(log.ticks.x)) * tb.dt, log.ticks.x, color=line.get_color(), lw=0.5, ls=":")
-        axs[1].plot(
-            np.arange(len(log.ticks.f_hand)) * tb.dt, log.ticks.f_hand, color=line.get_color(), lw=0.6, label=name
-        )
-        axs[2].step(t_hl, log.stiffness, where="post", color=line.get_color(), lw=1)
-        axs[3].step(t_hl, log.zeta, where="post", color=line.get_color(), lw=1)
-    axs[0].set(ylabel="x_d (steps), x (dotted) [m]")
-    axs[1].set(ylabel="f_hand [N]")
-    axs[2].set(ylabel="K [N/m]")
-    axs[3].set(ylabel="ζ", xlabel="t [s]")
-    axs[0].legend(fontsize=7, ncol=3)
-    fig.suptitle("one session (seed 0, user 0, no payload), cf. Fig. 10")
+        axs[r, 0].plot(t, log.ticks.x_d, "C0", lw=0.8, label="x_d")
+        axs[r, 0].plot(t, log.ticks.x, "k:", lw=0.8, label="x")
+        axs[r, 1].plot(t, log.ticks.f_hand, "C3", lw=0.6)
+        axs[r, 2].step(t_hl, log.zeta, "C2", where="post", lw=1)
+        axs[r, 3].step(t_hl, log.stiffness, "C4", where="post", lw=1)
+        axs[r, 0].set_ylabel(name, fontsize=9)
+    for c, title in enumerate(("x_d (—), x (⋯) [m]", "f_hand [N]", "ζ on z", "K on z [N/m]")):
+        axs[0, c].set_title(title, fontsize=9)
+        axs[-1, c].set_xlabel("t [s]")
+    fig.suptitle("one session (seed 0, user 0, no payload), one row per variant, cf. Fig. 10", fontsize=10)
     fig.tight_layout()
     fig.savefig(out / "fig10_session.png", dpi=80)
-    plt.close(fig)
+    return fig
 
 
 def plot_learning(out: Path, per_seed: list, training: dict | None):
-    """Learning curves: mean |f_h| per pre-training session (nominal user; mean over seeds) per variant,
-    and per training-from-scratch session per user (scenario iii)."""
-    import matplotlib.pyplot as plt
+    """Learning curves, one panel each: mean |f_h| per pre-training session (nominal user), per up-down
+    motion of the population session without payload (online learning on; from `compare` alone), both
+    mean ± sd over seeds per variant, and — when scenario iii ran — per training-from-scratch session
+    per user. Returns the Figure."""
+    from matplotlib.figure import Figure
 
-    fig, axs = plt.subplots(1, 2, figsize=(12, 4))
-    for name in per_seed[0]["pretrain_mean_abs_force"]:
+    n_panels = 2 if training is None else 3
+    fig = _canvas(Figure(figsize=(6 * n_panels, 4)))
+    axs = fig.subplots(1, n_panels)
+    for name in per_seed[0].get("pretrain_mean_abs_force", {}):
         h = np.array([r["pretrain_mean_abs_force"][name] for r in per_seed])
         axs[0].errorbar(np.arange(1, h.shape[1] + 1), h.mean(0), yerr=h.std(0), capsize=2, label=name)
-    axs[0].set(
-        xlabel="pre-training session (nominal user)",
-        ylabel="mean |f_h| [N]",
-        title="pre-training, mean ± sd over seeds",
+    axs[0].set(xlabel="pre-training session (nominal user)", ylabel="mean |f_h| [N]", title="pre-training")
+    scen = per_seed[0].get("scenarios", {}).get("no_payload", {})
+    for name in scen:
+        h = np.array([r["scenarios"]["no_payload"][name]["mean_abs_force_by_motion"] for r in per_seed])
+        axs[1].errorbar(np.arange(1, h.shape[1] + 1), h.mean(0), yerr=h.std(0), capsize=2, label=name)
+    axs[1].set(
+        xlabel="up-down motion of the session",
+        ylabel="population mean |f_h| [N]",
+        title="within the population session (no payload)",
     )
-    axs[0].legend(fontsize=7)
+    for ax in axs[:2]:
+        if ax.has_data():
+            ax.legend(fontsize=7)
     if training is not None:
         hist = np.array(training["mean_abs_force_per_session"])
         minutes = np.arange(1, hist.shape[0] + 1) * training["session_s"] / 60
         for i in range(hist.shape[1]):
-            axs[1].plot(minutes, hist[:, i], marker=".", label=f"user {i}")
+            axs[2].plot(minutes, hist[:, i], marker=".", label=f"user {i}")
         if training.get("reference") is not None:
-            axs[1].axhline(1.1 * training["reference"], color="k", ls="--", lw=0.8, label="1.1 × pre-trained")
-        axs[1].legend(fontsize=7)
-    axs[1].set(
-        xlabel="simulated training time [min]",
-        ylabel="session mean |f_h| [N]",
-        title="Q-LMPVIC from scratch (scenario iii)",
-    )
+            axs[2].axhline(1.1 * training["reference"], color="k", ls="--", lw=0.8, label="1.1 × pre-trained")
+        axs[2].legend(fontsize=7)
+        axs[2].set(
+            xlabel="simulated training time [min]",
+            ylabel="session mean |f_h| [N]",
+            title="Q-LMPVIC from scratch (scenario iii)",
+        )
+    fig.suptitle("learning curves, mean ± sd over seeds", fontsize=10)
     fig.tight_layout()
     fig.savefig(out / "learning_curves.png", dpi=80)
-    plt.close(fig)
+    return fig
+
+
+def replot(out: Path, tb=tbm.Testbed()):
+    """Redraw the comparison figures from a finished (or partial) run's files in `out`: the JSON
+    (phrc_<experiment>.json, else phrc_compare_partial.json) and session_logs.npz."""
+    out = Path(out)
+    for name in ("phrc_compare.json", "phrc_all.json"):
+        if (out / name).exists():
+            res = json.loads((out / name).read_text())
+            cmp, training = res["compare"], res.get("training")
+            break
+    else:
+        part = json.loads((out / "phrc_compare_partial.json").read_text())
+        cmp, training = {"per_seed": part["per_seed"], "stats": statistics(part["per_seed"])}, None
+    plot_indicators(out, cmp["stats"])
+    plot_learning(out, cmp["per_seed"], training)
+    if (out / "session_logs.npz").exists():
+        plot_session(out, load_session_logs(out / "session_logs.npz"), tb)
+    return cmp
 
 
 def training_time(size: Size, key, tb=tbm.Testbed(), reference=None) -> dict:
@@ -627,14 +795,25 @@ def _jsonable(d):
 EXPERIMENTS = ("fields", "model", "compare", "training", "all")
 
 
-def run(experiment: str, out: Path, size: str = "small", seed: int = 0, seeds: int | None = None) -> dict:
+def run(
+    experiment: str,
+    out: Path,
+    size: str = "small",
+    seed: int = 0,
+    seeds: int | None = None,
+    variants: tuple | None = None,
+) -> dict:
+    """`variants` (names of variant_controllers) replaces the size's list."""
     if experiment not in EXPERIMENTS:
         raise ValueError(f"unknown phrc experiment {experiment!r}; known: {', '.join(EXPERIMENTS)}")
     if size not in SIZES:
         raise ValueError(f"unknown size {size!r}; known: {', '.join(SIZES)}")
+    sz = SIZES[size]
+    if variants is not None:
+        sz = dataclasses.replace(sz, variants=tuple(variants))
+        variant_controllers(sz, tbm.Testbed())  # unknown names fail here, before any work
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    sz = SIZES[size]
     key = jax.random.PRNGKey(seed)
     k = jax.random.split(key, 4)
     res = {
@@ -677,10 +856,16 @@ def add_arguments(p: argparse.ArgumentParser):
     p.add_argument(
         "--seeds", type=int, default=None, help="repetitions of the comparison (default: the size's, 5 at cpu/full)"
     )
+    p.add_argument(
+        "--variants",
+        default=None,
+        help="comma-separated variants to compare (default: the size's list; fixed@0.3: fixed with ζ = 0.3)",
+    )
 
 
 def main(args) -> int:
-    res = run(args.experiment, args.out, args.size, args.seed, args.seeds)
+    variants = None if args.variants is None else tuple(v.strip() for v in args.variants.split(",") if v.strip())
+    res = run(args.experiment, args.out, args.size, args.seed, args.seeds, variants)
     print(json.dumps({k: v for k, v in res.items() if k in ("size", "devices", "wall_s")}, indent=1))
     if "table" in res:
         print(res["table"])

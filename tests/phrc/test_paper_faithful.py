@@ -145,14 +145,16 @@ def test_analytic_g2_is_the_derivative_in_the_damping_ratio():
 
 
 def test_mbrlc_setpoint_law_sign_and_gain():
-    """Default (the paper's predefined law, our reading): x_d = x, no gain on f_h. Assist variant: the
-    spring adds c_sp · f_h along the push, K (x_d - x) = f_h for c_sp = 1 (upwards for f_h > 0)."""
-    paper, assist = mbrlc.MConfig(), mbrlc.MConfig().assist()
-    assert paper.setpoint_gain == 0.0 and assist.setpoint_gain == 1.0
+    """Default (the authors' controller): x_d = x - 0.1 f_h / K, the spring takes 0.1 f_h off the
+    human's push. `held()` (the former law): x_d = x. Assist variant: K (x_d - x) = f_h for c_sp = 1
+    (upwards for f_h > 0)."""
+    code, held, assist = mbrlc.MConfig(), mbrlc.MConfig().held(), mbrlc.MConfig().assist()
+    assert code.setpoint_gain == -0.1 and held.setpoint_gain == 0.0 and assist.setpoint_gain == 1.0
     for f in (-12.0, -3.0, 0.0, 4.0, 12.0):
         z = jnp.array([0.1, 0.5, f])
         for K in (200.0, 500.0, 1000.0):
-            assert float(mbrlc.setpoint(z, K, paper)) == pytest.approx(0.5)
+            assert float(mbrlc.setpoint(z, K, held)) == pytest.approx(0.5)
+            assert K * (float(mbrlc.setpoint(z, K, code)) - 0.5) == pytest.approx(-0.1 * f, rel=1e-9, abs=1e-9)
             x_d = float(mbrlc.setpoint(z, K, assist))
             assert K * (x_d - 0.5) == pytest.approx(f, rel=1e-9, abs=1e-9)
             assert np.sign(x_d - 0.5) == np.sign(f)
@@ -215,3 +217,36 @@ def test_sontag_h_depends_on_the_ratio_p2_over_p1_not_on_their_scale():
     base = h(sontag.P1, sontag.P2)
     np.testing.assert_allclose(h(10 * sontag.P1, 10 * sontag.P2), base, rtol=1e-3, atol=1e-6)
     assert np.median(np.abs(h(sontag.P1, 10 * sontag.P2) - base)) > 1e-2 * np.median(np.abs(base))
+
+
+def test_statistics_pairs_with_every_reference_and_merge_checks_shared_variants():
+    def seed(vals):
+        return {"scenarios": {"s": {n: {i: {"per_user": v} for i in experiments.INDICATORS} for n, v in vals.items()}}}
+
+    st = experiments.statistics([seed({"mbrlc": [2.0, 2.0], "fixed": [1.0, 3.0], "q": [1.0, 1.0]})] * 2)
+    assert st["s"]["q"]["mean_abs_force"]["diff_vs_fixed"]["mean"] == pytest.approx(-1.0)
+    assert st["s"]["q"]["mean_abs_force"]["diff_vs_mbrlc"]["mean"] == pytest.approx(-1.0)
+    assert "diff_vs_fixed" not in st["s"]["fixed"]["mean_abs_force"]
+    old = [seed({"mbrlc": [2.0, 2.0], "q_old": [5.0, 6.0]})]
+    new = [seed({"mbrlc": [2.0, 2.0], "fixed": [1.0, 3.0]})]
+    merged = experiments.merge_seed_results(old, new)
+    assert set(merged[0]["scenarios"]["s"]) == {"mbrlc", "q_old", "fixed"}
+    with pytest.raises(ValueError, match="differs"):
+        experiments.merge_seed_results(old, [seed({"mbrlc": [2.0, 2.1]})])
+
+
+def test_merge_runs_renames_checks_and_writes(tmp_path):
+    import json
+
+    def run(vals):
+        scen = {n: {i: {"per_user": v} for i in experiments.INDICATORS} for n, v in vals.items()}
+        return {"per_seed": [{"scenarios": {"no_payload": scen, "payload": scen}}] * 2}
+
+    (tmp_path / "a.json").write_text(json.dumps(run({"mbrlc": [9.0, 9.0], "fixed": [1.0, 3.0], "q": [1.0, 2.0]})))
+    (tmp_path / "b.json").write_text(json.dumps(run({"mbrlc": [2.0, 2.0], "fixed": [1.0, 3.0]})))
+    st = experiments.merge_runs(tmp_path, [(tmp_path / "a.json", {"mbrlc": "mbrlc_old"}), (tmp_path / "b.json", None)])
+    assert set(st["no_payload"]) == {"mbrlc_old", "fixed", "q", "mbrlc"}
+    assert st["no_payload"]["q"]["mean_abs_force"]["diff_vs_mbrlc"]["mean"] == pytest.approx(-0.5)
+    assert (tmp_path / "phrc_merged.json").exists() and (tmp_path / "fig8_11_indicators.png").exists()
+    with pytest.raises(ValueError, match="differs"):  # without the rename the two "mbrlc" disagree
+        experiments.merge_runs(tmp_path, [(tmp_path / "a.json", None), (tmp_path / "b.json", None)])
