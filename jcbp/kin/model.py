@@ -13,10 +13,12 @@ Conventions (as MuJoCo's `mj_kinematics`):
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import difflib
 import functools
 import os
+import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +31,11 @@ PRISMATIC = 1
 
 MODELS_DIR = Path(__file__).parent / "models"
 ZOO = ("iiwa7", "iiwa14", "kr6r900", "panda", "dkp400", "omnibase", "mobile_dual_iiwa")
+# Caps on a model file's numbers: finite but absurd values (a link offset of 1e308 m) would give
+# non-finite kinematics; a robot is refused beyond them rather than computed with overflow.
+MAX_LENGTH = 1e4  # [m] body, joint, site and geom positions, geom sizes
+MAX_POSITION_LIMIT = 1e4  # [rad | m] finite joint position limits
+MAX_RATE_LIMIT = 1e9  # [rad/s, rad/s², N·m | m/s, m/s², N] finite velocity, acceleration, torque limits
 
 
 def _static():
@@ -78,6 +85,8 @@ class Robot:
     frame_names: tuple = _static()
     frame_body: tuple = _static()
     mass_scale: np.ndarray | None = None
+    locked_joints: tuple = field(default=(), metadata=dict(static=True))  # (name, value) of joints
+    # the file declares with lower == upper: folded into their body as fixed, not degrees of freedom
 
     @property
     def dof(self) -> int:
@@ -98,6 +107,12 @@ class Robot:
         try:
             return self.joint_names.index(joint)
         except ValueError:
+            locked = dict(self.locked_joints)
+            if joint in locked:
+                raise KeyError(
+                    f"robot {self.name!r}: joint {joint!r} is locked at {locked[joint]} (lower == upper in "
+                    f"the file) and is not a degree of freedom"
+                ) from None
             close = difflib.get_close_matches(joint, self.joint_names, n=5, cutoff=0.3)
             raise KeyError(f"robot {self.name!r} has no joint {joint!r}; close names: {close}") from None
 
@@ -113,13 +128,13 @@ class Robot:
         """Joints that move `body`, in DoF order."""
         return tuple(sorted(j for b in self.ancestors(body) for j in self.body_joints[b]))
 
-    def with_base(self, pos=None, quat=None) -> "Robot":
+    def with_base(self, pos=None, quat=None) -> Robot:
         """Same robot placed with its model origin at (pos, quat) in the world."""
         pos = self.base_pos if pos is None else _vec(pos, 3, "base pos")
         quat = self.base_quat if quat is None else _unit_quat(quat, "base quat")
         return dataclasses.replace(self, base_pos=pos, base_quat=quat)
 
-    def with_mass_scale(self, scale) -> "Robot":
+    def with_mass_scale(self, scale) -> Robot:
         """Same robot with every body's mass and inertia multiplied by `scale` (scalar or (nb,), > 0):
         a perturbed model for the dynamics (e.g. masses +10 % as the plant of a torque-level rollout)."""
         s = np.broadcast_to(np.asarray(scale, dtype=np.float64), (len(self.body_names),)).copy()
@@ -127,7 +142,7 @@ class Robot:
             raise ValueError(f"robot {self.name!r}: mass scale must be finite and > 0, got {scale}")
         return dataclasses.replace(self, mass_scale=s)
 
-    def renamed(self, name: str) -> "Robot":
+    def renamed(self, name: str) -> Robot:
         return dataclasses.replace(self, name=name)
 
     def __repr__(self) -> str:  # the dataclass repr would print every array
@@ -153,16 +168,40 @@ def _unit_quat(q, what):
 def compile_model(path: str):
     """MuJoCo's compiler on an MJCF or URDF file, keeping fixed links as bodies (no fusestatic)."""
     spec = _spec(path)
-    return spec.compile()
+    with mujoco_warnings(path):
+        return spec.compile()
+
+
+@contextlib.contextmanager
+def mujoco_warnings(path, handled=()):
+    """MuJoCo's warnings as Python `warnings` naming the file, instead of MuJoCo's default of
+    appending them to MUJOCO_LOG.TXT in the working directory (no loader writes there). Warnings
+    containing one of the strings `handled` are about something jcbp handles itself and are dropped."""
+    import mujoco
+
+    got = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(got.append)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
+        for msg in got:
+            if any(h in msg for h in handled):
+                continue
+            warnings.warn(f"{path}: MuJoCo: {msg.strip()}", stacklevel=3)
 
 
 def _spec(path: str):
     """The model's MjSpec as jcbp compiles it: fixed links kept as bodies, unnamed geoms named
-    `<body>/<k>` (k: the geom's index in its body; a Scene prefixes `<robot>/`), and every moving
-    body excluded from contact with a fixed parent body."""
+    `<body>/<k>` (k: the geom's index in its body; a Scene prefixes `<robot>/`), every moving
+    body excluded from contact with a fixed parent body, and URDF joints with lower == upper
+    folded into their body at that value (`_fold_locked_joints`)."""
     import mujoco
 
-    spec = mujoco.MjSpec.from_file(path)
+    # lower == upper: folded below as a locked joint
+    with mujoco_warnings(path, handled=("has equal lower and upper limits",)):
+        spec = mujoco.MjSpec.from_file(path)
     spec.compiler.fusestatic = False
     taken = {g.name for g in spec.geoms if g.name}
     for b in spec.bodies:
@@ -173,6 +212,7 @@ def _spec(path: str):
                     raise ValueError(f"{path}: geom name {name!r} is taken; name the geoms of body {b.name!r}")
                 g.name = name
                 taken.add(name)
+    _fold_locked_joints(spec, path, _urdf_joint_limits(path)[1] if path.lower().endswith(".urdf") else {})
     # MuJoCo filters parent-child contacts only between bodies that move: a root link welded to the
     # world (a URDF's base_link, which has the first joint's housing) always touches its child. Such
     # a pair is excluded here like any parent-child pair (geoms directly in the world body stay in).
@@ -193,6 +233,64 @@ def _spec(path: str):
             e = spec.add_exclude()
             e.bodyname1, e.bodyname2 = parent, b.name
     return spec
+
+
+def _urdf_joint_limits(path: str):
+    """URDF joints whose <limit> MuJoCo's URDF parser would drop without a word: `inverted`
+    {name: (lower, upper)} with lower > upper, and `locked` {name: value} with lower == upper
+    (MuJoCo loads both as unlimited joints). Continuous joints have no position limits."""
+    inverted, locked = {}, {}
+    for j in ET.parse(path).getroot().iter("joint"):
+        lim = j.find("limit")
+        if j.get("type") not in ("revolute", "prismatic") or lim is None:
+            continue
+        try:
+            lo, hi = float(lim.get("lower", "0")), float(lim.get("upper", "0"))
+        except ValueError:
+            raise ModelFileError(
+                path,
+                f"joint {j.get('name')!r}: <limit lower={lim.get('lower')!r} upper={lim.get('upper')!r}> "
+                "is not a number",
+            ) from None
+        if lo > hi:
+            inverted[j.get("name")] = (lo, hi)
+        elif lo == hi:
+            locked[j.get("name")] = lo
+    return inverted, locked
+
+
+def _fold_locked_joints(spec, path: str, locked: dict):
+    """Each joint of `locked` {name: value} becomes fixed at that value: its transform at q = value
+    (MuJoCo's mj_kinematics for one joint, about `pos` along the unit `axis`, from q = ref) is folded
+    into its body's pose and the joint is deleted, so neither jcbp's kinematics nor MuJoCo's dynamics
+    have it as a degree of freedom. Read from the spec (URDF: poses as quaternions, radians), not a
+    compiled model: a massless link may move only while its joint is still there."""
+    if not locked:
+        return
+    import mujoco
+
+    owner = {j.name: b for b in spec.bodies for j in b.joints}
+    for name, value in locked.items():
+        body, joint = owner[name], spec.joint(name)
+        if body.joints[0].name != name or body.alt.type != mujoco.mjtOrientation.mjORIENTATION_QUAT:
+            raise ModelFileError(path, f"locked joint {name!r}: cannot fold it into body {body.name!r}")
+        pos, quat = np.array(body.pos, dtype=np.float64), np.array(body.quat, dtype=np.float64)
+        quat /= np.linalg.norm(quat)
+        p, a = np.array(joint.pos, dtype=np.float64), np.array(joint.axis, dtype=np.float64)
+        a /= np.linalg.norm(a)
+        d = value - float(joint.ref)
+        if joint.type == mujoco.mjtJoint.mjJNT_HINGE:
+            qloc, rp, new_quat = np.zeros(4), np.zeros(3), np.zeros(4)
+            mujoco.mju_axisAngle2Quat(qloc, a, d)
+            mujoco.mju_rotVecQuat(rp, p, qloc)
+            mujoco.mju_mulQuat(new_quat, quat, qloc)
+            shift = p - rp
+        else:
+            shift, new_quat = d * a, quat
+        world_shift = np.zeros(3)
+        mujoco.mju_rotVecQuat(world_shift, shift, quat)
+        body.pos, body.quat = pos + world_shift, new_quat
+        spec.delete(joint)
 
 
 class ModelFileError(ValueError):
@@ -225,6 +323,60 @@ def _refuse_non_finite(path: str):
                     f"<{el.tag}{' name=' + repr(el.get('name')) if el.get('name') else ''}> "
                     f"{key}={val!r} is not finite",
                 )
+
+
+def _refuse_coupled_joints(m, path: str):
+    """ModelFileError for equality constraints (a URDF <mimic> becomes a joint equality in MuJoCo):
+    jcbp's kinematics and solver treat every joint as independent, so a coupled joint would move
+    away from its leader. Coupled joints are refused rather than silently freed."""
+    import mujoco
+
+    for e in range(m.neq):
+        kind = mujoco.mjtEq(int(m.eq_type[e]))
+        if kind == mujoco.mjtEq.mjEQ_JOINT:
+            follower = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.eq_obj1id[e]))
+            leader = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.eq_obj2id[e]))
+            raise ModelFileError(
+                path,
+                f"joint {follower!r} is coupled to joint {leader!r} (URDF <mimic> or MJCF <equality><joint>): "
+                "jcbp does not model coupled joints; remove the coupling (the joint becomes independent) "
+                "or lock the joint (URDF lower == upper)",
+            )
+        raise ModelFileError(
+            path, f"equality constraint {e} ({kind.name}): jcbp does not model equality constraints (closed chains)"
+        )
+
+
+def _refuse_absurd_magnitudes(m, path: str):
+    """ModelFileError for finite numbers beyond MAX_LENGTH / MAX_POSITION_LIMIT / MAX_RATE_LIMIT."""
+    import mujoco
+
+    O = mujoco.mjtObj
+    checks = [
+        ("body pos [m]", m.body_pos[1:], O.mjOBJ_BODY, 1, MAX_LENGTH),
+        ("joint pos [m]", m.jnt_pos, O.mjOBJ_JOINT, 0, MAX_LENGTH),
+        ("site pos [m]", m.site_pos, O.mjOBJ_SITE, 0, MAX_LENGTH),
+        ("geom pos [m]", m.geom_pos, O.mjOBJ_GEOM, 0, MAX_LENGTH),
+        ("geom size [m]", m.geom_size, O.mjOBJ_GEOM, 0, MAX_LENGTH),
+        (
+            "joint range [rad | m]",
+            np.where(m.jnt_limited[:, None], m.jnt_range, 0.0),
+            O.mjOBJ_JOINT,
+            0,
+            MAX_POSITION_LIMIT,
+        ),
+        ("joint force range [N·m | N]", m.jnt_actfrcrange, O.mjOBJ_JOINT, 0, MAX_RATE_LIMIT),
+    ]
+    for what, arr, obj, offset, cap in checks:
+        arr = np.abs(np.asarray(arr, dtype=np.float64))
+        if arr.size == 0:
+            continue
+        arr = arr.reshape(len(arr), -1)
+        bad = np.flatnonzero(np.any(arr > cap, axis=-1))
+        if len(bad):
+            i = int(bad[0])
+            name = mujoco.mj_id2name(m, obj, i + offset) or f"#{i + offset}"
+            raise ModelFileError(path, f"{what} of {name!r} is {arr[i].max():g}, beyond the cap of {cap:g}")
 
 
 def _urdf_velocity_limits(path: str, joint_names) -> np.ndarray:
@@ -264,8 +416,11 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
     `jcbp/qdd_max` (URDF `velocity`). Bodies and sites become named frames.
     Raises FileNotFoundError for a missing file, and `ModelFileError` (a ValueError) for anything
     else: not a .xml/.urdf file, MuJoCo's compiler refusing it, ball/free joints, non-finite
-    geometry, inverted limits or malformed limit data. Nothing is written to the working
-    directory (MuJoCo's log file included).
+    geometry or magnitudes beyond `MAX_LENGTH` / `MAX_POSITION_LIMIT` / `MAX_RATE_LIMIT`, inverted
+    limits, malformed limit data, coupled joints (URDF <mimic>, MJCF equalities: not modelled).
+    A URDF joint with lower == upper is locked: fixed at that value, listed in `locked_joints`,
+    not a degree of freedom. Nothing is written to the working directory (MuJoCo's warnings
+    become Python warnings).
     """
     import mujoco
 
@@ -277,10 +432,19 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
     if not path.lower().endswith((".xml", ".urdf")):
         raise ModelFileError(path, f"unknown model format {Path(path).suffix!r}: expected .xml (MJCF) or .urdf")
     _refuse_non_finite(path)
+    locked = {}
+    if path.lower().endswith(".urdf"):
+        inverted, locked = _urdf_joint_limits(path)
+        for jn, (lo, hi) in inverted.items():
+            raise ModelFileError(path, f"joint {jn!r}: <limit lower={lo} upper={hi}>: lower > upper (inverted limits)")
     try:
         m = compile_model(path)
+    except ModelFileError:
+        raise
     except ValueError as err:  # mujoco's parser and compiler errors
         raise ModelFileError(path, f"MuJoCo cannot compile it: {str(err).strip()}") from None
+    _refuse_coupled_joints(m, path)
+    _refuse_absurd_magnitudes(m, path)
     for what, arr, names in (
         ("body pos", m.body_pos[1:], lambda i: m.body(i + 1).name),
         ("body quat", m.body_quat[1:], lambda i: m.body(i + 1).name),
@@ -374,6 +538,7 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
         joint_type=joint_type,
         frame_names=tuple(frame_names),
         frame_body=tuple(frame_body),
+        locked_joints=tuple(locked.items()),
     )
     if base_pos is not None or base_quat is not None:
         robot = robot.with_base(base_pos, base_quat)
@@ -388,6 +553,11 @@ def check_limits(name, joint_names, q_min, q_max, qd_max, qdd_max, tau_max):
         for what, arr in (("qd_max", qd_max), ("qdd_max", qdd_max), ("tau_max", tau_max)):
             if not arr[j] > 0:  # also catches NaN
                 raise ValueError(f"robot {name!r}, joint {jn!r}: {what} = {arr[j]} must be > 0")
+            if np.isfinite(arr[j]) and arr[j] > MAX_RATE_LIMIT:
+                raise ValueError(
+                    f"robot {name!r}, joint {jn!r}: {what} = {arr[j]:g} is beyond the cap of {MAX_RATE_LIMIT:g} "
+                    "(leave the limit out for none)"
+                )
 
 
 def load(name: str, **kwargs) -> Robot:
