@@ -103,19 +103,38 @@ def _nullspace(J):
     return np.eye(n) - np.swapaxes(V, -1, -2) @ V
 
 
+UNLIMITED_SPAN = (np.pi, 1.0)  # [rad, m]: half-width sampled for a joint without position limits
+
+
+def default_region(system):
+    """The sampled box when no q_region is given: the joint limits, and for a joint without limits
+    (continuous revolute, free slide) ±π rad (every angle of a revolute joint) or ±1 m about 0."""
+    lo, hi = np.asarray(system.limits("q_min"), float), np.asarray(system.limits("q_max"), float)
+    span = np.concatenate(
+        [[UNLIMITED_SPAN[0] if t == kin.REVOLUTE else UNLIMITED_SPAN[1] for t in r.joint_type] for r in system.robots]
+    )
+    lo = np.where(np.isfinite(lo), lo, np.where(np.isfinite(hi), hi - 2 * span, -span))
+    hi = np.where(np.isfinite(hi), hi, lo + 2 * span)
+    return lo, hi
+
+
 def _samples(system, q_region, trajectory, times, samples, seed):
     if trajectory is not None:
         ts, Q = (np.asarray(x, float) for x in trajectory)
         if Q.ndim != 2 or Q.shape[1] != system.dof or ts.shape != (Q.shape[0],):
             raise ValueError(f"trajectory must be (t (S,), q (S, {system.dof})), got {ts.shape} and {Q.shape}")
         return ts, Q
-    lo, hi = (
-        (np.asarray(system.limits("q_min"), float), np.asarray(system.limits("q_max"), float))
-        if q_region is None
-        else (np.asarray(x, float) for x in q_region)
-    )
-    if lo.shape != (system.dof,) or hi.shape != (system.dof,) or np.any(lo > hi) or not np.all(np.isfinite(lo - hi)):
-        raise ValueError(f"q_region must be two finite ({system.dof},) arrays with lower ≤ upper")
+    if q_region is None:
+        lo, hi = default_region(system)
+    else:
+        lo, hi = (np.asarray(x, float) for x in q_region)
+        if (
+            lo.shape != (system.dof,)
+            or hi.shape != (system.dof,)
+            or np.any(lo > hi)
+            or not np.all(np.isfinite(lo - hi))
+        ):
+            raise ValueError(f"q_region must be two finite ({system.dof},) arrays with lower ≤ upper")
     rng = np.random.default_rng(seed)
     times = np.atleast_1d(np.asarray(times, float))
     Q = lo + (hi - lo) * rng.uniform(size=(samples, system.dof))
@@ -170,8 +189,8 @@ def diagnose(
 ) -> Diagnosis:
     """Report dependent, contradictory and sacrificed constraints of `levels` (highest priority first).
 
-    q_region: (q_lower, q_upper) (n,) box to sample `samples` configurations in (default the joint
-    limits), paired with `times` in turn; or trajectory: (t (S,), q (S, n)) samples to use as they are.
+    q_region: (q_lower, q_upper) (n,) box to sample `samples` configurations in (default
+    `default_region`: the joint limits, ±π rad or ±1 m for a joint without), paired with `times` in turn; or trajectory: (t (S,), q (S, n)) samples to use as they are.
     sources: {constraint name: label} (a task file's file:line, `ksmg.Task.sources`).
     """
     levels = [tuple(lvl) for lvl in levels]

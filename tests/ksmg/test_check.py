@@ -49,3 +49,26 @@ def test_check_reports_each_kind_of_conflict_by_file_and_line(capsys):
     assert at[21] in found[0] and at[23] in found[0] and at[23] in found[1] and at[25] in found[1]
     assert f"signed_distance_2 {at[24]} (level 2) has 1 of its 1 rows locked" in found[2]
     assert at[21] in found[3] and at[25] in found[3]
+
+
+def test_check_runs_on_a_robot_with_a_continuous_joint(tmp_path, capsys):
+    """examples/own_robot with its yaw joint continuous (no position limits): the diagnosis samples
+    that joint over a full turn instead of stopping at q_region, an argument nobody passed."""
+    import numpy as np
+
+    from jcbp import kin
+    from jcbp.task.diagnose import default_region
+
+    own = ROOT / "examples" / "own_robot"
+    (tmp_path / "arm.urdf").write_text(
+        (own / "three_link.urdf").read_text().replace('type="revolute"', 'type="continuous"', 1)
+    )
+    scene = (own / "scene.toml").read_text().replace('"three_link.urdf"', '"arm.urdf"').replace('"three_link"', '"arm"')
+    (tmp_path / "scene.toml").write_text(scene)
+    assert cli.main(["run", str(tmp_path / "scene.toml"), str(own / "task.task"), "--check"]) == 0
+    assert "check task1: no conflicts found (32 samples)" in capsys.readouterr().out
+    robot = kin.from_file(tmp_path / "arm.urdf")
+    assert robot.q_min[0] == -np.inf
+    lo, hi = default_region(kin.System((robot,)))
+    np.testing.assert_array_equal(lo, [-np.pi, -2.0, -2.5])
+    np.testing.assert_array_equal(hi, [np.pi, 2.0, 2.5])
