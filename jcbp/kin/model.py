@@ -26,6 +26,8 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from .._check import check_regular_file
+
 REVOLUTE = 0
 PRISMATIC = 1
 
@@ -35,6 +37,7 @@ ZOO = ("iiwa7", "iiwa14", "kr6r900", "panda", "dkp400", "omnibase", "mobile_dual
 # non-finite kinematics; a robot is refused beyond them rather than computed with overflow.
 MAX_LENGTH = 1e4  # [m] body, joint, site and geom positions, geom sizes
 MAX_POSITION_LIMIT = 1e4  # [rad | m] finite joint position limits
+MAX_MODEL_BYTES = 50_000_000  # a model file (meshes are files of their own)
 MAX_RATE_LIMIT = 1e9  # [rad/s, rad/s², N·m | m/s, m/s², N] finite velocity, acceleration, torque limits
 
 
@@ -424,13 +427,21 @@ def from_file(path, name: str | None = None, base_pos=None, base_quat=None) -> R
     """
     import mujoco
 
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"path must be a str or os.PathLike naming a .xml (MJCF) or .urdf file, got {path!r}")
     path = os.fspath(Path(path).resolve())
     if not os.path.exists(path):
         raise FileNotFoundError(path)
-    if not os.path.isfile(path):
-        raise ModelFileError(path, "not a file (from_file reads one .xml (MJCF) or .urdf file)")
-    if not path.lower().endswith((".xml", ".urdf")):
-        raise ModelFileError(path, f"unknown model format {Path(path).suffix!r}: expected .xml (MJCF) or .urdf")
+    check_regular_file(path, MAX_MODEL_BYTES, lambda m, line, col: ModelFileError(path, m), "model file")
+    suffix = Path(path).suffix
+    if suffix.lower() not in (".xml", ".urdf"):
+        raise ModelFileError(path, f"unknown model format {suffix!r}: expected .xml (MJCF) or .urdf")
+    if suffix not in (".xml", ".urdf"):  # MuJoCo picks its decoder by the lower-case suffix
+        raise ModelFileError(
+            path,
+            f"MuJoCo reads only the lower-case suffix {suffix.lower()!r}: rename the file to "
+            f"{Path(path).with_suffix(suffix.lower()).name!r}",
+        )
     _refuse_non_finite(path)
     locked = {}
     if path.lower().endswith(".urdf"):
@@ -562,6 +573,10 @@ def check_limits(name, joint_names, q_min, q_max, qd_max, qdd_max, tau_max):
 
 def load(name: str, **kwargs) -> Robot:
     """A robot of the shipped zoo: iiwa7, iiwa14, kr6r900, panda, dkp400, omnibase, mobile_dual_iiwa."""
+    if not isinstance(name, str):
+        raise TypeError(
+            f"name must be a zoo robot name (str), one of {list(ZOO)}, got {name!r}; kin.from_file reads a file"
+        )
     if name not in ZOO:
         close = difflib.get_close_matches(name, ZOO, n=3, cutoff=0.3)
         raise KeyError(f"no zoo robot {name!r}; close names: {close}; zoo: {list(ZOO)}")

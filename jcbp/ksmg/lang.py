@@ -35,7 +35,6 @@ time-varying data is a `jcbp.task` primitive whose `motion(t)` evaluates the Mot
 from __future__ import annotations
 
 import ast
-import difflib
 import re
 import unicodedata
 import tomllib
@@ -49,6 +48,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import task
+from .._check import IDENTIFIER, did_you_mean, read_text_file, refuse_invisible
 from ..task.geometry import Frame, Line, Plane, Point, Segment, Sphere
 from .values import (
     NOT_NUMBERS,
@@ -443,8 +443,7 @@ def _hint(name, known):
             f" (character {k + 1}, {ch!r}, is {unicodedata.name(ch, 'a non-ASCII character')} U+{ord(ch):04X}, "
             f"not an ASCII letter)"
         )
-    close = difflib.get_close_matches(name, list(known), n=1)
-    return f" (did you mean {close[0]!r}?)" if close else ""
+    return did_you_mean(name, known)
 
 
 def _arith(v, src, node):
@@ -589,8 +588,8 @@ class Program:
 
     def __init__(self, names: dict, start_poses: Callable | None = None, file: str = "<task>"):
         for k in names:
-            if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", k):
-                raise ValueError(f"scene name {k!r} is not an identifier")
+            if not IDENTIFIER.fullmatch(k):
+                raise ValueError(f"scene name {k!r} is not an identifier (ASCII letter, then letters, digits, _)")
         self.scene_names = dict(names)
         self._start_poses = start_poses
         self.file = file
@@ -858,6 +857,8 @@ def parse_tasks(
         raise TaskFileError(f"the file is larger than {MAX_FILE_BYTES} bytes", file, 1, 1)
     if "\x00" in text:
         raise TaskFileError("the file contains a NUL byte", file, 1, 1)
+    text = text.removeprefix("\ufeff")  # a UTF-8 byte-order mark
+    refuse_invisible(text, lambda m, line, col: TaskFileError(m, file, line, col))
     raw = _sections_from_toml(text, file) if fmt == "toml" else _sections_from_text(text, file)
     if not raw:
         raise TaskFileError(
@@ -932,16 +933,9 @@ def load_tasks(path, names: dict | None = None, start_poses=None) -> list:
     """Read and compile a task file: `.toml` ([[task]] tables) or the KSMG text layout (any other
     extension, e.g. `.task`)."""
     path = Path(path)
-    try:
-        size = path.stat().st_size
-    except OSError as err:
-        raise TaskFileError(f"cannot read the task file: {err.strerror}", str(path), 0, 0) from None
-    if size > MAX_FILE_BYTES:
-        raise TaskFileError(f"the file is larger than {MAX_FILE_BYTES} bytes", str(path), 1, 1)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as err:
-        raise TaskFileError(f"not UTF-8 text ({err.reason})", str(path), 1, 1) from None
+    text = read_text_file(
+        path, MAX_FILE_BYTES, lambda m, line, col: TaskFileError(m, str(path), line, col), "task file"
+    )
     return parse_tasks(
         text, names, file=str(path), start_poses=start_poses, fmt="toml" if path.suffix.lower() == ".toml" else None
     )

@@ -57,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import kin
+from .._check import IDENTIFIER, did_you_mean, read_text_file, refuse_invisible
 from ..kin.quat import quat_mul, quat_to_mat
 from ..task.geometry import Cylinder, Frame, Line, Plane, Point, Segment, Sphere
 from .values import Ambiguous, Edge, Namespace, Rectangle
@@ -65,6 +66,7 @@ MIN_CYCLE, MAX_CYCLE = 1e-4, 1.0  # [s]
 MAX_CYCLES = 200_000  # max_duration / cycle: the longest process a file may ask for (its log is held in memory)
 MAX_D_SAFE = 1.0  # [m]
 MAX_MAGNITUDE = 1e6  # |coordinate| [m], |q| [rad | m], |quaternion entry|: larger is a typo, not a cell
+MAX_FILE_BYTES = 1_000_000  # a scene file (regular file, UTF-8, a leading BOM allowed)
 MAX_TOML_DEPTH = 16  # nesting of arrays and tables (the deepest the schema has is 3)
 RUN_DEFAULTS = dict(cycle=0.005, method="fast", max_duration=30.0, d_safe=0.01, starts=64, retreat=True, K=10.0)
 _PRIM_FIELDS = {
@@ -142,9 +144,11 @@ def _list(v, file, where):
 def _keys(d, allowed, file, where, required=()):
     if not isinstance(d, dict):
         raise SceneFileError(f"expected a table, got {type(d).__name__}", file, where)
-    bad = set(d) - set(allowed)
+    bad = sorted(set(d) - set(allowed))
     if bad:
-        raise SceneFileError(f"unknown keys {sorted(bad)}; allowed: {', '.join(allowed)}", file, where)
+        raise SceneFileError(
+            f"unknown keys {bad}{did_you_mean(bad[0], allowed)}; allowed: {', '.join(allowed)}", file, where
+        )
     missing = [k for k in required if k not in d]
     if missing:
         raise SceneFileError(f"missing keys {missing}", file, where)
@@ -227,11 +231,15 @@ def load_scene(path) -> LoadedScene:
     """Read a scene file (TOML, schema in the module docstring)."""
     path = Path(path)
     file = str(path)
+
+    def error(message, line, col):
+        return SceneFileError(message, file, f"line {line}, column {col}" if line else "")
+
+    text = read_text_file(path, MAX_FILE_BYTES, error, "scene file")
+    refuse_invisible(text, error)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise SceneFileError(f"cannot read: {err.strerror}", file) from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
         raise SceneFileError(f"not a valid TOML file: {err}", file) from None
     except RecursionError:  # tomllib parses nested arrays and inline tables recursively
         raise SceneFileError(f"arrays or tables nested deeper than {MAX_TOML_DEPTH}", file) from None
@@ -343,8 +351,10 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
             )
             _keys(o, allowed, file, where, required=("name",) + (("robot", "frame") if section == "tool" else ()))
             name = o["name"]
-            if not (isinstance(name, str) and name.isidentifier() and not name.startswith("_")):
-                raise SceneFileError(f"name must be an identifier, got {name!r}", file, where)
+            if not (isinstance(name, str) and IDENTIFIER.fullmatch(name)):
+                raise SceneFileError(
+                    f"name must be an identifier (ASCII letter, then letters, digits, _), got {name!r}", file, where
+                )
             if name in entries:
                 raise SceneFileError(f"two tools/objects named {name!r}", file, where)
             where = f"{section} {name}"
@@ -377,8 +387,12 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
             if not isinstance(prim_specs, dict):
                 raise SceneFileError(f"primitives must be a table, got {type(prim_specs).__name__}", file, where)
             for pname, spec in prim_specs.items():
-                if not (pname.isidentifier() and not pname.startswith("_")):
-                    raise SceneFileError(f"primitive name must be an identifier, got {pname!r}", file, where)
+                if not IDENTIFIER.fullmatch(pname):
+                    raise SceneFileError(
+                        f"primitive name must be an identifier (ASCII letter, then letters, digits, _), got {pname!r}",
+                        file,
+                        where,
+                    )
                 prims[pname] = _primitive(pname, spec, (pos, R, quat), poc, file, f"{where}.{pname}")
                 flat[f"{name}.{pname}"] = prims[pname]
             geoms = []

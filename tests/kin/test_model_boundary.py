@@ -40,7 +40,7 @@ def test_a_urdf_velocity_that_is_not_a_number_names_file_and_joint(in_tmp):
 
 
 def test_a_directory_a_txt_file_or_malformed_xml_is_a_model_file_error(in_tmp):
-    with pytest.raises(kin.ModelFileError, match="not a file"):
+    with pytest.raises(kin.ModelFileError, match="the model file is a directory, expected a regular file"):
         kin.from_file(in_tmp)
     (in_tmp / "robot.txt").write_text(NAN_MJCF)
     with pytest.raises(kin.ModelFileError, match=r"unknown model format '.txt'"):

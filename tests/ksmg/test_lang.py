@@ -198,6 +198,16 @@ CORPUS = [
     (_c("x := " + "-" * 3000 + "1", "Context"), "nested too deeply", 2, 6),
     (_c("x := " + " + ".join(["1"] * 60), "Context"), "nested deeper than 32", 2, 6),
     ("Context\nx := 1\x00\n", "NUL byte", 1, 1),
+    # round 2: invisible, control and bidirectional characters, by code point, line and column
+    (_c("Coincident(DeburringTool.TCP,\u202e LaserDevice.Beam)"), "U+202E (RIGHT-TO-LEFT OVERRIDE)", 2, 30),
+    (_c("Coincident(DeburringTool.TCP, \u2066LaserDevice.Beam)"), "U+2066 (LEFT-TO-RIGHT ISOLATE)", 2, 31),
+    (_c("x :=\u200b 1", "Context"), "U+200B (ZERO WIDTH SPACE)", 2, 5),
+    (_c("x :=\u00a01", "Context"), "U+00A0 (NO-BREAK SPACE)", 2, 5),
+    (_c("x := 1\x07", "Context"), "U+0007 (a control character)", 2, 7),
+    (_c("x := 1\x1b[2J", "Context"), "U+001B", 2, 7),
+    (_c("x := 1\u2028y := 2", "Context"), "U+2028 (LINE SEPARATOR)", 2, 7),
+    (_c("\ufeffx := 1", "Context"), "U+FEFF (ZERO WIDTH NO-BREAK SPACE)", 2, 1),
+    (_c("x := 1 # note\u200d", "Context"), "U+200D (ZERO WIDTH JOINER)", 2, 14),
 ]
 
 

@@ -57,7 +57,8 @@ def _locked_arm(tmp_path):
     fix = text[text.index('  <joint name="tip_fix"') : text.index("</robot>")]
     text = text.replace(
         fix,
-        '  <link name="hand"/>\n  <joint name="hand_lock" type="revolute"><parent link="link3"/><child link="hand"/>'
+        '  <link name="hand"><inertial><mass value="0.2"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" '
+        'iyz="0"/></inertial></link>\n  <joint name="hand_lock" type="revolute"><parent link="link3"/><child link="hand"/>'
         '<origin xyz="0 0 0.2"/><axis xyz="0 1 0"/><limit lower="0.4" upper="0.4" velocity="2" effort="50"/></joint>\n'
         '  <joint name="tip_fix" type="fixed"><parent link="hand"/><child link="tip"/><origin xyz="0 0 0.06"/></joint>\n',
     )
