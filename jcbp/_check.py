@@ -95,3 +95,19 @@ def did_you_mean(name, known) -> str:
     """' (did you mean 'x'?)' for the closest of `known`, or ''."""
     close = difflib.get_close_matches(str(name), [str(k) for k in known], n=1)
     return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def real_array(name: str, x):
+    """`x` as a float64 NumPy array, or a TypeError naming the argument: None, strings, complex
+    numbers, booleans and ragged nestings are not silently cast."""
+    import numpy as np
+
+    if x is None or isinstance(x, (str, bytes, dict, set)):
+        raise TypeError(f"{name} must be an array of real numbers, got {type(x).__name__}")
+    try:
+        a = np.asarray(x)
+    except ValueError:
+        raise TypeError(f"{name} must be a rectangular array of real numbers") from None
+    if a.dtype.kind not in "iuf":
+        raise TypeError(f"{name} must hold real numbers, got dtype {a.dtype}")
+    return a.astype(np.float64)

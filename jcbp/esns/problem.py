@@ -12,6 +12,7 @@ all of them); `esns.solve` maps over them.
 from __future__ import annotations
 
 import enum
+import warnings
 from dataclasses import dataclass, field
 
 import jax
@@ -101,6 +102,8 @@ def _check_dtype(what, x, mask=False):
         raise TypeError(f"{what} is complex ({dt}); eSNS solves real problems only")
     if dt.kind in ("U", "S", "O", "M", "m"):
         raise TypeError(f"{what} has dtype {dt}; expected {'booleans' if mask else 'real numbers'}")
+    if dt.name in ("float16", "bfloat16") or (dt.kind == "f" and dt.itemsize < 4):
+        raise TypeError(f"{what} has dtype {dt}; eSNS solves in float32 or float64 (cast it)")
 
 
 @jax.tree_util.register_dataclass
@@ -161,6 +164,7 @@ class Problem:
         for k, l in enumerate(levels, start=1):
             if not isinstance(l, Level):
                 raise TypeError(f"levels[{k - 1}] is a {type(l).__name__}, expected an esns.Level")
+        _check_sizes(levels)
         leaves = [self.metric, self.u_ref] + [getattr(l, k) for l in levels for k in ("A", "C")]
         if any(
             x is not None
@@ -313,9 +317,54 @@ def _complete_level(k, lvl, n, batch, dtype):
     return Level(A=A, b=b, drift=drift, C=C, lower=lower, upper=upper, eq_mask=eq_mask, iq_mask=iq_mask)
 
 
+# Size caps: the levels are unrolled in the compiled solver, and a level's time grows steeply with
+# its rows (the audit of issue 36 measured 0.7 / 6.4 / 90 s for one equality level of 500 / 1000 /
+# 2000 rows on a 2-core CPU), so a level beyond WARN_ROWS warns and one beyond MAX_ROWS is refused.
+MAX_LEVELS = 256
+MAX_ROWS = 10_000  # equality + inequality rows of one level
+WARN_ROWS = 500
+
+
+def _check_sizes(levels):
+    if len(levels) > MAX_LEVELS:
+        raise ValueError(f"Problem has {len(levels)} levels; at most {MAX_LEVELS} (each is unrolled in the solver)")
+    for k, lvl in enumerate(levels, start=1):
+        rows = sum(int(x.shape[-2]) for x in (lvl.A, lvl.C) if x is not None and getattr(x, "ndim", 0) >= 2)
+        if rows > MAX_ROWS:
+            raise ValueError(f"Level {k} has {rows} rows (A and C); at most {MAX_ROWS} per level")
+        if rows > WARN_ROWS:
+            warnings.warn(
+                f"Level {k} has {rows} rows: a level's solve time grows about with the cube of its rows "
+                f"(an audit measured ~0.7 s at 500 rows, ~6 s at 1000 and ~90 s at 2000 on a 2-core CPU)",
+                stacklevel=4,
+            )
+
+
+def _refuse_subnormal(what, x, dtype):
+    """XLA on CPU and GPU flushes subnormal numbers to zero, so a bound of 1e-310 would be solved as
+    0 while the status says OK: such entries are refused (scale the problem instead)."""
+    a = np.asarray(x)
+    if a.dtype.kind != "f":
+        return
+    tiny = np.finfo(dtype).tiny
+    bad = (a != 0) & (np.abs(a) < tiny)
+    if np.any(bad):
+        i = tuple(int(v) for v in np.argwhere(bad)[0])
+        raise ValueError(
+            f"{what} has a subnormal entry {float(a[i])!r} at {i} (|x| below {np.dtype(dtype).name}'s smallest normal "
+            f"{tiny:.3g}): XLA computes it as 0; scale the problem so its entries are 0 or normal numbers"
+        )
+
+
 def _check_values(p: Problem):
     """Value checks for concrete inputs (skipped under tracing: the solver then reports INVALID)."""
     H = p.metric
+    dtype = np.dtype(H.dtype)
+    for name, x in [("metric H", H), ("u_ref", p.u_ref)] + [
+        (f"Level {k}: {f}", getattr(lvl, f)) for k, lvl in enumerate(p.levels, start=1) for f in _FLOAT_FIELDS
+    ]:
+        if _is_concrete(x):
+            _refuse_subnormal(name, x, dtype)
     if _is_concrete(H):
         Hn = np.asarray(H, dtype=np.float64)
         if not np.all(np.isfinite(Hn)):

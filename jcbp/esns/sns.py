@@ -24,6 +24,13 @@ def sns_problem(tasks, lower, upper, drifts=None) -> Problem:
     lower = np.broadcast_to(np.asarray(lower, dtype=float), (n,))
     upper = np.broadcast_to(np.asarray(upper, dtype=float), (n,))
     drifts = [None] * len(tasks) if drifts is None else list(drifts)
+    if len(drifts) != len(tasks):
+        raise ValueError(
+            f"sns_problem: drifts has {len(drifts)} entries for {len(tasks)} tasks; give one per task (None for none)"
+        )
+    for k, t in enumerate(tasks):
+        if not (isinstance(t, (tuple, list)) and len(t) == 2):
+            raise TypeError(f"sns_problem: tasks[{k}] must be a pair (J (m, n), xdot (m,)), got {type(t).__name__}")
     levels = []
     for k, ((J, xd), dr) in enumerate(zip(tasks, drifts)):
         box = dict(C=np.eye(n), lower=lower, upper=upper) if k == 0 else {}

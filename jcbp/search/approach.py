@@ -263,13 +263,15 @@ class Approach:
 
     def _stepper(self, solver, lo, hi, zeros):
         """One CLIK iteration of one start: q, its task error → the next q."""
+        names = {c.name for lvl in solver for c in lvl}  # to_problem refuses gains for absent constraints
         overrides = {"joint_position_limits": Gains(K=self.limit_gain), "collision": Gains(K=1.0)}
+        overrides = {k: g for k, g in overrides.items() if k in names}
 
         def step(q, err):
             # the centring fades out below 100·tol: its null-space motion drifts the task at second
             # order, which would otherwise hold the error above tol for as long as it moves
             fade = jnp.minimum(1.0, err / (100.0 * self.tol))
-            ov = dict(overrides, **{CENTRING: Gains(K=self.centring * self.gain * fade)})
+            ov = dict(overrides, **({CENTRING: Gains(K=self.centring * self.gain * fade)} if CENTRING in names else {}))
             prob = task.to_problem(
                 self.system, solver, q, zeros, 0.0, control="velocity", gains=Gains(K=self.gain), overrides=ov
             )

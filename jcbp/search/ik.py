@@ -49,6 +49,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _shard, kin
+from .._check import did_you_mean
+from .._check import real_array as _real_array
 from . import _soa
 
 
@@ -114,6 +116,13 @@ class _State(NamedTuple):
     it: jax.Array  # iterations taken while not done (float, for the kernel)
 
 
+# Caps on the integer options: the starts are held per problem in memory and the iterations run as
+# fixed trip counts, so 2**31 starts or 10**9 iterations would exhaust memory or run for hours.
+IK_CAPS = dict(starts=100_000, keep=100_000, iters=100_000, first_iters=100_000, chunk=100_000, sns_passes=100,
+               block=4096, num_warps=32)  # fmt: skip
+IK_CAPS_WHY = "starts are held in memory per problem and iterations are fixed trip counts"
+
+
 @dataclass(frozen=True)
 class IKOptions:
     """Solver settings (all static). See the module docstring. backend: "xla" (the reference path:
@@ -162,6 +171,9 @@ class IKOptions:
                 raise ValueError(
                     f"IK option {k} must be a {'non-negative' if k in nonneg else 'positive'} integer, got {v!r}"
                 )
+        for k, cap in IK_CAPS.items():
+            if ints[k] > cap:
+                raise ValueError(f"IK option {k} = {ints[k]} is beyond its cap of {cap} ({IK_CAPS_WHY})")
         if self.keep > self.starts:
             raise ValueError(f"IK option keep ({self.keep}) cannot exceed starts ({self.starts})")
         if self.first_iters > self.iters:
@@ -803,9 +815,9 @@ class IK:
         nearest to it returned (prefer="auto") — or every start (S, dof) shared / (P, S, dof).
         A target row holding NaN or inf is not solved: its status is INVALID and its q NaN."""
         dtype = jnp.dtype(dtype or jnp.result_type(float))
-        if not jnp.issubdtype(dtype, jnp.floating):
-            raise TypeError(f"dtype must be a floating type, got {dtype}")
-        pos = np.asarray(pos, dtype=np.float64)
+        if dtype not in (jnp.float32, jnp.float64):
+            raise TypeError(f"dtype must be float32 or float64, got {dtype}")
+        pos = _real_array("pos", pos)
         single = pos.ndim == 1
         pos = np.atleast_2d(pos)
         if pos.ndim != 2 or pos.shape[1] != 3:
@@ -818,7 +830,7 @@ class IK:
         else:
             if quat is None:
                 raise ValueError("quat is required (or build the IK with position_only=True)")
-            quat = np.atleast_2d(np.asarray(quat, dtype=np.float64))
+            quat = np.atleast_2d(_real_array("quat", quat))
             if quat.shape != (P, 4):
                 raise ValueError(f"quat must have shape (4,) or (P, 4) matching pos (P = {P}), got {quat.shape}")
         # rows with a non-finite number are INVALID: solved for a stand-in target, reported as NaN
@@ -1100,6 +1112,12 @@ def solve_ik(
     and the pose below it, up to collision_iters iterations: `jcbp.search.collide`); the result's
     min_distance says how far. Not with devices.
     """
+    unknown = sorted(set(options) - {f.name for f in dataclasses.fields(IKOptions)})
+    if unknown:
+        raise TypeError(
+            f"solve_ik: unknown option {unknown[0]!r}{did_you_mean(unknown[0], [f.name for f in dataclasses.fields(IKOptions)])}; "
+            f"options are the fields of IKOptions and the keywords of solve_ik"
+        )
     if "starts" in options and "keep" not in options and isinstance(options["starts"], (int, np.integer)):
         options["keep"] = max(1, min(IKOptions.keep, int(options["starts"])))
     opts = IKOptions(**options)

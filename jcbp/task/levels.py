@@ -28,6 +28,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import esns, kin
+from .._check import did_you_mean
 from .constraints import EQUALITY, linearise, second_order
 from .references import (
     acceleration_lower_bound,
@@ -73,6 +74,22 @@ class Gains:
                 raise ValueError(
                     f"Gains.{name} must be {rng} [{'1/s' if name in 'KD' else 'units of ė / ë'}], got {x!r}"
                 )
+
+
+def _check_overrides(overrides, names):
+    """overrides must map names of the task's constraints to Gains: a misspelt name would leave
+    that constraint on the default gains without a word."""
+    if overrides is None:
+        return
+    if not isinstance(overrides, dict):
+        raise TypeError(f"overrides must be a dict {{constraint name: Gains}}, got {type(overrides).__name__}")
+    for key, g in overrides.items():
+        if key not in names:
+            raise ValueError(
+                f"overrides: no constraint named {key!r} in the task{did_you_mean(key, names)}; constraints: {names}"
+            )
+        if not isinstance(g, Gains):
+            raise TypeError(f"overrides[{key!r}] must be a task.Gains, got {type(g).__name__}")
 
 
 def _gains(c, gains, overrides):
@@ -199,6 +216,7 @@ def to_problem(
     levels = [tuple(lvl) for lvl in levels]
     if not levels or not all(levels):
         raise ValueError("a task needs at least one level, and every level at least one constraint")
+    _check_overrides(overrides, [c.name for lvl in levels for c in lvl])
     n = system.dof
     q, qd = _state("q", q, n), _state("qd", qd, n)
     Minv = None

@@ -103,3 +103,61 @@ def test_a_warm_start_from_a_problem_of_another_shape_is_refused():
     other = esns.Problem(levels=(esns.Level(C=np.eye(3)[:2], lower=LO[:2], upper=HI[:2]), esns.Level(A=A1, b=B1)))
     with pytest.raises(ValueError, match=r"warm start: saturated has shape \(2, 3\), this problem needs \(2, 2\)"):
         esns.solve(other, method="opt", warm=warm)
+
+
+# --- round 2: counts that must match, caps, subnormals, dtypes ---------------------------------
+def test_sns_problem_with_fewer_drifts_than_tasks_is_refused_not_a_dropped_task():
+    tasks = [(A1, B1), (np.eye(3), np.ones(3))]
+    with pytest.raises(ValueError, match="drifts has 1 entries for 2 tasks; give one per task"):
+        esns.sns_problem(tasks, LO, HI, drifts=[np.zeros(1)])
+    with pytest.raises(TypeError, match=r"tasks\[1\] must be a pair \(J \(m, n\), xdot \(m,\)\)"):
+        esns.sns_problem([(A1, B1), A1], LO, HI)
+    assert len(esns.sns_problem(tasks, LO, HI, drifts=[None, np.zeros(3)]).levels) == 2
+
+
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("upper", np.array([1e-310, 0.3, 0.3]), r"Level 1: upper has a subnormal entry 1e-310 at \(0,\)"),
+        ("b", np.array([4e-320]), r"Level 2: b has a subnormal entry 4e-320"),
+        ("metric", 5e-324 * np.eye(3), r"metric H has a subnormal entry 5e-324 at \(0, 0\)"),
+        ("metric32", np.float32(1e-40) * np.eye(3, dtype=np.float32), r"float32's smallest normal"),
+    ],
+)
+def test_subnormal_inputs_are_refused_not_flushed_to_zero_under_an_ok_status(field, value, match):
+    """XLA flushes subnormals: a bound of 1e-310 would be solved as 0 and reported OK."""
+    levels = [esns.Level(C=C3, lower=LO, upper=HI), esns.Level(A=A1, b=B1)]
+    kw = {}
+    if field == "upper":
+        levels[0] = esns.Level(C=C3, lower=LO, upper=value)
+    elif field == "b":
+        levels[1] = esns.Level(A=A1, b=value)
+    elif field == "metric32":
+        levels = [esns.Level(C=C3.astype(np.float32), lower=LO.astype(np.float32), upper=HI.astype(np.float32))]
+        kw = dict(metric=value)
+    else:
+        kw = dict(metric=value)
+    with pytest.raises(ValueError, match=match):
+        esns.Problem(levels=tuple(levels), **kw)
+
+
+def test_a_tiny_but_normal_metric_gives_the_answer_of_the_identity():
+    """The solution is the same for c·H (c > 0): 1e-300·I is solved like I (5e-324·I is refused above)."""
+    sol = esns.solve(esns.Problem(levels=(esns.Level(A=A1, b=B1),), metric=1e-300 * np.eye(3)))
+    np.testing.assert_allclose(sol.u, esns.solve(esns.Problem(levels=(esns.Level(A=A1, b=B1),))).u, rtol=1e-12)
+
+
+def test_float16_problems_are_refused_naming_the_field():
+    with pytest.raises(TypeError, match="Level 1: A has dtype float16; eSNS solves in float32 or float64"):
+        esns.Problem(levels=(esns.Level(A=A1.astype(np.float16), b=B1),))
+    with pytest.raises(TypeError, match="metric has dtype float16"):
+        esns.Problem(levels=(esns.Level(A=A1, b=B1),), metric=np.eye(3, dtype=np.float16))
+
+
+def test_level_and_row_counts_have_caps_and_large_levels_warn_with_the_expected_time():
+    with pytest.raises(ValueError, match=f"Problem has {esns.problem.MAX_LEVELS + 1} levels; at most"):
+        esns.Problem(levels=tuple(esns.Level(A=A1, b=B1) for _ in range(esns.problem.MAX_LEVELS + 1)))
+    with pytest.raises(ValueError, match=f"Level 1 has {esns.problem.MAX_ROWS + 1} rows"):
+        esns.Problem(levels=(esns.Level(C=np.zeros((esns.problem.MAX_ROWS + 1, 3))),))
+    with pytest.warns(UserWarning, match=r"Level 1 has 501 rows: .* ~90 s at 2000"):
+        esns.Problem(levels=(esns.Level(A=np.ones((501, 3)), b=np.ones(501)),))

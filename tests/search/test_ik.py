@@ -279,6 +279,26 @@ def test_bad_input_is_refused_at_the_boundary():
             search.IKOptions(**bad)
 
 
+def test_counts_have_caps_option_names_a_did_you_mean_and_arrays_are_named():
+    """Round 2: solve_ik(iters=10**9) or starts=2**31 would run for hours or exhaust memory; a
+    misspelt option would be a bare TypeError of a dataclass; float16 and strings name the argument."""
+    robot, frame, pos, quat, _ = _problems("panda_urdf")
+    for k, v in (("iters", 10**9), ("starts", 2**31), ("sns_passes", 10**6)):
+        with pytest.raises(ValueError, match=f"IK option {k} = {v} is beyond its cap of {search.ik.IK_CAPS[k]}"):
+            search.solve_ik(robot, frame, pos[0], quat[0], **{k: v})
+    with pytest.raises(TypeError, match=r"unknown option 'strats' \(did you mean 'starts'\?\)"):
+        search.solve_ik(robot, frame, pos[0], quat[0], strats=8)
+    ik = search.IK(robot, frame, **SMALL)
+    with pytest.raises(TypeError, match="dtype must be float32 or float64, got float16"):
+        ik(pos, quat, dtype=np.float16)
+    with pytest.raises(TypeError, match="pos must be an array of real numbers, got NoneType"):
+        ik(None, quat)
+    with pytest.raises(TypeError, match="quat must hold real numbers, got dtype <U1"):
+        ik(pos[:1], ["a", "b", "c", "d"])
+    with pytest.raises(ValueError, match=r"pos holds no target: shape \(0, 3\)"):
+        ik(np.zeros((0, 3)), np.zeros((0, 4)))
+
+
 # --- the daily loop: from the current state, statuses that say why ------------------------------
 DAILY = dict(SMALL, backend="xla")
 

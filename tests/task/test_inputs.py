@@ -83,3 +83,19 @@ def test_rollout_refuses_a_bad_start_and_a_huge_horizon():
         sim.Rollout(SYSTEM, LEVELS, T=0.01, gains=10.0)
     with pytest.raises(ValueError, match="cycle time T must be finite and > 0"):
         sim.Rollout(SYSTEM, LEVELS, T="fast")
+
+
+def test_a_misspelt_override_name_is_refused_with_a_did_you_mean():
+    with pytest.raises(
+        ValueError,
+        match=r"no constraint named 'joint_position_limit' in the task \(did you mean 'joint_position_limits'\?\)",
+    ):
+        task.to_problem(SYSTEM, LEVELS, Q0, np.zeros(7), 0.0, overrides={"joint_position_limit": task.Gains(K=3.0)})
+    with pytest.raises(TypeError, match=r"overrides\['joint_position_limits'\] must be a task.Gains, got float"):
+        task.to_problem(SYSTEM, LEVELS, Q0, np.zeros(7), 0.0, overrides={"joint_position_limits": 3.0})
+    with pytest.raises(TypeError, match="overrides must be a dict"):
+        task.to_problem(SYSTEM, LEVELS, Q0, np.zeros(7), 0.0, overrides=[task.Gains()])
+    # the right name changes the problem: the override is not ignored
+    a = task.to_problem(SYSTEM, LEVELS, Q0, np.zeros(7), 0.0, gains=task.Gains(K=1.0))
+    b = task.to_problem(SYSTEM, LEVELS, Q0, np.zeros(7), 0.0, overrides={"joint_position_limits": task.Gains(K=3.0)})
+    np.testing.assert_allclose(np.asarray(b.levels[0].upper), 3.0 * np.asarray(a.levels[0].upper))
