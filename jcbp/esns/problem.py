@@ -83,6 +83,8 @@ def _is_concrete(x):
 
 def _as_array(x, what="a field"):
     """Lists and Python numbers become arrays; arrays, tracers and pytree placeholders pass through."""
+    if isinstance(x, (str, bytes, dict, set)):
+        raise TypeError(f"{what} must be an array of real numbers, got {type(x).__name__}")
     if isinstance(x, (list, tuple, int, float, complex)):
         try:
             return np.asarray(x)
@@ -169,7 +171,7 @@ class Problem:
         if any(
             x is not None
             and not (hasattr(x, "shape") and hasattr(x, "ndim"))  # jit's ArgInfo (`.lower`) has a shape only
-            and not isinstance(x, (list, tuple, int, float, complex))
+            and not isinstance(x, (list, tuple, int, float, complex, str, bytes, dict, set))
             for x in leaves
         ):
             return  # pytree machinery rebuilding with placeholders: nothing to check
@@ -187,7 +189,7 @@ class Problem:
                         f"— one row is {name}=[[…]]"
                     )
         n, n_from = _infer_n(levels, metric, u_ref)
-        batch = _batch_shape(levels, metric, u_ref)
+        batch, batch_from = _batch_and_source(levels, metric, u_ref)
         dtype = _dtype(levels, metric, u_ref)
         if u_ref is not None and (u_ref.ndim == 0 or u_ref.shape[-1] != n):
             raise ValueError(f"u_ref has shape {tuple(u_ref.shape)}: its length must be n = {n} (from {n_from})")
@@ -198,7 +200,8 @@ class Problem:
             u_ref = np.zeros(batch + (n,), dtype=dtype)
         _check_shape("metric", metric, batch + (n, n))
         _check_shape("u_ref", u_ref, batch + (n,))
-        levels = tuple(_complete_level(i + 1, l, n, batch, dtype) for i, l in enumerate(levels))
+        where = f"n = {n} variables from {n_from}" + (f", batch {batch} from {batch_from}" if batch else "")
+        levels = tuple(_complete_level(i + 1, l, n, batch, dtype, where) for i, l in enumerate(levels))
         # concrete arrays are promoted here, so a mixed-dtype problem compiles as its promoted one
         levels = tuple(
             Level(
@@ -241,15 +244,20 @@ def _infer_n(levels, metric, u_ref):
 
 
 def _batch_shape(levels, metric, u_ref):
+    return _batch_and_source(levels, metric, u_ref)[0]
+
+
+def _batch_and_source(levels, metric, u_ref):
+    """The leading batch shape and where it was read (for the messages of the other arrays)."""
     if metric is not None:
-        return tuple(metric.shape[:-2])
+        return tuple(metric.shape[:-2]), "the metric"
     if u_ref is not None:
-        return tuple(u_ref.shape[:-1])
-    for l in levels:
-        for x in (l.A, l.C):
+        return tuple(u_ref.shape[:-1]), "u_ref"
+    for k, l in enumerate(levels, start=1):
+        for name, x in (("A", l.A), ("C", l.C)):
             if x is not None:
-                return tuple(x.shape[:-2])
-    return ()
+                return tuple(x.shape[:-2]), f"Level {k}'s {name}"
+    return (), "none"
 
 
 def _dtype(levels, metric, u_ref):
@@ -280,7 +288,7 @@ def _check_shape(what, x, shape):
         raise ValueError(f"{what} has shape {tuple(x.shape)}, expected {tuple(shape)}")
 
 
-def _complete_level(k, lvl, n, batch, dtype):
+def _complete_level(k, lvl, n, batch, dtype, where=""):
     if lvl.A is None and (lvl.b is not None or lvl.drift is not None):
         raise ValueError(f"Level {k}: b or drift given without A")
     if lvl.C is None and (lvl.lower is not None or lvl.upper is not None):
@@ -290,7 +298,7 @@ def _complete_level(k, lvl, n, batch, dtype):
     A = np.zeros(batch + (0, n), dtype) if lvl.A is None else lvl.A
     C = np.zeros(batch + (0, n), dtype) if lvl.C is None else lvl.C
     if A.ndim != len(batch) + 2 or A.shape[-1] != n:
-        raise ValueError(f"Level {k}: A has shape {tuple(A.shape)}, expected {batch + (m, n)} (n = {n} variables)")
+        raise ValueError(f"Level {k}: A has shape {tuple(A.shape)}, expected {batch + (m, n)} ({where})")
     if C.ndim != len(batch) + 2 or C.shape[-1] != n:
         raise ValueError(
             f"Level {k}: C has {C.shape[-1] if C.ndim else '?'} columns (shape {tuple(C.shape)}), "
@@ -313,7 +321,11 @@ def _complete_level(k, lvl, n, batch, dtype):
         ("iq_mask", iq_mask, batch + (l,)),
     ):
         if tuple(x.shape) != shape:
-            raise ValueError(f"Level {k}: {name} has shape {tuple(x.shape)}, expected {shape}")
+            rows = {"b": " (one per row of A)", "drift": " (one per row of A)", "lower": " (one per row of C)",
+                    "upper": " (one per row of C)", "eq_mask": " (one per row of A)", "iq_mask": " (one per row of C)"}  # fmt: skip
+            raise ValueError(
+                f"Level {k}: {name} has shape {tuple(x.shape)}, expected {shape}{rows.get(name, '')} ({where})"
+            )
     return Level(A=A, b=b, drift=drift, C=C, lower=lower, upper=upper, eq_mask=eq_mask, iq_mask=iq_mask)
 
 

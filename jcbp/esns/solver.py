@@ -845,11 +845,11 @@ def solve(
     elsewhere). Both give the same statuses, saturation sets and iterations, and u, scales and
     cost to rounding (tests/esns/test_kernel.py).
     """
-    if backend not in BACKENDS:
+    if not isinstance(backend, str) or backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if method not in METHODS:
+    if not isinstance(method, str) or method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    if reduce not in REDUCTIONS:
+    if not isinstance(reduce, str) or reduce not in REDUCTIONS:
         raise ValueError(f"reduce must be one of {REDUCTIONS}, got {reduce!r}")
     if pass_saturation and method not in WARM_METHODS:
         raise ValueError(

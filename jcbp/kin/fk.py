@@ -9,6 +9,8 @@ restricted to the bodies the requested frame depends on.
 
 from __future__ import annotations
 
+import functools
+import inspect
 from functools import partial
 
 import jax
@@ -16,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from .._check import real_array
 from .model import PRISMATIC, REVOLUTE, Robot
 from .quat import T_prime, mat_to_quat, quat_to_mat
 
@@ -31,6 +34,35 @@ def check_q(robot: Robot, q, what: str = "q"):
     if not jnp.issubdtype(q.dtype, jnp.floating):
         q = q.astype(jnp.result_type(float))
     return q
+
+
+def _named_arguments(jitted):
+    """`jitted` behind a check of its arguments by name, before JAX converts them (whose errors for
+    None or a string name no argument): robot a kin.Robot, q / qd real numbers, frame a str. Tracers
+    pass (the shapes are checked inside, by `check_q`)."""
+    params = list(inspect.signature(jitted).parameters)
+
+    @functools.wraps(jitted)
+    def call(*args, **kwargs):
+        bound = dict(zip(params, args), **kwargs)
+        robot = bound.get("robot")
+        if not isinstance(robot, Robot):
+            raise TypeError(f"robot must be a kin.Robot (kin.load, kin.from_file), got {type(robot).__name__}")
+        for name in ("q", "qd"):
+            x = bound.get(name, 0.0)
+            if hasattr(x, "dtype"):  # arrays (tracers too): the dtype only, nothing copied to the host
+                if np.dtype(x.dtype).kind not in "iuf":
+                    raise TypeError(f"{name} must hold real numbers, got dtype {x.dtype}")
+            else:
+                real_array(name, x)
+        if "frame" in bound and not isinstance(bound["frame"], str):
+            raise TypeError(f"frame must be a frame name (str) of robot {robot.name!r}, got {bound['frame']!r}")
+        return jitted(*args, **kwargs)
+
+    for attr in ("lower", "trace", "eval_shape", "_cache_size", "clear_cache"):
+        if hasattr(jitted, attr):
+            setattr(call, attr, getattr(jitted, attr))
+    return call
 
 
 # Rotation products in full float32/float64: the default matmul precision of a float32 product on
@@ -135,6 +167,7 @@ def _geometric_jacobian(robot: Robot, fi: int, p_world, joints):
     return jnp.stack(cols, axis=1)
 
 
+@_named_arguments
 @partial(jax.jit, static_argnames=("frame",))
 def frame_pose(robot: Robot, q: Float[ArrayLike, " dof"], frame: str) -> tuple[Float[Array, " 3"], Float[Array, " 4"]]:
     """Pose of a named frame: position (3,) [m] and unit quaternion (η, εx, εy, εz) (4,), η ≥ 0."""
@@ -143,6 +176,7 @@ def frame_pose(robot: Robot, q: Float[ArrayLike, " dof"], frame: str) -> tuple[F
     return p, mat_to_quat(R)
 
 
+@_named_arguments
 @partial(jax.jit, static_argnames=("frame",))
 def frame_transform(
     robot: Robot, q: Float[ArrayLike, " dof"], frame: str
@@ -153,6 +187,7 @@ def frame_transform(
     return R, p
 
 
+@_named_arguments
 @jax.jit
 def frame_poses(robot: Robot, q: Float[ArrayLike, " dof"]) -> tuple[Float[Array, "nf 3"], Float[Array, "nf 4"]]:
     """Poses of all named frames (robot.frame_names order): positions (nf, 3), quaternions (nf, 4)."""
@@ -171,6 +206,7 @@ def frame_poses(robot: Robot, q: Float[ArrayLike, " dof"]) -> tuple[Float[Array,
 TRAILING_LAYOUT_BATCH = (512, 50_000)
 
 
+@_named_arguments
 @partial(jax.jit, static_argnames=("frame", "layout"))
 def batch_pose_and_jacobian(
     robot: Robot,
@@ -237,6 +273,7 @@ def reach(robot: Robot, frame: str) -> tuple[np.ndarray, float]:
     return pts[0], r
 
 
+@_named_arguments
 @jax.jit
 def body_transforms(robot: Robot, q: Float[ArrayLike, " dof"]) -> tuple[Float[Array, "nb 3 3"], Float[Array, "nb 3"]]:
     """World rotations (nb, 3, 3) and positions (nb, 3) of all bodies (robot.body_names order)."""
@@ -246,6 +283,7 @@ def body_transforms(robot: Robot, q: Float[ArrayLike, " dof"]) -> tuple[Float[Ar
     return jnp.stack([Rs[b] for b in range(nb)]), jnp.stack([ps[b] for b in range(nb)])
 
 
+@_named_arguments
 @partial(jax.jit, static_argnames=("frame",))
 def jacobian(
     robot: Robot, q: Float[ArrayLike, " dof"], frame: str, point: Float[ArrayLike, " 3"] | None = None
@@ -258,6 +296,7 @@ def jacobian(
     return _geometric_jacobian(robot, fi, p, joints)
 
 
+@_named_arguments
 @jax.jit
 def frame_jacobians(robot: Robot, q: Float[ArrayLike, " dof"]) -> Float[Array, "nf 6 dof"]:
     """Geometric Jacobians (nf, 6, dof) of all named frames' origins (robot.frame_names order), one tree walk."""
@@ -270,6 +309,7 @@ def frame_jacobians(robot: Robot, q: Float[ArrayLike, " dof"]) -> Float[Array, "
     return jnp.stack(out)
 
 
+@_named_arguments
 @partial(jax.jit, static_argnames=("frame",))
 def pose_and_jacobian(
     robot: Robot, q: Float[ArrayLike, " dof"], frame: str, point: Float[ArrayLike, " 3"] | None = None
@@ -281,6 +321,7 @@ def pose_and_jacobian(
     return p, mat_to_quat(R), _geometric_jacobian(robot, fi, p, joints)
 
 
+@_named_arguments
 @partial(jax.jit, static_argnames=("frame",))
 def analytic_jacobian(
     robot: Robot, q: Float[ArrayLike, " dof"], frame: str, point: Float[ArrayLike, " 3"] | None = None
@@ -290,6 +331,7 @@ def analytic_jacobian(
     return T_prime(quat) @ J
 
 
+@_named_arguments
 @partial(jax.jit, static_argnames=("frame",))
 def jdot_qdot(
     robot: Robot,

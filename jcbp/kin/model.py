@@ -97,6 +97,8 @@ class Robot:
 
     def frame_index(self, frame: str) -> int:
         """Index of a named frame; KeyError listing close names when unknown."""
+        if not isinstance(frame, str):
+            raise TypeError(f"frame must be a frame name (str) of robot {self.name!r}, got {frame!r}")
         try:
             return self.frame_names.index(frame)
         except ValueError:
@@ -107,6 +109,8 @@ class Robot:
             ) from None
 
     def joint_index(self, joint: str) -> int:
+        if not isinstance(joint, str):
+            raise TypeError(f"joint must be a joint name (str) of robot {self.name!r}, got {joint!r}")
         try:
             return self.joint_names.index(joint)
         except ValueError:
@@ -579,7 +583,7 @@ def load(name: str, **kwargs) -> Robot:
         )
     if name not in ZOO:
         close = difflib.get_close_matches(name, ZOO, n=3, cutoff=0.3)
-        raise KeyError(f"no zoo robot {name!r}; close names: {close}; zoo: {list(ZOO)}")
+        raise KeyError(f"no zoo robot {name!r} (name must be one of the zoo); close names: {close}; zoo: {list(ZOO)}")
     return from_file(MODELS_DIR / f"{name}.xml", name=kwargs.pop("name", name), **kwargs)
 
 

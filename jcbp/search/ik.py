@@ -814,7 +814,10 @@ class IK:
         (P, dof) — one start per problem, the other `starts` − 1 drawn, the converged answer
         nearest to it returned (prefer="auto") — or every start (S, dof) shared / (P, S, dof).
         A target row holding NaN or inf is not solved: its status is INVALID and its q NaN."""
-        dtype = jnp.dtype(dtype or jnp.result_type(float))
+        try:
+            dtype = jnp.dtype(jnp.result_type(float) if dtype is None else dtype)
+        except (TypeError, ValueError):
+            raise TypeError(f"dtype must be float32 or float64, got {dtype!r}") from None
         if dtype not in (jnp.float32, jnp.float64):
             raise TypeError(f"dtype must be float32 or float64, got {dtype}")
         pos = _real_array("pos", pos)
@@ -847,6 +850,8 @@ class IK:
         quat = quat / nrm[:, None]
         mesh = _shard.mesh_of(devices)
         pos_d, quat_d = pos.astype(dtype), quat.astype(dtype)
+        if not (key is None or isinstance(key, (int, np.integer, jax.Array)) and not isinstance(key, bool)):
+            raise TypeError(f"key must be None, an integer seed or a jax.random key, got {type(key).__name__}")
         seeded = key is None or (isinstance(key, (int, np.integer)) and 0 <= key < 2**32)
         if seeded:  # drawn as from jax.random.key(key)
             key = np.uint32(0 if key is None else key)
@@ -854,7 +859,7 @@ class IK:
             key = jax.random.key(key)
         q_now = None
         if q0 is not None:
-            q0 = np.asarray(q0, np.float64)
+            q0 = _real_array("q0", q0)
             dof = self.robot.dof
             q_now = self.current_state(q0, P)
             if q_now is None and q0.ndim == 2 and q0.shape[1:] == (dof,):
@@ -1112,6 +1117,10 @@ def solve_ik(
     and the pose below it, up to collision_iters iterations: `jcbp.search.collide`); the result's
     min_distance says how far. Not with devices.
     """
+    if not isinstance(robot, kin.Robot):
+        raise TypeError(f"robot must be a kin.Robot (kin.load, kin.from_file), got {type(robot).__name__}")
+    if not isinstance(frame, str):
+        raise TypeError(f"frame must be a frame name (str) of robot {robot.name!r}, got {frame!r}")
     unknown = sorted(set(options) - {f.name for f in dataclasses.fields(IKOptions)})
     if unknown:
         raise TypeError(

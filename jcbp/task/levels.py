@@ -211,7 +211,7 @@ def to_problem(
     to reuse; computed through MJX at torque level otherwise. torque_limits: add (4.4) rows at
     torque level (robots' actuator ranges). The solution's u is q̇, q̈ or τ' = τ − h.
     """
-    if control not in CONTROLS:
+    if not isinstance(control, str) or control not in CONTROLS:
         raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
     levels = [tuple(lvl) for lvl in levels]
     if not levels or not all(levels):
