@@ -1,5 +1,6 @@
 """Random corruptions of a small valid MJCF and URDF (hypothesis): an attribute value replaced
-by NaN, inf, a word, an empty or huge value, or the text truncated. The only allowed outcomes are a
+by NaN, inf, a word, an empty, huge (1e308) or subnormal value, equal or inverted limits, a bidi
+character, or the text truncated. The only allowed outcomes are a
 Robot with finite geometry and limits in order, a ModelFileError or FileNotFoundError; never
 another exception, and no file (MuJoCo's log) left in the working directory."""
 
@@ -34,7 +35,8 @@ URDF = """<robot name="one">
     <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="2"/></joint>
 </robot>
 """
-VALUES = ["nan", "inf", "-inf", "abc", "", "1e400", "-1", "0", "1 2", "0 0 0", "1e-300", "NaN NaN NaN"]
+VALUES = ["nan", "inf", "-inf", "abc", "", "1e400", "-1", "0", "1 2", "0 0 0", "1e-300", "NaN NaN NaN",
+          "1e308", "-1e300 0 0", "5e-324", "1", "2", "\u202e1"]  # round 2: absurd, subnormal, equal/inverted limits, bidi  # fmt: skip
 SETTINGS = settings(
     max_examples=50, deadline=10_000, database=None, derandomize=True, suppress_health_check=list(HealthCheck)
 )
@@ -65,6 +67,11 @@ def _outcome(tmp_path, monkeypatch, name, text):
         for x in (robot.body_pos, robot.body_quat, robot.joint_axis, robot.frame_pos, robot.qd_max, robot.qdd_max):
             assert not np.isnan(np.asarray(x)).any()
         assert np.all(robot.q_min <= robot.q_max)
+        assert np.all(np.abs(robot.body_pos) <= kin.model.MAX_LENGTH)
+        assert np.all(np.isfinite(kin.frame_poses(robot, np.clip(np.zeros(robot.dof), robot.q_min, robot.q_max))[0]))
+        # a joint whose limits became equal is locked: no degree of freedom, not an unlimited joint
+        for name, value in robot.locked_joints:
+            assert name not in robot.joint_names and np.isfinite(value)
     assert os.listdir(tmp_path) == [name]
     os.remove(tmp_path / name)
 
