@@ -305,6 +305,8 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
         where = f"[[robot]] {i + 1}"
         _keys(r, ("model", "name", "base_pos", "base_quat", "q_start"), file, where, required=("model",))
         model = r["model"]
+        if "name" in r and not isinstance(r["name"], str):
+            raise SceneFileError(f"name must be a string, got {r['name']!r}", file, f"{where}.name")
         kw = {}
         if "base_pos" in r:
             kw["base_pos"] = _vec(r["base_pos"], 3, file, f"{where}.base_pos")
@@ -315,7 +317,7 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
                 robot = kin.load(model, **kw)
                 if r.get("name", model) != model:
                     robot = robot.renamed(str(r["name"]))
-            elif isinstance(model, str) and model.endswith((".xml", ".urdf")):
+            elif isinstance(model, str) and model.lower().endswith((".xml", ".urdf")):
                 path = Path(base_dir) / model
                 if not path.is_file():
                     near = difflib.get_close_matches(path.name, [f.name for f in path.parent.glob("*")], n=1)
@@ -326,7 +328,7 @@ def scene_from_dict(data: dict, base_dir=".", file="<scene>") -> LoadedScene:
                 raise SceneFileError(
                     f"model must be a zoo robot ({', '.join(kin.ZOO)}) or a .xml/.urdf file, got {model!r}", file, where
                 )
-        except (KeyError, ValueError, FileNotFoundError) as err:
+        except (KeyError, ValueError, TypeError, FileNotFoundError) as err:
             raise SceneFileError(f"cannot load the robot: {err}", file, where) from None
         robots.append(robot)
         q_start.append(_vec(r["q_start"], robot.dof, file, f"{where}.q_start") if "q_start" in r else kin.home(robot))

@@ -118,3 +118,16 @@ def test_scene_names_follow_the_task_language_s_ascii_rule_and_invisible_charact
     with pytest.raises(SceneFileError) as err:
         load_scene(tmp_path / "s.toml")
     assert message in str(err.value), err.value
+
+
+def test_a_robot_file_with_an_upper_case_suffix_is_refused_with_the_rename_mujoco_needs(tmp_path):
+    (tmp_path / "ARM.URDF").write_text((OWN / "three_link.urdf").read_text())
+    scene = (OWN / "scene.toml").read_text().replace('"three_link.urdf"', '"ARM.URDF"')
+    (tmp_path / "s.toml").write_text(scene.replace('robot = "three_link"', 'robot = "ARM"'))
+    with pytest.raises(
+        SceneFileError, match=r"MuJoCo reads only the lower-case suffix '.urdf': rename the file to 'ARM.urdf'"
+    ):
+        load_scene(tmp_path / "s.toml")
+    (tmp_path / "s.toml").write_text(scene.replace('model = "ARM.URDF"', 'model = "ARM.URDF"\nname = 7'))
+    with pytest.raises(SceneFileError, match=r"\[\[robot\]\] 1.name: name must be a string, got 7"):
+        load_scene(tmp_path / "s.toml")
