@@ -12,6 +12,7 @@ all of them); `esns.solve` maps over them.
 from __future__ import annotations
 
 import enum
+import warnings
 from dataclasses import dataclass, field
 
 import jax
@@ -82,6 +83,8 @@ def _is_concrete(x):
 
 def _as_array(x, what="a field"):
     """Lists and Python numbers become arrays; arrays, tracers and pytree placeholders pass through."""
+    if isinstance(x, (str, bytes, dict, set)):
+        raise TypeError(f"{what} must be an array of real numbers, got {type(x).__name__}")
     if isinstance(x, (list, tuple, int, float, complex)):
         try:
             return np.asarray(x)
@@ -101,6 +104,8 @@ def _check_dtype(what, x, mask=False):
         raise TypeError(f"{what} is complex ({dt}); eSNS solves real problems only")
     if dt.kind in ("U", "S", "O", "M", "m"):
         raise TypeError(f"{what} has dtype {dt}; expected {'booleans' if mask else 'real numbers'}")
+    if dt.name in ("float16", "bfloat16") or (dt.kind == "f" and dt.itemsize < 4):
+        raise TypeError(f"{what} has dtype {dt}; eSNS solves in float32 or float64 (cast it)")
 
 
 @jax.tree_util.register_dataclass
@@ -161,11 +166,12 @@ class Problem:
         for k, l in enumerate(levels, start=1):
             if not isinstance(l, Level):
                 raise TypeError(f"levels[{k - 1}] is a {type(l).__name__}, expected an esns.Level")
+        _check_sizes(levels)
         leaves = [self.metric, self.u_ref] + [getattr(l, k) for l in levels for k in ("A", "C")]
         if any(
             x is not None
             and not (hasattr(x, "shape") and hasattr(x, "ndim"))  # jit's ArgInfo (`.lower`) has a shape only
-            and not isinstance(x, (list, tuple, int, float, complex))
+            and not isinstance(x, (list, tuple, int, float, complex, str, bytes, dict, set))
             for x in leaves
         ):
             return  # pytree machinery rebuilding with placeholders: nothing to check
@@ -183,7 +189,7 @@ class Problem:
                         f"— one row is {name}=[[…]]"
                     )
         n, n_from = _infer_n(levels, metric, u_ref)
-        batch = _batch_shape(levels, metric, u_ref)
+        batch, batch_from = _batch_and_source(levels, metric, u_ref)
         dtype = _dtype(levels, metric, u_ref)
         if u_ref is not None and (u_ref.ndim == 0 or u_ref.shape[-1] != n):
             raise ValueError(f"u_ref has shape {tuple(u_ref.shape)}: its length must be n = {n} (from {n_from})")
@@ -194,7 +200,8 @@ class Problem:
             u_ref = np.zeros(batch + (n,), dtype=dtype)
         _check_shape("metric", metric, batch + (n, n))
         _check_shape("u_ref", u_ref, batch + (n,))
-        levels = tuple(_complete_level(i + 1, l, n, batch, dtype) for i, l in enumerate(levels))
+        where = f"n = {n} variables from {n_from}" + (f", batch {batch} from {batch_from}" if batch else "")
+        levels = tuple(_complete_level(i + 1, l, n, batch, dtype, where) for i, l in enumerate(levels))
         # concrete arrays are promoted here, so a mixed-dtype problem compiles as its promoted one
         levels = tuple(
             Level(
@@ -237,15 +244,20 @@ def _infer_n(levels, metric, u_ref):
 
 
 def _batch_shape(levels, metric, u_ref):
+    return _batch_and_source(levels, metric, u_ref)[0]
+
+
+def _batch_and_source(levels, metric, u_ref):
+    """The leading batch shape and where it was read (for the messages of the other arrays)."""
     if metric is not None:
-        return tuple(metric.shape[:-2])
+        return tuple(metric.shape[:-2]), "the metric"
     if u_ref is not None:
-        return tuple(u_ref.shape[:-1])
-    for l in levels:
-        for x in (l.A, l.C):
+        return tuple(u_ref.shape[:-1]), "u_ref"
+    for k, l in enumerate(levels, start=1):
+        for name, x in (("A", l.A), ("C", l.C)):
             if x is not None:
-                return tuple(x.shape[:-2])
-    return ()
+                return tuple(x.shape[:-2]), f"Level {k}'s {name}"
+    return (), "none"
 
 
 def _dtype(levels, metric, u_ref):
@@ -276,7 +288,7 @@ def _check_shape(what, x, shape):
         raise ValueError(f"{what} has shape {tuple(x.shape)}, expected {tuple(shape)}")
 
 
-def _complete_level(k, lvl, n, batch, dtype):
+def _complete_level(k, lvl, n, batch, dtype, where=""):
     if lvl.A is None and (lvl.b is not None or lvl.drift is not None):
         raise ValueError(f"Level {k}: b or drift given without A")
     if lvl.C is None and (lvl.lower is not None or lvl.upper is not None):
@@ -286,7 +298,7 @@ def _complete_level(k, lvl, n, batch, dtype):
     A = np.zeros(batch + (0, n), dtype) if lvl.A is None else lvl.A
     C = np.zeros(batch + (0, n), dtype) if lvl.C is None else lvl.C
     if A.ndim != len(batch) + 2 or A.shape[-1] != n:
-        raise ValueError(f"Level {k}: A has shape {tuple(A.shape)}, expected {batch + (m, n)} (n = {n} variables)")
+        raise ValueError(f"Level {k}: A has shape {tuple(A.shape)}, expected {batch + (m, n)} ({where})")
     if C.ndim != len(batch) + 2 or C.shape[-1] != n:
         raise ValueError(
             f"Level {k}: C has {C.shape[-1] if C.ndim else '?'} columns (shape {tuple(C.shape)}), "
@@ -309,13 +321,62 @@ def _complete_level(k, lvl, n, batch, dtype):
         ("iq_mask", iq_mask, batch + (l,)),
     ):
         if tuple(x.shape) != shape:
-            raise ValueError(f"Level {k}: {name} has shape {tuple(x.shape)}, expected {shape}")
+            rows = {"b": " (one per row of A)", "drift": " (one per row of A)", "lower": " (one per row of C)",
+                    "upper": " (one per row of C)", "eq_mask": " (one per row of A)", "iq_mask": " (one per row of C)"}  # fmt: skip
+            raise ValueError(
+                f"Level {k}: {name} has shape {tuple(x.shape)}, expected {shape}{rows.get(name, '')} ({where})"
+            )
     return Level(A=A, b=b, drift=drift, C=C, lower=lower, upper=upper, eq_mask=eq_mask, iq_mask=iq_mask)
+
+
+# Size caps: the levels are unrolled in the compiled solver, and a level's time grows steeply with
+# its rows (the audit of issue 36 measured 0.7 / 6.4 / 90 s for one equality level of 500 / 1000 /
+# 2000 rows on a 2-core CPU), so a level beyond WARN_ROWS warns and one beyond MAX_ROWS is refused.
+MAX_LEVELS = 256
+MAX_ROWS = 10_000  # equality + inequality rows of one level
+WARN_ROWS = 500
+
+
+def _check_sizes(levels):
+    if len(levels) > MAX_LEVELS:
+        raise ValueError(f"Problem has {len(levels)} levels; at most {MAX_LEVELS} (each is unrolled in the solver)")
+    for k, lvl in enumerate(levels, start=1):
+        rows = sum(int(x.shape[-2]) for x in (lvl.A, lvl.C) if x is not None and getattr(x, "ndim", 0) >= 2)
+        if rows > MAX_ROWS:
+            raise ValueError(f"Level {k} has {rows} rows (A and C); at most {MAX_ROWS} per level")
+        if rows > WARN_ROWS:
+            warnings.warn(
+                f"Level {k} has {rows} rows: a level's solve time grows about with the cube of its rows "
+                f"(an audit measured ~0.7 s at 500 rows, ~6 s at 1000 and ~90 s at 2000 on a 2-core CPU)",
+                stacklevel=4,
+            )
+
+
+def _refuse_subnormal(what, x, dtype):
+    """XLA on CPU and GPU flushes subnormal numbers to zero, so a bound of 1e-310 would be solved as
+    0 while the status says OK: such entries are refused (scale the problem instead)."""
+    a = np.asarray(x)
+    if a.dtype.kind != "f":
+        return
+    tiny = np.finfo(dtype).tiny
+    bad = (a != 0) & (np.abs(a) < tiny)
+    if np.any(bad):
+        i = tuple(int(v) for v in np.argwhere(bad)[0])
+        raise ValueError(
+            f"{what} has a subnormal entry {float(a[i])!r} at {i} (|x| below {np.dtype(dtype).name}'s smallest normal "
+            f"{tiny:.3g}): XLA computes it as 0; scale the problem so its entries are 0 or normal numbers"
+        )
 
 
 def _check_values(p: Problem):
     """Value checks for concrete inputs (skipped under tracing: the solver then reports INVALID)."""
     H = p.metric
+    dtype = np.dtype(H.dtype)
+    for name, x in [("metric H", H), ("u_ref", p.u_ref)] + [
+        (f"Level {k}: {f}", getattr(lvl, f)) for k, lvl in enumerate(p.levels, start=1) for f in _FLOAT_FIELDS
+    ]:
+        if _is_concrete(x):
+            _refuse_subnormal(name, x, dtype)
     if _is_concrete(H):
         Hn = np.asarray(H, dtype=np.float64)
         if not np.all(np.isfinite(Hn)):

@@ -143,16 +143,30 @@ def _nullspace(J):
     return np.eye(n) - np.swapaxes(V, -1, -2) @ V
 
 
-def _box(system, q_region, finite=True):
-    """(lower, upper) (n,): q_region, default the joint limits; finite=False lets joint limits be ±inf
-    (a search box may be unbounded, a sampling box not)."""
-    lo, hi = (
-        (np.asarray(system.limits("q_min"), float), np.asarray(system.limits("q_max"), float))
-        if q_region is None
-        else (np.asarray(x, float) for x in q_region)
+UNLIMITED_SPAN = (np.pi, 1.0)  # [rad, m]: half-width sampled for a joint without position limits
+
+
+def default_region(system):
+    """The sampled box when no q_region is given: the joint limits, and for a joint without limits
+    (continuous revolute, free slide) ±π rad (every angle of a revolute joint) or ±1 m about 0."""
+    lo, hi = np.asarray(system.limits("q_min"), float), np.asarray(system.limits("q_max"), float)
+    span = np.concatenate(
+        [[UNLIMITED_SPAN[0] if t == kin.REVOLUTE else UNLIMITED_SPAN[1] for t in r.joint_type] for r in system.robots]
     )
-    if q_region is None and not finite:
-        return lo, hi
+    lo = np.where(np.isfinite(lo), lo, np.where(np.isfinite(hi), hi - 2 * span, -span))
+    hi = np.where(np.isfinite(hi), hi, lo + 2 * span)
+    return lo, hi
+
+
+def _box(system, q_region, finite=True):
+    """(lower, upper) (n,): q_region, default the joint limits — with `default_region`'s span for a
+    joint without limits where the box is sampled (finite=True); finite=False keeps ±inf (a search
+    box may be unbounded, a sampling box not)."""
+    if q_region is None:
+        if finite:
+            return default_region(system)
+        return np.asarray(system.limits("q_min"), float), np.asarray(system.limits("q_max"), float)
+    lo, hi = (np.asarray(x, float) for x in q_region)
     if lo.shape != (system.dof,) or hi.shape != (system.dof,) or np.any(lo > hi) or not np.all(np.isfinite(lo - hi)):
         raise ValueError(f"q_region must be two finite ({system.dof},) arrays with lower ≤ upper")
     return lo, hi
@@ -259,10 +273,11 @@ def diagnose(
     (highest priority first), each with what to change.
 
     q_region: (q_lower, q_upper) (n,) box to sample `samples` configurations in and to search within
-    (default the joint limits), paired with `times` in turn; or trajectory: (t (S,), q (S, n))
-    samples to use as they are (searched within the joint limits). The samples of one time are the
-    starts of the reachability search at that time. sources: {constraint name: label} (a task
-    file's file:line, `ksmg.Task.sources`).
+    (default the joint limits, sampled over `default_region`: ±π rad or ±1 m for a joint without
+    limits), paired with `times` in turn; or trajectory: (t (S,), q (S, n)) samples to use as they
+    are (searched within the joint limits). The samples of one time are the starts of the
+    reachability search at that time. sources: {constraint name: label} (a task file's file:line,
+    `ksmg.Task.sources`).
     """
     levels = [tuple(lvl) for lvl in levels]
     if not levels or not all(levels):

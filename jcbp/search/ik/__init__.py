@@ -48,7 +48,19 @@ from .kernel import (
     _target_unpack,
     _unpack,
 )
-from .options import BACKENDS, LIMIT_TOL, POSTURE_EPS, POSTURE_FADE, PREFER, IKError, IKOptions, IKResult, IKStatus
+from .options import (
+    BACKENDS,
+    IK_CAPS,
+    IK_CAPS_WHY,
+    LIMIT_TOL,
+    POSTURE_EPS,
+    POSTURE_FADE,
+    PREFER,
+    IKError,
+    IKOptions,
+    IKResult,
+    IKStatus,
+)
 from .schedule import _hash_uniform, _mix32, _problem_keys, _refine, _restart_hashed, _run_iterations, _xla_refine
 from .solver import _CACHE, _COLLIDERS, COLLISION_ATTEMPTS, IK, _collide, _fingerprint, solve_ik
 from .step import (

@@ -60,6 +60,15 @@ class IKResult:
         return tuple(IKStatus(int(x)) for x in np.asarray(self.status).reshape(-1))
 
 
+# Caps on the integer options: the starts are held per problem in memory and the iterations run as
+# fixed trip counts, so 2**31 starts or 10**9 iterations would exhaust memory or run for hours.
+IK_CAPS = dict(starts=100_000, keep=100_000, iters=100_000, first_iters=100_000, chunk=100_000, sns_passes=100,
+               block=4096, num_warps=32)  # fmt: skip
+
+
+IK_CAPS_WHY = "starts are held in memory per problem and iterations are fixed trip counts"
+
+
 @dataclass(frozen=True)
 class IKOptions:
     """Solver settings (all static). See the module docstring. backend: "xla" (the reference path:
@@ -108,6 +117,9 @@ class IKOptions:
                 raise ValueError(
                     f"IK option {k} must be a {'non-negative' if k in nonneg else 'positive'} integer, got {v!r}"
                 )
+        for k, cap in IK_CAPS.items():
+            if ints[k] > cap:
+                raise ValueError(f"IK option {k} = {ints[k]} is beyond its cap of {cap} ({IK_CAPS_WHY})")
         if self.keep > self.starts:
             raise ValueError(f"IK option keep ({self.keep}) cannot exceed starts ({self.starts})")
         if self.first_iters > self.iters:

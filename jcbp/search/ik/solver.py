@@ -12,6 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ... import _shard, kin
+from ..._check import did_you_mean
+from ..._check import real_array as _real_array
 from .. import _soa
 from .kernel import _pallas_iterations, _pallas_refine
 from .options import IKError, IKOptions, IKResult, IKStatus
@@ -170,10 +172,13 @@ class IK:
         (P, dof) — one start per problem, the other `starts` − 1 drawn, the converged answer
         nearest to it returned (prefer="auto") — or every start (S, dof) shared / (P, S, dof).
         A target row holding NaN or inf is not solved: its status is INVALID and its q NaN."""
-        dtype = jnp.dtype(dtype or jnp.result_type(float))
-        if not jnp.issubdtype(dtype, jnp.floating):
-            raise TypeError(f"dtype must be a floating type, got {dtype}")
-        pos = np.asarray(pos, dtype=np.float64)
+        try:
+            dtype = jnp.dtype(jnp.result_type(float) if dtype is None else dtype)
+        except (TypeError, ValueError):
+            raise TypeError(f"dtype must be float32 or float64, got {dtype!r}") from None
+        if dtype not in (jnp.float32, jnp.float64):
+            raise TypeError(f"dtype must be float32 or float64, got {dtype}")
+        pos = _real_array("pos", pos)
         single = pos.ndim == 1
         pos = np.atleast_2d(pos)
         if pos.ndim != 2 or pos.shape[1] != 3:
@@ -186,7 +191,7 @@ class IK:
         else:
             if quat is None:
                 raise ValueError("quat is required (or build the IK with position_only=True)")
-            quat = np.atleast_2d(np.asarray(quat, dtype=np.float64))
+            quat = np.atleast_2d(_real_array("quat", quat))
             if quat.shape != (P, 4):
                 raise ValueError(f"quat must have shape (4,) or (P, 4) matching pos (P = {P}), got {quat.shape}")
         # rows with a non-finite number are INVALID: solved for a stand-in target, reported as NaN
@@ -203,6 +208,8 @@ class IK:
         quat = quat / nrm[:, None]
         mesh = _shard.mesh_of(devices)
         pos_d, quat_d = pos.astype(dtype), quat.astype(dtype)
+        if not (key is None or isinstance(key, (int, np.integer, jax.Array)) and not isinstance(key, bool)):
+            raise TypeError(f"key must be None, an integer seed or a jax.random key, got {type(key).__name__}")
         seeded = key is None or (isinstance(key, (int, np.integer)) and 0 <= key < 2**32)
         if seeded:  # drawn as from jax.random.key(key)
             key = np.uint32(0 if key is None else key)
@@ -210,7 +217,7 @@ class IK:
             key = jax.random.key(key)
         q_now = None
         if q0 is not None:
-            q0 = np.asarray(q0, np.float64)
+            q0 = _real_array("q0", q0)
             dof = self.robot.dof
             q_now = self.current_state(q0, P)
             if q_now is None and q0.ndim == 2 and q0.shape[1:] == (dof,):
@@ -443,6 +450,16 @@ def solve_ik(
     and the pose below it, up to collision_iters iterations: `jcbp.search.collide`); the result's
     min_distance says how far. Not with devices.
     """
+    if not isinstance(robot, kin.Robot):
+        raise TypeError(f"robot must be a kin.Robot (kin.load, kin.from_file), got {type(robot).__name__}")
+    if not isinstance(frame, str):
+        raise TypeError(f"frame must be a frame name (str) of robot {robot.name!r}, got {frame!r}")
+    unknown = sorted(set(options) - {f.name for f in dataclasses.fields(IKOptions)})
+    if unknown:
+        raise TypeError(
+            f"solve_ik: unknown option {unknown[0]!r}{did_you_mean(unknown[0], [f.name for f in dataclasses.fields(IKOptions)])}; "
+            f"options are the fields of IKOptions and the keywords of solve_ik"
+        )
     if "starts" in options and "keep" not in options and isinstance(options["starts"], (int, np.integer)):
         options["keep"] = max(1, min(IKOptions.keep, int(options["starts"])))
     opts = IKOptions(**options)
