@@ -229,7 +229,7 @@ class PriorityClik(Clik):
 def spd_solve(A, b):
     """x = A⁻¹ b for a small SPD A (m, m) by an unrolled Cholesky in plain jnp ops (m static).
     No LAPACK custom call: those inside a vmapped lax.scan deadlocked the XLA CPU runtime
-    (jaxlib 0.10.2; see esns.solver._gs_pinv) — seen here with batched CLIK rollouts."""
+    (jaxlib 0.10.2; see esns.linalg._gs_pinv) — seen here with batched CLIK rollouts."""
     m = A.shape[0]
     L = [[None] * m for _ in range(m)]
     for j in range(m):

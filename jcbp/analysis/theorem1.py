@@ -182,7 +182,7 @@ class Bounds:
         quantity k. The gradient in z is a central finite difference (step h) of the autodiff
         quantities, evaluated by the compiled sampling function. Not autodiff of the quantities:
         that needs third derivatives of the kinematics (minutes to compile); not one jitted loop:
-        batched SVD/eigh inside it hung the XLA CPU runtime (jaxlib 0.10.2, cf. esns.solver._gs_pinv)."""
+        batched SVD/eigh inside it hung the XLA CPU runtime (jaxlib 0.10.2, cf. esns.linalg._gs_pinv)."""
         lo, hi = np.asarray(lo), np.asarray(hi)
         sign = np.array([-1.0, 1.0, 1.0, 1.0])
         width = hi - lo

@@ -1,4 +1,4 @@
-"""The level start without LAPACK (`solver._level_reduce`, reduce="gs"): the pseudo-inverse, the
+"""The level start without LAPACK (`linalg._level_reduce`, reduce="gs"): the pseudo-inverse, the
 row reduction W and the kept rows of D X, checked against NumPy's SVD pseudo-inverse on full-rank,
 rank-deficient, wide and tall matrices, with masked rows."""
 
@@ -6,7 +6,7 @@ import jax
 import numpy as np
 import pytest
 
-from jcbp.esns import solver
+from jcbp.esns import linalg
 
 
 def _cases():
@@ -26,7 +26,7 @@ def _cases():
 
 @pytest.mark.parametrize("name,X,D", _cases(), ids=[c[0] for c in _cases()])
 def test_gs_level_start_is_the_pseudo_inverse(name, X, D):
-    run = jax.jit(lambda X, D: solver._level_reduce(X, D, 1e-8, "gs"))
+    run = jax.jit(lambda X, D: linalg._level_reduce(X, D, 1e-8, "gs"))
     Xp, W, kept = map(np.asarray, run(X, D))
     DX = D[:, None] * X
     ref = np.linalg.pinv(DX, rcond=1e-10) * D[None, :]
@@ -39,7 +39,7 @@ def test_gs_level_start_is_the_pseudo_inverse(name, X, D):
     P_ref = np.eye(X.shape[1]) - np.linalg.pinv(DX, rcond=1e-10) @ DX
     np.testing.assert_allclose(P_gs, P_ref, atol=1e-10)
     # the SVD reference path gives the same pseudo-inverse
-    Xs, _, _ = map(np.asarray, jax.jit(lambda X, D: solver._level_reduce(X, D, 1e-8, "svd"))(X, D))
+    Xs, _, _ = map(np.asarray, jax.jit(lambda X, D: linalg._level_reduce(X, D, 1e-8, "svd"))(X, D))
     np.testing.assert_allclose(Xp, Xs, atol=1e-9 * (1 + np.abs(ref).max()))
 
 
@@ -47,7 +47,7 @@ def test_gs_level_start_calls_no_lapack():
     """The batched level start lowers to plain array ops: no custom call (LAPACK/cuSOLVER)."""
     X = np.random.default_rng(0).standard_normal((64, 6, 7))
     D = np.ones((64, 6))
-    hlo = jax.jit(jax.vmap(lambda X, D: solver._level_reduce(X, D, 1e-8, "gs"))).lower(X, D).as_text()
+    hlo = jax.jit(jax.vmap(lambda X, D: linalg._level_reduce(X, D, 1e-8, "gs"))).lower(X, D).as_text()
     assert "custom_call" not in hlo
-    hlo_svd = jax.jit(jax.vmap(lambda X, D: solver._level_reduce(X, D, 1e-8, "svd"))).lower(X, D).as_text()
+    hlo_svd = jax.jit(jax.vmap(lambda X, D: linalg._level_reduce(X, D, 1e-8, "svd"))).lower(X, D).as_text()
     assert "custom_call" in hlo_svd  # the check itself can fail
