@@ -29,7 +29,7 @@ from _trace import print_trace  # noqa: E402
 from esns_solve import build, publish, publish_json, time_qp  # noqa: E402  (same problems as the one-core benchmark)
 
 from jcbp import esns  # noqa: E402
-from jcbp.cases import iiwa_star  # noqa: E402
+from jcbp.cases import iiwa_star, mobile_dual  # noqa: E402
 from jcbp.esns import kernel  # noqa: E402
 
 
@@ -100,15 +100,25 @@ def main():
         help="comma list of lanes per program: add esns.solve(backend='pallas') (reduce gs) with each block",
     )
     ap.add_argument("--trace", type=int, default=0, help="print a profiler trace of 3 solves at this batch")
-    ap.add_argument("--case", default="a", choices=("a", "tiny"), help="a: 4.3.5-A; tiny: 3 DoF (the dry run)")
+    ap.add_argument(
+        "--case", default="a", choices=("a", "b", "tiny"), help="a: 4.3.5-A; b: the 17-DoF case; tiny: 3 DoF (dry run)"
+    )
+    ap.add_argument("--methods", default="fast", help="comma list of esns.solve methods (each with every --reduce)")
     ap.add_argument("--append", action="store_true")
     args = ap.parse_args()
-    base = build(iiwa_star, 1000) if args.case == "a" else tiny(1000)
+    base = {"a": lambda: build(iiwa_star, 1000), "b": lambda: build(mobile_dual, 1000), "tiny": lambda: tiny(1000)}[
+        args.case
+    ]()
     qp_us, _, _ = time_qp(base, "quadprog", args.qp_count)
     qp_rate = 1e6 / qp_us
     rows = []
     reduces = args.reduce.split(",")
-    solvers = {r: jax.jit(lambda p, r=r: esns.solve(p, method="fast", reduce=r)) for r in reduces}
+    methods = args.methods.split(",")
+    solvers = {
+        (r if methods == ["fast"] else f"{m} {r}"): jax.jit(lambda p, m=m, r=r: esns.solve(p, method=m, reduce=r))
+        for m in methods
+        for r in reduces
+    }
     for b in (int(x) for x in args.kernel_blocks.split(",") if x):
         solvers[f"pallas b={b}"] = jax.jit(
             lambda p, b=b: kernel.solve(p, method="fast", block=b)
@@ -145,6 +155,9 @@ def main():
     publish_rows(args, rows, qp_rate, final=True)
 
 
+CASES = {"a": "case (a) iiwa7 star", "b": "case (b) 17-DoF mobile dual arm", "tiny": "tiny 3-DoF case (dry run)"}
+
+
 def publish_rows(args, rows, qp_rate, final):
     """The table and records so far to $OUT (after every batch, so a run stopped at its time
     limit keeps the finished rows); printed and appended to BENCHMARKS.md only when final."""
@@ -153,7 +166,7 @@ def publish_rows(args, rows, qp_rate, final):
     dev = jax.devices()[0]
     head = (
         f"## esns_throughput — {datetime.date.today()} — {platform.node()} ({dev.platform}: {dev.device_kind}), "
-        f"jax {jax.__version__}, {'case (a) iiwa7 star' if args.case == 'a' else 'tiny 3-DoF case (dry run)'}, Fast-eSNS, batch of tiled distinct states; "
+        f"jax {jax.__version__}, {CASES[args.case]}, methods {args.methods}, batch of tiled distinct states; "
         "level start gs = Gram-Schmidt only (no LAPACK), svd = the SVD reference, pallas b = the whole solve "
         "(gs) as one Pallas kernel, b problems per program\n\n"
         f"quadprog QP route (4.38) on this host's CPU, one core: {qp_rate:.3g} solves/s\n\n"

@@ -14,6 +14,43 @@ to them.
 * `opt_step`: Opt-eSNS, Alg. 4.2/4.3: Alg. 4.1's iteration and, at an admissible point, the
   multipliers (4.47) and the removal of the most wrong-signed saturated row (4.49).
 * `fast_opt_step`: Fast-Opt (4.3.6's open combination): Fast's iteration and Opt's check.
+
+When Alg. 4.3 is optimal per level
+----------------------------------
+Notation: level k ends admissible with saturation set S (rows of C_{1→k}) and scale s_k;
+N = null(A_{1→k}) ∩ null(C_S), and P̂_k the H-orthogonal projector onto N (Alg. 4.3 line 9; H P̂_k
+= P̂_kᵀ H). The QP of the level is (4.46) with s_1..s_k fixed.
+
+**Proposition 1.** Let u_k be Alg. 4.3's answer at level k (admissible, every μ^sat of (4.47)/(4.49)
+non-negative, the rows of [A_{1→k}; C_S] independent), and let no row outside S lie on its bound.
+Then u_k solves (4.46) if and only if P̂_k u_{k-1} = 0. In particular it does when every row
+saturated at a level above is in S (S_j ⊆ S for j < k; at k = 1 always, u_0 = 0); it need not
+when a row saturated above is released at level k.
+
+*Proof.* Every point that meets the level's equalities and S is w + z, z ∈ N, for one such point w.
+The iterate is u_k = u_{k-1} + u_sat + u' + u'' + P̂_k u_{r,k} (4.27), where u_sat, u', u'' lie in
+H⁻¹ range([A_{1→k}; C_S]ᵀ) (each is a weighted pseudo-inverse applied to a vector), the
+H-orthogonal complement of N; so P̂_k(u_k − u_{k-1}) = P̂_k u_{r,k} and
+P̂_k(u_k − u_{r,k}) = P̂_k u_{k-1}. The minimiser m of ½‖u − u_{r,k}‖²_H over that affine set is
+the point with P̂_k(m − u_{r,k}) = 0; hence u_k = m + P̂_k u_{k-1}. (⇐) If P̂_k u_{k-1} = 0, u_k = m
+and H(u_k − u_{r,k}) ⊥ N; then (4.47) gives multipliers with H(u_k − u_{r,k}) + A_{1→k}ᵀλ +
+C_Sᵀμ^sat = 0, and μ^sat ≥ 0 with the rows outside S inactive is KKT (4.40) for the convex QP, so u_k
+is its minimiser. (⇒) If v = −P̂_k u_{k-1} ≠ 0, moving along v keeps every equality and every row
+of S; the rows outside S are strictly inside their bounds, so u_k + εv is feasible for small ε,
+and the cost's derivative along v is (u_k − u_{r,k})ᵀHv = (m − u_{r,k})ᵀHv − ‖P̂_k u_{k-1}‖²_H =
+−‖P̂_k u_{k-1}‖²_H < 0: u_k is not optimal. For the corollary: by induction, u_j − u_{j-1} ∈
+H⁻¹ range([A_{1→j}; C_{S_j}]ᵀ) (u_{r,j} = 0 above the last active level), so u_{k-1} ∈
+H⁻¹ range([A_{1→k-1}; C_{S_1 ∪ … ∪ S_{k-1}}]ᵀ), which is H-orthogonal to N when S_j ⊆ S. ∎
+
+The thesis's argument (4.42) takes the first-order condition on N for granted ("admits always a
+solution"); it holds for the increment u_k − u_{k-1}, which Alg. 4.1's u''' = P̂_k u_{r,k} pulls to
+u_{r,k}, not for u_k. The correction (`esns.solve(..., per_level_qp=True)`) sets
+u''' = P̂_k(u_{r,k} − u_{k-1}): then P̂_k(u_k − u_{r,k}) = 0 at every iterate, the (⇐) half holds
+with no condition, and Opt's active-set iteration ends, where it ends admissible with μ^sat ≥ 0,
+on the QP's answer. Fast's rank-one downdates (4.36) act on any u''' = P̂_k x, so Fast-Opt takes the
+same correction. It is not the default: where Alg. 4.3 is optimal the answer is the same (the QP's
+minimiser is unique), but the iterates, the iteration counts and, on scaled levels, the scale can
+differ, and the thesis's case studies are reproduced with the algorithm as written.
 """
 
 from __future__ import annotations
@@ -31,6 +68,7 @@ from .level import (
     rank_one,
     remove,
     saturate,
+    terms_from_bases,
     terms_from_scratch,
     wrong_signed,
 )
@@ -85,30 +123,29 @@ def opt_step(lv: _Level, st: _LevelState) -> _LevelState:
 def fast_opt_step(lv: _Level, st: _LevelState) -> _LevelState:
     """Fast-Opt, one iteration: Fast-eSNS's (rank-one additions, whitened, where H = I so (4.47) is
     Opt's with plain pseudo-inverses) and Opt-eSNS's check (4.47)/(4.49) at an admissible point with
-    a saturated row. The pseudo-inverses the check needs are formed only there (lax.cond), and a
-    removal forms the terms (4.31) and the CGS2 bases of the rows left from scratch."""
-    sp = lv.sp
+    a saturated row. The state carries the inverse factors of Fast's bases (Qs = Gs C_s P_{k-1},
+    Qt = Gt Â_k, each updated with its row), so (C_s P_{k-1})⁺ = Qsᵀ Gs and Â_k⁺ = Qtᵀ Gt and the
+    multipliers cost two products, no factorisation; a removal rebuilds the bases of the rows left
+    and their terms (4.31) from them (lax.cond: only then, except under vmap)."""
     ex = examine(lv, st)
-    terms, Qs, Qt, ok = rank_one(lv, st.terms, st.Qs, st.Qt, ex.j, ex.d_j, ex.sigma[ex.j], ex.rho[ex.j])
-    nxt, finish_ok, finish_scaled = saturate(st, ex, terms, ok, Qs=Qs, Qt=Qt)
+    terms, Qs, Qt, ok, Gs, Gt = rank_one(
+        lv, st.terms, st.Qs, st.Qt, ex.j, ex.d_j, ex.sigma[ex.j], ex.rho[ex.j], Gs=st.Gs
+    )
+    nxt, finish_ok, finish_scaled = saturate(st, ex, terms, ok, Qs=Qs, Qt=Qt, Gs=Gs, Gt=Gt)
 
-    check = finish_ok & jnp.any(st.sat)  # at an admissible point with a saturated row
-
-    def multipliers():
-        _, _, Ahp, Csp = terms_from_scratch(lv, st.sat, st.sat_d)
-        grad = ex.u_k - lv.urk
-        return -(Csp.T @ (grad - lv.Tk.T @ (Ahp.T @ grad)))
-
-    mu_t = jax.lax.cond(check, multipliers, lambda: jnp.zeros((sp.L,), sp.dtype))
-    j_rm, beyond = wrong_signed(lv, st, mu_t)
-    drop = check & beyond
+    grad = ex.u_k - lv.urk
+    proj = grad - lv.Tk.T @ (st.Gt.T @ (st.Qt @ grad))  # (I − Â⁺A)ᵀ (u − u_r)
+    j_rm, beyond = wrong_signed(lv, st, -(st.Gs.T @ (st.Qs @ proj)))
+    drop = finish_ok & jnp.any(st.sat) & beyond  # at an admissible point only
     sat_rm = st.sat.at[j_rm].set(False)
 
     def rebuilt():
-        return (terms_from_scratch(lv, sat_rm, st.sat_d)[0], *bases(lv, sat_rm))
+        Qs_r, Gs_r, Qt_r, Gt_r = bases(lv, sat_rm, inverses=True)
+        return terms_from_bases(lv, Qs_r, Gs_r, Qt_r, Gt_r, sat_rm, st.sat_d), Qs_r, Qt_r, Gs_r, Gt_r
 
-    rm_terms, Qs_rm, Qt_rm = jax.lax.cond(drop, rebuilt, lambda: (nxt.terms, nxt.Qs, nxt.Qt))
-    nxt = remove(nxt, st, drop, j_rm, rm_terms, Qs=Qs_rm, Qt=Qt_rm)
+    kept = (nxt.terms, nxt.Qs, nxt.Qt, nxt.Gs, nxt.Gt)
+    rm_terms, Qs_rm, Qt_rm, Gs_rm, Gt_rm = jax.lax.cond(drop, rebuilt, lambda: kept)
+    nxt = remove(nxt, st, drop, j_rm, rm_terms, Qs=Qs_rm, Qt=Qt_rm, Gs=Gs_rm, Gt=Gt_rm)
     return advance(lv, st, ex, nxt, finish_ok & ~drop, finish_scaled)
 
 
@@ -116,5 +153,5 @@ ALGORITHMS = {
     "basic": Algorithm(basic_step, whitened=False, carries="", removes=False),
     "fast": Algorithm(fast_step, whitened=True, carries="bases", removes=False),
     "opt": Algorithm(opt_step, whitened=False, carries="pinvs", removes=True),
-    "fast_opt": Algorithm(fast_opt_step, whitened=True, carries="bases", removes=True),
+    "fast_opt": Algorithm(fast_opt_step, whitened=True, carries="bases_inv", removes=True),
 }

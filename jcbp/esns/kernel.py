@@ -25,7 +25,7 @@ from .problem import Problem, Solution, WarmStart, _dtype
 
 
 @functools.lru_cache(maxsize=32)
-def _program(treedef, avals, w_treedef, w_avals, method, max_iter, reduce, pass_saturation):
+def _program(treedef, avals, w_treedef, w_avals, method, max_iter, reduce, pass_saturation, per_level_qp=False):
     """The one-problem jaxpr of `_solve` for these leaf shapes, and its output tree."""
     from .solver import _solve
 
@@ -34,7 +34,15 @@ def _program(treedef, avals, w_treedef, w_avals, method, max_iter, reduce, pass_
     def one(leaves, w_leaves):
         p = jax.tree.unflatten(treedef, leaves)
         w = None if w_treedef is None else jax.tree.unflatten(w_treedef, w_leaves)
-        sol = _solve(p, w, method=method, max_iter=max_iter, reduce=reduce, pass_saturation=pass_saturation)
+        sol = _solve(
+            p,
+            w,
+            method=method,
+            max_iter=max_iter,
+            reduce=reduce,
+            pass_saturation=pass_saturation,
+            per_level_qp=per_level_qp,
+        )
         out, t = jax.tree.flatten(sol)
         tree.append(t)
         return out
@@ -54,6 +62,7 @@ def solve(
     max_iter: int | None = None,
     reduce: str = "gs",
     pass_saturation: bool = False,
+    per_level_qp: bool = False,
     block: int | None = None,
     num_warps: int | None = None,
     interpret: bool | None = None,
@@ -72,7 +81,9 @@ def solve(
     w_leaves, w_treedef = ([], None) if warm is None else jax.tree.flatten(warm)
     avals = tuple((tuple(x.shape[nb:]), np.dtype(x.dtype)) for x in leaves)
     w_avals = tuple((tuple(x.shape[nb:]), np.dtype(x.dtype)) for x in w_leaves)
-    closed, out_tree = _program(treedef, avals, w_treedef, w_avals, method, max_iter, reduce, pass_saturation)
+    closed, out_tree = _program(
+        treedef, avals, w_treedef, w_avals, method, max_iter, reduce, pass_saturation, per_level_qp
+    )
     F = np.dtype(jnp.result_type(_dtype(problem.levels, problem.metric, problem.u_ref), jnp.float32))
 
     outs = _lanes.pallas_map(

@@ -82,6 +82,8 @@ class _LevelState(NamedTuple):
     Qt: jax.Array  # fast/fast_opt: the task's rows in their null space, else empty
     Ahp: jax.Array  # opt: the task's pinv under the saturation set, else empty
     Csp: jax.Array  # opt: the saturated rows' pinv, else empty
+    Gs: jax.Array  # fast_opt: Qs = Gs (C_s P_{k-1}), so (C_s P_{k-1})⁺ = Qsᵀ Gs; else empty
+    Gt: jax.Array  # fast_opt: Qt = Gt Â_k, so Â_k⁺ = Qtᵀ Gt; else empty
     best_s: jax.Array
     have_best: jax.Array
     best_terms: _Terms
@@ -118,7 +120,7 @@ class Algorithm(NamedTuple):
     """One eSNS method as `run_level` runs it. step: one iteration of the saturation loop,
     (_Level, _LevelState) → _LevelState. whitened: it works in v = Lᵀu (Fast's space) instead of
     u-space with H-weighted pseudo-inverses. carries: the factors its state carries, "bases"
-    (Qs, Qt), "pinvs" (Ahp, Csp) or "" (none). removes: it removes saturated rows (Opt's check),
+    (Qs, Qt), "bases_inv" (Qs, Qt and their inverse factors Gs, Gt), "pinvs" (Ahp, Csp) or "" (none). removes: it removes saturated rows (Opt's check),
     so it takes a guessed saturation set and three times the default iteration cap."""
 
     step: Callable
@@ -305,6 +307,7 @@ class _Level(NamedTuple):
     cap: int  # the iteration cap (static)
     u_prev: jax.Array  # u_{k-1}
     urk: jax.Array  # u_{r,k} of (4.26): u_r at the last active level, else 0
+    target: jax.Array  # what u''' = P̂_k(·) pulls to: u_{r,k} (Alg. 4.1/4.3), u_{r,k} − u_{k-1} (per_level_qp)
     P_in: jax.Array  # P_{k-1}
     active: jax.Array  # (L,) inequality rows of this level and above, enabled
     Tk: jax.Array  # the task reduced to orthonormal rows (whitened), and its right-hand sides
@@ -335,20 +338,33 @@ def terms_from_scratch(lv: _Level, sat, sat_d):
     Tp, ok_t = gs_pinv(lv, TP, lv.keep, lv.T_ref)
     Ph = Ph_prev - Tp @ TP
     u_sat = Csp @ jnp.where(sat, sat_d - sp.Cm @ lv.u_prev, 0.0)
-    fixed = u_sat + Tp @ (-lv.dT - lv.Tk @ (lv.u_prev + u_sat)) + Ph @ lv.urk
+    fixed = u_sat + Tp @ (-lv.dT - lv.Tk @ (lv.u_prev + u_sat)) + Ph @ lv.target
     return _Terms(fixed, Tp @ lv.bT), ok_s & ok_t, Tp, Csp
 
 
-def bases(lv: _Level, sat):
-    """Fast-eSNS's whitened bases for a saturation set, from scratch: Qs (the saturated rows
-    projected by P_{k-1}, orthonormal, row j at index j) and Qt (the task in their null space)."""
+def terms_from_bases(lv: _Level, Qs, Gs, Qt, Gt, sat, sat_d):
+    """`terms_from_scratch`'s terms (4.28)-(4.31), whitened, from the orthonormal bases and their
+    inverse factors (`bases(..., inverses=True)`): (C_s P)⁺ = Qsᵀ Gs, Â⁺ = Qtᵀ Gt and
+    P̂_k = P_{k-1} − QsᵀQs − QtᵀQt, with no pseudo-inverse formed."""
     sp = lv.sp
-    Qs, _, _ = _gs(jnp.where(sat[:, None], sp.Cm, 0.0) @ lv.P_in, sat, sp.C_ref, sp.tol.rank)
-    Qt, _, _ = _gs(_cgs2_rows(lv.TP0, Qs), lv.keep, lv.T_ref, sp.tol.rank)
-    return Qs, Qt
+    u_sat = Qs.T @ (Gs @ jnp.where(sat, sat_d - sp.Cm @ lv.u_prev, 0.0))
+    t = lv.target if lv.first else lv.P_in @ lv.target
+    ph_t = t - Qs.T @ (Qs @ t) - Qt.T @ (Qt @ t)
+    fixed = u_sat + Qt.T @ (Gt @ (-lv.dT - lv.Tk @ (lv.u_prev + u_sat))) + ph_t
+    return _Terms(fixed, Qt.T @ (Gt @ lv.bT))
 
 
-def rank_one(lv: _Level, terms, Qs, Qt, j, d_j, sigma_j, rho_j):
+def bases(lv: _Level, sat, inverses=False):
+    """Fast-eSNS's whitened bases for a saturation set, from scratch: Qs (the saturated rows
+    projected by P_{k-1}, orthonormal, row j at index j) and Qt (the task in their null space);
+    inverses=True: (Qs, Gs, Qt, Gt) with the factors Qs = Gs C_s P_{k-1}, Qt = Gt Â_k."""
+    sp = lv.sp
+    Qs, Gs, _ = _gs(jnp.where(sat[:, None], sp.Cm, 0.0) @ lv.P_in, sat, sp.C_ref, sp.tol.rank)
+    Qt, Gt, _ = _gs(_cgs2_rows(lv.TP0, Qs), lv.keep, lv.T_ref, sp.tol.rank)
+    return (Qs, Gs, Qt, Gt) if inverses else (Qs, Qt)
+
+
+def rank_one(lv: _Level, terms, Qs, Qt, j, d_j, sigma_j, rho_j, Gs=None):
     """Fast-eSNS: append row j to the augmented task by (4.36)-(4.37), whitened. With
     χ = P̂ c/‖P̂ c‖², u_sat gains χ(d_j − c·(u_{k-1} + u_sat)) and u'', u''', u' each lose
     χ(c·term), so fixed gains χ(d_j − σ_j) and task loses χ ρ_j (c·χ = 1: row j then holds).
@@ -359,20 +375,28 @@ def rank_one(lv: _Level, terms, Qs, Qt, j, d_j, sigma_j, rho_j):
     then admits dependent ones (|u| ~ 1e16 seen on 4.3.5-C). The rank test is basic's:
     row j independent of the saturated rows (CGS2 residual against C_ref) and every task
     row still independent after it (`_gs` of the task against ref 1, in row order).
-    Returns (terms, Qs, Qt, ok)."""
+    Returns (terms, Qs, Qt, ok); given Gs (Qs = Gs C_s P_{k-1}), also the updated inverse factors
+    (…, Gs, Gt): row j of Gs is (e_j − coefficients of x on Qs · Gs)/‖r_s‖, as in `_gs`."""
     sp = lv.sp
     x = sp.Cm[j] if lv.first else lv.P_in @ sp.Cm[j]
-    r_s = _cgs2(x, Qs)
+    c1 = Qs @ x  # `_cgs2`, with its coefficients
+    y = x - c1 @ Qs
+    c2 = Qs @ y
+    r_s = y - c2 @ Qs
     n_s = jnp.linalg.norm(r_s)
     ok_s = n_s > sp.tol.rank * sp.C_ref[j]
     Qs_new = Qs.at[j].set(jnp.where(ok_s, r_s / jnp.where(ok_s, n_s, 1.0), 0.0))
-    Qt_new, _, ok_t = _gs(_cgs2_rows(lv.TP0, Qs_new), lv.keep, lv.T_ref, sp.tol.rank)
+    Qt_new, Gt_new, ok_t = _gs(_cgs2_rows(lv.TP0, Qs_new), lv.keep, lv.T_ref, sp.tol.rank)
     r = _cgs2(r_s, Qt)
     nr2 = r @ r
     ok = ok_s & ok_t & (nr2 > 0)
     chi = r / jnp.where(ok, nr2, 1.0)
     new = _Terms(terms.fixed + chi * (d_j - sigma_j), terms.task - chi * rho_j)
-    return new, Qs_new, Qt_new, ok
+    if Gs is None:
+        return new, Qs_new, Qt_new, ok
+    e_j = jnp.arange(Gs.shape[0]) == j
+    g_j = jnp.where(ok_s, (e_j - (c1 + c2) @ Gs) / jnp.where(ok_s, n_s, 1.0), 0.0)
+    return new, Qs_new, Qt_new, ok, Gs.at[j].set(g_j), Gt_new
 
 
 def alg42(lv: _Level, rho, sigma, cand):
@@ -519,12 +543,15 @@ def advance(lv: _Level, st: _LevelState, ex: _Examined, nxt: _LevelState, finish
 # --- one level, run ------------------------------------------------------------------------------
 
 
-def run_level(sp: _Stacked, alg: Algorithm, k, u_prev, P, enabled, max_iter, guess=None, task_on=True):
+def run_level(
+    sp: _Stacked, alg: Algorithm, k, u_prev, P, enabled, max_iter, guess=None, task_on=True, per_level_qp=False
+):
     """Level k by `alg`: returns (u_k, P_k, enabled, _LevelOut). P: P_{k-1} in the method's space,
     None for the identity (first level). enabled: (L,) rows of the levels kept so far; a dropped
     level's own rows leave it. task_on=False: the level's inequality rows alone (its equality task
     dropped). guess: (saturated, side) over the L rows to start from (a warm start's, or the level
-    above's), None for a cold start. max_iter: the cap, None for the default."""
+    above's), None for a cold start. max_iter: the cap, None for the default. per_level_qp: u''' =
+    P̂_k(u_{r,k} − u_{k-1}) instead of Alg. 4.1's P̂_k u_{r,k} (`esns.algorithms`, Proposition 1)."""
     dtype, L, n, tol, row_level = sp.dtype, sp.L, sp.n, sp.tol, sp.row_level
     Ak, bk, dk, DAk = sp.Am[k], sp.bp[k], sp.bpp[k], sp.D_A[k]
     if not task_on:
@@ -546,6 +573,8 @@ def run_level(sp: _Stacked, alg: Algorithm, k, u_prev, P, enabled, max_iter, gue
         cap=max_iter if max_iter is not None else (3 * default_cap if alg.removes else default_cap),
         u_prev=u_prev,
         urk=urk,
+        # below the last active level there is nothing to optimise: u is kept (as Alg. 4.1 keeps it)
+        target=jnp.where(sp.last_active >= k, urk - u_prev, urk) if per_level_qp else urk,
         P_in=P_in,
         active=active,
         Tk=Tk,
@@ -558,12 +587,17 @@ def run_level(sp: _Stacked, alg: Algorithm, k, u_prev, P, enabled, max_iter, gue
 
     empty = jnp.zeros((L,), bool)
     if alg.whitened:
-        terms0, Ahp0, Csp0 = _Terms(Atp @ (-dk - Ak @ u_prev) + P_k @ urk, Atp @ bk), None, None
+        terms0, Ahp0, Csp0 = _Terms(Atp @ (-dk - Ak @ u_prev) + P_k @ lv.target, Atp @ bk), None, None
     else:
         terms0, _, Ahp0, Csp0 = terms_from_scratch(lv, empty, jnp.zeros((L,), dtype))
     sat0, satd0, side0 = empty, jnp.zeros((L,), dtype), jnp.zeros((L,), jnp.int32)
-    Qs0 = jnp.zeros((L, n), dtype) if alg.carries == "bases" else jnp.zeros((0,), dtype)
-    Qt0 = lv.TP0 if alg.carries == "bases" else jnp.zeros((0,), dtype)  # W A P: orthonormal rows (_level_reduce)
+    has_bases = alg.carries in ("bases", "bases_inv")
+    Qs0 = jnp.zeros((L, n), dtype) if has_bases else jnp.zeros((0,), dtype)
+    Qt0 = lv.TP0 if has_bases else jnp.zeros((0,), dtype)  # W A P: orthonormal rows (_level_reduce)
+    empty_f = jnp.zeros((0,), dtype)
+    # fast_opt: Qs = Gs C_s P (no row yet), Qt = Gt Â: Qt0 is W A P, orthonormal already
+    Gs0 = jnp.zeros((L, L), dtype) if alg.carries == "bases_inv" else empty_f
+    Gt0 = jnp.diag(keep.astype(dtype)) if alg.carries == "bases_inv" else empty_f
     if guess is not None:
         # Alg. 4.3 lines 3-4: start from a guessed saturation set (the previous solve's, or the
         # level above's) where it passes the rank test (the terms (4.31) formed for it at once;
@@ -573,11 +607,16 @@ def run_level(sp: _Stacked, alg: Algorithm, k, u_prev, P, enabled, max_iter, gue
         w_sat = w_sat & (w_side != 0)
         w_d = jnp.where(w_side > 0, sp.hi, sp.lo)
         w_d = jnp.where(w_sat, w_d, 0.0)
-        carried = {"bases": (Qs0, Qt0), "pinvs": (Ahp0, Csp0), "": ()}[alg.carries]
+        carried = {"bases": (Qs0, Qt0), "bases_inv": (Qs0, Gs0, Qt0, Gt0), "pinvs": (Ahp0, Csp0), "": ()}[alg.carries]
 
         def guessed():
             w_terms, w_ok, w_Ahp, w_Csp = terms_from_scratch(lv, w_sat, w_d)
-            factors = {"bases": lambda: bases(lv, w_sat), "pinvs": lambda: (w_Ahp, w_Csp), "": tuple}[alg.carries]
+            factors = {
+                "bases": lambda: bases(lv, w_sat),
+                "bases_inv": lambda: bases(lv, w_sat, inverses=True),
+                "pinvs": lambda: (w_Ahp, w_Csp),
+                "": tuple,
+            }[alg.carries]
             return w_terms, w_ok, factors()
 
         # an empty guess costs nothing (lax.cond: one branch alone, except under vmap)
@@ -587,6 +626,8 @@ def run_level(sp: _Stacked, alg: Algorithm, k, u_prev, P, enabled, max_iter, gue
         terms0 = _select(use, w_terms, terms0)
         if alg.carries == "bases":
             Qs0, Qt0 = _select(use, w_carried, carried)
+        elif alg.carries == "bases_inv":
+            Qs0, Gs0, Qt0, Gt0 = _select(use, w_carried, carried)
         elif alg.carries == "pinvs":
             Ahp0, Csp0 = _select(use, w_carried, carried)
         sat0, satd0, side0 = _select(use, (w_sat, w_d, w_side), (sat0, satd0, side0))
@@ -613,6 +654,8 @@ def run_level(sp: _Stacked, alg: Algorithm, k, u_prev, P, enabled, max_iter, gue
         Qt=Qt0,
         Ahp=Ahp0 if alg.carries == "pinvs" else jnp.zeros((0,), dtype),
         Csp=Csp0 if alg.carries == "pinvs" else jnp.zeros((0,), dtype),
+        Gs=Gs0,
+        Gt=Gt0,
         best_s=jnp.zeros((), dtype),
         have_best=jnp.zeros((), bool),
         best_terms=terms0,

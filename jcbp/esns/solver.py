@@ -32,6 +32,10 @@ covered by a test in tests/esns/):
   removes the one saturated row with the most negative multiplier (a standard active-set step;
   Alg. 4.3 removes every wrong-signed row at once, which can cycle).
 
+* Alg. 4.3 is optimal per level only where no row saturated at a level above is released at
+  this one (Proposition 1 in `esns.algorithms`); `per_level_qp=True` is the correction, off by
+  default.
+
 * Fast-Opt ("fast_opt", thesis 4.3.6's open combination) runs Fast-eSNS's iteration and, at an
   admissible point with saturated rows, Opt-eSNS's check (4.47)/(4.49) in the whitened space
   (H = I there, so the formulas are Opt's with plain pseudo-inverses); a removal recomputes the
@@ -94,7 +98,7 @@ BACKENDS = ("xla", "pallas")  # the vmapped reference, or one Pallas kernel over
 REDUCTIONS = ("gs", "svd")  # how a level starts: Gram-Schmidt only (no LAPACK), or the SVD where GS cannot certify
 
 
-@functools.partial(jax.jit, static_argnames=("method", "max_iter", "reduce", "pass_saturation"))
+@functools.partial(jax.jit, static_argnames=("method", "max_iter", "reduce", "pass_saturation", "per_level_qp"))
 def _solve(
     problem: Problem,
     warm: WarmStart | None,
@@ -102,6 +106,7 @@ def _solve(
     max_iter: int | None,
     reduce: str = "gs",
     pass_saturation: bool = False,
+    per_level_qp: bool = False,
 ) -> Solution:
     """One problem, traced once per shape (the kernel replays this function's jaxpr, `esns.kernel`):
     the levels one after another, each by `level.run_level` with the method's step function
@@ -112,7 +117,7 @@ def _solve(
     N, L, dtype, tol = sp.N, sp.L, sp.dtype, sp.tol
 
     def run_level(k, u, P, enabled, guess=None, task_on=True):
-        return _run_level(sp, alg, k, u, P, enabled, max_iter, guess=guess, task_on=task_on)
+        return _run_level(sp, alg, k, u, P, enabled, max_iter, guess=guess, task_on=task_on, per_level_qp=per_level_qp)
 
     def rerun_if_infeasible(k, u, P, enabled, first, **kw):
         """Run level k again with `kw` where `first` (its result) ended INFEASIBLE; lax.cond skips
@@ -204,13 +209,16 @@ def solve(
     reduce: str = "gs",
     pass_saturation: bool = False,
     backend: str = "xla",
+    per_level_qp: bool = False,
 ) -> Solution:
     """Solve the prioritised problem (4.22)-(4.23) with eSNS.
 
     method: "basic" (Alg. 4.1 + 4.2), "fast" (QR/rank-one Fast-eSNS, same result to rounding) or
-    "opt" (Opt-eSNS, Alg. 4.3, optimal when no scaling occurs; accepts `warm=` from a previous
-    solution's `.warm`, of a problem of the same shape); "fast_opt" (Opt-eSNS's multiplier check on
-    Fast-eSNS's whitened iteration: Opt's answer, also with `warm=`). max_iter:
+    "opt" (Opt-eSNS, Alg. 4.3: an unscaled first level is its QP (4.46); a lower level is where
+    every row saturated above is saturated at it too, not in general — see per_level_qp; accepts
+    `warm=` from a previous solution's `.warm`, of a problem of the same shape); "fast_opt"
+    (Opt-eSNS's multiplier check on Fast-eSNS's whitened iteration: Opt's answer, also with
+    `warm=`). max_iter:
     per-level iteration cap, a whole number in 1..2³¹−1 (default: stacked inequality rows + 1, three
     times that for opt and fast_opt); `Solution.cap_hit` says where it ended a level. A problem with
     leading batch dimensions is solved for every element (vmap); each gets the answer it gets alone.
@@ -234,6 +242,11 @@ def solve(
     Pallas kernel, one problem per lane (`esns.kernel`; Triton on a GPU, Pallas's interpreter
     elsewhere). Both give the same statuses, saturation sets and iterations, and u, scales and
     cost to rounding (tests/esns/test_kernel.py).
+    per_level_qp (opt and fast_opt): the correction that makes every level solved without scaling
+    its QP (4.46): u''' = P̂_k(u_{r,k} − u_{k-1}) instead of Alg. 4.1's P̂_k u_{r,k}, so a row
+    saturated at a level above and released at this one takes its contribution to u with it.
+    Off by default (the thesis's algorithm); where Alg. 4.3 is already optimal both give the same
+    u to rounding (`esns.algorithms`, Proposition 1; tests/esns/test_opt_levels.py).
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
@@ -245,6 +258,8 @@ def solve(
         raise ValueError(
             f"pass_saturation is for the methods that can remove a wrong guess, {WARM_METHODS}; got {method!r}"
         )
+    if per_level_qp and method not in WARM_METHODS:
+        raise ValueError(f"per_level_qp is for the methods with Opt's multiplier check, {WARM_METHODS}; got {method!r}")
     if max_iter is not None:
         if (
             isinstance(max_iter, (bool, np.bool_))
@@ -276,14 +291,28 @@ def solve(
         from . import kernel
 
         sol = kernel.solve(
-            problem, warm, method=method, max_iter=max_iter, reduce=reduce, pass_saturation=pass_saturation
+            problem,
+            warm,
+            method=method,
+            max_iter=max_iter,
+            reduce=reduce,
+            pass_saturation=pass_saturation,
+            per_level_qp=per_level_qp,
         )
     elif nb == 0:
-        sol = _solve(problem, warm, method=method, max_iter=max_iter, reduce=reduce, pass_saturation=pass_saturation)
+        sol = _solve(
+            problem,
+            warm,
+            method=method,
+            max_iter=max_iter,
+            reduce=reduce,
+            pass_saturation=pass_saturation,
+            per_level_qp=per_level_qp,
+        )
     elif _chunked(problem):
-        sol = _solve_in_chunks(problem, warm, method, max_iter, reduce, pass_saturation)
+        sol = _solve_in_chunks(problem, warm, method, max_iter, reduce, pass_saturation, per_level_qp)
     else:
-        sol = _batched(nb, method, max_iter, warm is not None, reduce, pass_saturation)(problem, warm)
+        sol = _batched(nb, method, max_iter, warm is not None, reduce, pass_saturation, per_level_qp)(problem, warm)
     if throw:
         _throw(sol)
     return sol
@@ -322,7 +351,7 @@ def _chunked(problem) -> bool:
     return not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(problem))
 
 
-def _solve_in_chunks(problem, warm, method, max_iter, reduce, pass_saturation):
+def _solve_in_chunks(problem, warm, method, max_iter, reduce, pass_saturation, per_level_qp=False):
     shape = problem.batch_shape
     size = int(np.prod(shape))
     nchunks = -(-size // CPU_CHUNK)
@@ -334,7 +363,7 @@ def _solve_in_chunks(problem, warm, method, max_iter, reduce, pass_saturation):
 
     flat_p = jax.tree.map(prepare, problem)
     flat_w = None if warm is None else jax.tree.map(prepare, warm)
-    run = _batched(1, method, max_iter, warm is not None, reduce, pass_saturation)
+    run = _batched(1, method, max_iter, warm is not None, reduce, pass_saturation, per_level_qp)
     outs = [
         run(
             *(
@@ -348,9 +377,15 @@ def _solve_in_chunks(problem, warm, method, max_iter, reduce, pass_saturation):
 
 
 @functools.cache
-def _batched(nb, method, max_iter, has_warm, reduce, pass_saturation):
+def _batched(nb, method, max_iter, has_warm, reduce, pass_saturation, per_level_qp=False):
     fn = lambda p, w: _solve(  # noqa: E731
-        p, w, method=method, max_iter=max_iter, reduce=reduce, pass_saturation=pass_saturation
+        p,
+        w,
+        method=method,
+        max_iter=max_iter,
+        reduce=reduce,
+        pass_saturation=pass_saturation,
+        per_level_qp=per_level_qp,
     )
     for _ in range(nb):
         fn = jax.vmap(fn, in_axes=(0, 0 if has_warm else None))

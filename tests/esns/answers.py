@@ -8,10 +8,16 @@ show that restructuring `esns/solver.py` changed no answer.
 The sets: "hyp", 250 problems of the hypothesis suite's strategy (`problems.specs()`, derandomized,
 its full padded shape 17 DoF × 4 levels × 6 + 8 rows, as tests/esns/test_random_problems.py
 draws them), and "small", tests/esns/test_kernel.py's 200 problems of shape (4, 2, 2, 3).
+
+`python -m tests.esns.answers hlo PATH` saves the optimised HLO text XLA compiles `_solve` to, for
+one problem of the small shape, every method (and pass_saturation), with source locations
+stripped: equal texts of two commits mean the same operations, hence the same bits.
 """
 
 from __future__ import annotations
 
+import pickle
+import re
 import sys
 
 import jax
@@ -79,6 +85,31 @@ def record(path, configs=CONFIGS):
     np.savez_compressed(path, **out)
 
 
+def compiled_hlo(path):
+    from jcbp.esns.solver import _solve
+
+    one = jax.tree.map(lambda x: x[0], pr.stacked_problem(_draw(3, SMALL_SHAPE), SMALL_SHAPE))
+    out = {}
+    for m in esns.METHODS:
+        for ps in (False, True) if m in esns.WARM_METHODS else (False,):
+            f = jax.jit(lambda p, m=m, ps=ps: _solve.__wrapped__(p, None, method=m, max_iter=None, pass_saturation=ps))
+            text = f.lower(one).compile().as_text()
+            lines = [
+                ln
+                for ln in text.split("\n")
+                if not re.match(r"^(\d+ |FileNames|FunctionNames|FileLocations|StackFrames)", ln)
+            ]
+            out[f"{m}/pass_saturation={ps}"] = re.sub(
+                r",? ?(metadata=\{[^}]*\}|stack_frame_id=\d+)", "", "\n".join(lines)
+            )
+            print(m, ps, flush=True)
+    with open(path, "wb") as fh:
+        pickle.dump(out, fh)
+
+
 if __name__ == "__main__":
     jax.config.update("jax_enable_x64", True)
-    record(sys.argv[2] if len(sys.argv) > 2 else "build/esns_answers.npz")
+    if sys.argv[1] == "hlo":
+        compiled_hlo(sys.argv[2])
+    else:
+        record(sys.argv[2] if len(sys.argv) > 2 else "build/esns_answers.npz")
