@@ -45,7 +45,8 @@ H⁻¹ range([A_{1→k-1}; C_{S_1 ∪ … ∪ S_{k-1}}]ᵀ), which is H-orthogon
 The thesis's argument (4.42) takes the first-order condition on N for granted ("admits always a
 solution"); it holds for the increment u_k − u_{k-1}, which Alg. 4.1's u''' = P̂_k u_{r,k} pulls to
 u_{r,k}, not for u_k. The correction (`esns.solve(..., per_level_qp=True)`) sets
-u''' = P̂_k(u_{r,k} − u_{k-1}): then P̂_k(u_k − u_{r,k}) = 0 at every iterate, the (⇐) half holds
+u''' = P̂_k(u_{r,k} − u_{k-1}) at every level down to the last active one (below it there is no
+row, and u is kept as Alg. 4.1 keeps it, so padding with empty levels changes nothing): then P̂_k(u_k − u_{r,k}) = 0 at every iterate, the (⇐) half holds
 with no condition, and Opt's active-set iteration ends, where it ends admissible with μ^sat ≥ 0,
 on the QP's answer. Fast's rank-one downdates (4.36) act on any u''' = P̂_k x, so Fast-Opt takes the
 same correction. It is not the default: where Alg. 4.3 is optimal the answer is the same (the QP's
