@@ -2,8 +2,11 @@
 
 `python -m tests.esns.answers record PATH` solves every configuration of `CONFIGS` on the two
 problem sets of `problem_sets()` and saves every field of each Solution to PATH (.npz);
-tests/esns/test_answers_unchanged.py solves them again and compares with the recording. Used to
-show that restructuring `esns/solver.py` changed no answer.
+`python -m tests.esns.answers compare PATH` (on another commit) solves them again and compares
+with the recording: bit for bit, every field, except Fast-Opt's u, scales and cost, to
+FAST_OPT_RTOL (since issue 37 it forms its multipliers from carried inverse factors). Used to show
+that restructuring `esns/solver.py` (issue 34) changed no answer; a tool, not a CI test (a
+recording is only meaningful against the commit it was made from).
 
 The sets: "hyp", 250 problems of the hypothesis suite's strategy (`problems.specs()`, derandomized,
 its full padded shape 17 DoF × 4 levels × 6 + 8 rows, as tests/esns/test_random_problems.py
@@ -107,9 +110,42 @@ def compiled_hlo(path):
         pickle.dump(out, fh)
 
 
+FAST_OPT_RTOL = 1e-9  # as tests/esns/test_random_problems.py (Fast-Opt against Opt)
+ROUNDED = ("u", "scales", "cost")
+
+
+def compare(path, configs=CONFIGS) -> int:
+    """Solve every configuration again and compare with the recording at path; prints one line per
+    configuration and returns the number that differ."""
+    recorded = dict(np.load(path))
+    sets = problem_sets()
+    bad = 0
+    for cfg in configs:
+        sol = solve(sets[cfg[0]], cfg[1], cfg[2])
+        diff = []
+        for f in FIELDS:
+            want, got = recorded[f"{key(cfg)}/{f}"], getattr(sol, f)
+            if got.dtype != want.dtype or got.shape != want.shape:
+                diff.append(f"{f}: {got.dtype}{got.shape} vs {want.dtype}{want.shape}")
+            elif cfg[1] == "fast_opt" and f in ROUNDED:
+                ok = ~np.isnan(want)
+                if not (
+                    np.array_equal(np.isnan(got), np.isnan(want))
+                    and np.allclose(got[ok], want[ok], rtol=FAST_OPT_RTOL, atol=FAST_OPT_RTOL)
+                ):
+                    diff.append(f)
+            elif not np.array_equal(got.view(np.uint8), want.view(np.uint8)):  # bit for bit, NaN where NaN
+                diff.append(f)
+        bad += bool(diff)
+        print(key(cfg), "equal" if not diff else f"DIFFERS: {diff}", flush=True)
+    return bad
+
+
 if __name__ == "__main__":
     jax.config.update("jax_enable_x64", True)
     if sys.argv[1] == "hlo":
         compiled_hlo(sys.argv[2])
+    elif sys.argv[1] == "compare":
+        sys.exit(1 if compare(sys.argv[2] if len(sys.argv) > 2 else "build/esns_answers.npz") else 0)
     else:
         record(sys.argv[2] if len(sys.argv) > 2 else "build/esns_answers.npz")
