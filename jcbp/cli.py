@@ -491,6 +491,8 @@ def main(argv=None) -> int:
 
         if args.case in analysis_reproduce.KEYS:  # thesis Sec. 4.4 (jcbp.analysis)
             rep = analysis_reproduce.run(args.case, args.out, short=args.short)
+            if "table" in rep:
+                print(rep["table"])
             print(f"{args.case}: {rep['figure']} and {args.case}.json in {args.out}/")
             return 0
 

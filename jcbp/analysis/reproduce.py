@@ -12,7 +12,7 @@ import numpy as np
 
 TITLES = {
     "fig4.24": "Fig. 4.24: CLIK iterations to converge vs γT, Euler vs RK4 (iiwa7, constant pose)",
-    "tab4.7": "Tab. 4.7: Euler vs RK4 iterations from 9 random initial configurations",
+    "tab4.7": "Tab. 4.7: Euler vs RK4 iterations, 5 starts matched to each row's initial errors",
     "fig4.26": "Fig. 4.26: tracking error vs T with and without feed-forward, Euler vs RK4",
     "fig4.29": "Fig. 4.29: case 3 with feed-forward, joint velocities, Euler vs RK4",
     "fig4.30": "Fig. 4.30: case 3 with feed-forward, tracking error, Euler vs RK4",
@@ -69,19 +69,26 @@ def run(key: str, out: Path, short: bool = False) -> dict:
         axs[1].set_xlabel("iteration")
         axs[0].legend(fontsize=6, ncol=3)
     elif key == "tab4.7":
-        r = studies.tab4_7(steps=150 if short else studies.MAX_ITER)
+        rows = studies.TAB4_7_ROWS[::4] if short else studies.TAB4_7_ROWS
+        r = studies.tab4_7(per_row=2 if short else 5, steps=150 if short else studies.MAX_ITER, rows=rows)
+        r["table"] = tab4_7_table(r)
         r["spread"] = studies.tab4_7_spread(
             spreads=(0.2, 1.4) if short else studies.SPREADS,
             n=9 if short else 32,
             steps=150 if short else studies.MAX_ITER,
         )["spread"]
         fig, axs = plt.subplots(1, 2, figsize=(10, 4))
-        for integ in ("euler", "rk4"):
-            axs[0].plot(r["e_p0"], r["iterations"][integ], "o-", label=integ)
+        th = r["thesis"]
+        for integ, col in (("euler", "tab:blue"), ("rk4", "tab:orange")):
+            ep, it = np.asarray(r["e_p0"]), np.asarray(r["iterations"][integ], float)
+            axs[0].scatter(ep.ravel(), np.where(it < 0, np.nan, it).ravel(), s=14, color=col, label=f"{integ} (ours)")
+            axs[0].plot(th["e_p0"], th[integ], "--", marker="s", color=col, mfc="none", label=f"{integ} (thesis)")
         axs[0].set_xlabel("‖e_p0‖ [m]")
-        axs[0].set_ylabel("iterations to ‖e‖ < 1e-6")
-        axs[0].set_title("Tab. 4.7 starts")
-        axs[0].legend()
+        axs[0].set_ylabel(f"iterations to ‖e‖ < {r['tol']:g} (cap {r['steps']})")
+        axs[0].set_title(
+            f"Tab. 4.7: {r['per_row']} starts per row matched to its errors (seed {r['seed']})", fontsize=9
+        )
+        axs[0].legend(fontsize=7)
         sig = sorted(r["spread"])
         for name in ("rk4_faster", "tie", "euler_never", "rk4_never"):
             axs[1].plot(sig, [r["spread"][s][name] for s in sig], "o-", label=name)
@@ -146,6 +153,26 @@ def run(key: str, out: Path, short: bool = False) -> dict:
     rep = dict(key=key, short=short, figure=str(png), **_jsonable(r))
     (out / f"{key}.json").write_text(json.dumps(rep, indent=1))
     return rep
+
+
+def tab4_7_table(r) -> str:
+    """The rows of `studies.tab4_7` beside the thesis's, as Markdown (a count −1 is printed as
+    "> cap": no convergence within the iteration cap)."""
+    cap = r["steps"]
+    fmt = lambda xs: ", ".join(f"> {cap}" if x < 0 else str(x) for x in xs)  # noqa: E731
+    th = r["thesis"]
+    lines = [
+        f"Tab. 4.7 (γ = 1/T, T = {r['T']:g} s): converged at the first k with ‖e_k‖₂ < {r['tol']:g}, at most {cap}"
+        f" iterations; {r['per_row']} starts per row matched to its (‖e_p0‖, ‖e_o0‖) (seed {r['seed']})",
+        "| ‖e_p0‖ [m] | ‖e_o0‖ | thesis Euler | thesis RK4 | Euler (ours) | RK4 (ours) | RK4 faster |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for i in range(len(th["e_p0"])):
+        lines.append(
+            f"| {th['e_p0'][i]:.3f} | {th['e_o0'][i]:.3f} | {th['euler'][i]} | {th['rk4'][i]} | "
+            f"{fmt(r['iterations']['euler'][i])} | {fmt(r['iterations']['rk4'][i])} | {r['rk4_faster'][i]} of {r['per_row']} |"
+        )
+    return "\n".join(lines)
 
 
 def boundary_plot(ax, r, ekey, constant=None):

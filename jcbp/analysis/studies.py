@@ -13,14 +13,18 @@ inconsistent with our model on these):
   T (not given; γ is a multiple of 1/T so the iteration counts do not depend on it) = 0.01 s;
   Stopping rule (not given): "converged" at the first k with ‖e_k‖₂ < TOL = 1e-6 over the six rows
   (metres and the quaternion error's vector part together), at most 500 iterations as in Fig. 4.24.
-- Tab. 4.7: q0 = case-1 q0 + σ_i N(0, I) (seeded; σ_i log-spaced from 0.05 to 1.2 rad, each draw
-  redrawn until inside the joint limits), γ = 1/T; the thesis samples q0 "randomly" without saying
-  how. `tab4_7_spread` repeats it at fixed σ over a sweep of spreads.
+- Tab. 4.7: the thesis samples q0 "randomly" for each row's initial error without saying how;
+  `tab4_7` draws 5 starts per row whose (‖e_p0‖, ‖e_o0‖) equal the row's (`matched_configurations`:
+  seeded random error directions reached by IK, seed 47), γ = 1/T. `tab4_7_random` is the earlier
+  q0 = case-1 q0 + σ_i N(0, I) (σ_i log-spaced 0.05…1.2 rad) and `tab4_7_spread` repeats that at
+  fixed σ over a sweep of spreads.
 - Case 2: circle in the x-z plane through p0 (its top point, moving towards +x, as the thesis's
   p_d(t)), radius 0.1 m and duration 5 s with the trapezoidal profile of `task.circle_path`
-  (neither is given), orientation held at (0, 0, 1, 0). γ = 1/T.
+  (neither is given), orientation held at (0, 0, 1, 0) turned so that e_o0 = (0, −0.0050, 0), the
+  thesis's printed initial error (its orientation panels start from it). γ = 1/T.
 - Case 3: the thesis's q0 [0, 1.2879, 0, −0.6988, 0, −0.4160, 0] puts our flange z-axis horizontal
-  (quaternion (0.7071, 0, 0.7071, 0)), not along (0, 0, 1, 0): we hold the orientation of q0. The
+  (quaternion (0.7071, 0, 0.7071, 0)), not along (0, 0, 1, 0): we hold the orientation of q0 turned
+  so that e_o0 = (0, −0.4816·10⁻⁴, 0), the thesis's printed initial error. The
   circle starts at p0 (its bottom point, towards +x, as printed) with the radius at which the
   wrist centre just reaches the shoulder-wrist distance of the stretched arm (0.8 m) at the
   quarter turn: the path runs through the elbow singularity (q4 = 0) tangentially (r ≈ 0.0500 m).
@@ -31,6 +35,7 @@ from __future__ import annotations
 
 import functools
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -129,8 +134,118 @@ def random_configurations(n, seed=0, q0=Q0_CASE1, scales=(0.05, 1.2)):
     return np.stack(out)
 
 
-def tab4_7(n=9, seed=0, T=T_CASE1, steps=MAX_ITER, tol=TOL) -> dict:
-    """Tab. 4.7: iterations to converge from random q0 towards p̄_d at γ = 1/T, sorted by ‖e_p0‖."""
+# Tab. 4.7's rows: (‖e_p0‖ [m], ‖e_o0‖ [-]) and the thesis's iterations (Euler, RK4) at γ = 1/T
+TAB4_7_ROWS = (
+    (0.100, 0.010, 19, 25),
+    (0.164, 0.026, 19, 26),
+    (0.190, 0.036, 20, 27),
+    (0.332, 0.497, 24, 29),
+    (0.578, 0.567, 25, 30),
+    (0.689, 0.620, 30, 31),
+    (0.722, 0.665, 31, 27),
+    (0.728, 0.608, 25, 33),
+    (0.744, 0.580, 28, 29),
+)
+SEED_TAB4_7 = 47
+IK_ITERS, IK_TOL = 200, 1e-10  # the matched starts: damped Newton steps and ‖e − e*‖ accepted
+
+
+@functools.lru_cache(maxsize=1)
+def _start_ik():
+    """Vmapped damped Newton IK: q with pose(q) = (p_t, quat_t), from q_seed (`IK_ITERS` steps)."""
+    sys_ = system()
+
+    def err(q, p_t, quat_t):
+        p, quat = kin.system_frame_pose(sys_, q, *POC)
+        return kin.pose_error(p, quat, p_t, quat_t)
+
+    jac = jax.jacfwd(err)
+
+    def solve(q, p_t, quat_t):
+        def body(_, q):
+            e, J = err(q, p_t, quat_t), jac(q, p_t, quat_t)
+            return q - J.T @ jnp.linalg.solve(J @ J.T + 1e-8 * jnp.eye(6), e)
+
+        q = jax.lax.fori_loop(0, IK_ITERS, body, q)
+        return q, jnp.linalg.norm(err(q, p_t, quat_t))
+
+    return jax.jit(jax.vmap(solve))
+
+
+def matched_configurations(rows=TAB4_7_ROWS, per_row=5, seed=SEED_TAB4_7, chunk=64, max_rounds=16):
+    """Starts q0 whose initial error towards case 1's goal (p̄_d, quat_d) has exactly each row's
+    (‖e_p0‖, ‖e_o0‖): per row and candidate a seeded random direction u of e_p0, axis a and the angle
+    θ = 2 arcsin ‖e_o0‖ of the goal-relative rotation, the pose (p̄_d + ‖e_p0‖ u, quat_d ⊗ (cos θ/2,
+    sin θ/2 a)) reached by damped Newton IK from a seeded random q_seed = case-1 q0 + N(0, 0.5² I)
+    (the redundancy: the arm's elbow). Candidates come in rounds of `chunk` per row; the first
+    `per_row` whose IK meets the pose to `IK_TOL` inside the joint limits are kept (the seed's order).
+    Returns (q0 (R, per_row, n), e0 (R, per_row, 6), candidates tried per row); raises if a row has
+    fewer than `per_row` after `max_rounds`."""
+    r = system().robots[0]
+    rng = np.random.default_rng(seed)
+    rows = np.asarray([row[:2] for row in rows], float)
+    R = len(rows)
+    pd = pose0(Q0_CASE1)[0] + DP_CASE1
+    half = np.arcsin(rows[:, 1])[:, None, None]
+    found, tried = [[] for _ in range(R)], np.zeros(R, int)
+    for rnd in range(max_rounds):
+        u = rng.normal(size=(R, chunk, 3))
+        u /= np.linalg.norm(u, axis=-1, keepdims=True)
+        a = rng.normal(size=(R, chunk, 3))
+        a /= np.linalg.norm(a, axis=-1, keepdims=True)
+        seeds = Q0_CASE1 + 0.5 * rng.normal(size=(R, chunk, 7))
+        rel = np.concatenate([np.cos(half) * np.ones((R, chunk, 1)), np.sin(half) * a], axis=-1)
+        quat_t = np.asarray(jax.vmap(lambda x: kin.quat_mul(jnp.asarray(QUAT_D_CASE1), x))(rel.reshape(-1, 4)))
+        p_t = pd + rows[:, 0, None, None] * u
+        q, res = _start_ik()(jnp.asarray(seeds.reshape(-1, 7)), jnp.asarray(p_t.reshape(-1, 3)), jnp.asarray(quat_t))
+        q, res = np.asarray(q).reshape(R, chunk, 7), np.asarray(res).reshape(R, chunk)
+        ok = (res < IK_TOL) & np.all((q > r.q_min) & (q < r.q_max), axis=-1)
+        for i in range(R):
+            for k in np.flatnonzero(ok[i]):
+                if len(found[i]) < per_row:
+                    found[i].append(q[i, k])
+                    tried[i] = rnd * chunk + k + 1
+            if len(found[i]) < per_row:
+                tried[i] = (rnd + 1) * chunk
+        if all(len(f) == per_row for f in found):
+            break
+    for i in range(R):
+        if len(found[i]) < per_row:
+            raise RuntimeError(f"row {i} {tuple(rows[i])}: {len(found[i])} IK starts of {tried[i]}, need {per_row}")
+    q0 = np.stack([np.stack(f) for f in found])
+    ev = jax.vmap(lambda x: task.evaluate(system(), _clik("case1", "euler").constraints, x, 0.0))
+    e0 = np.asarray(ev(jnp.asarray(q0.reshape(-1, 7)))).reshape(R, per_row, 6)
+    return q0, e0, tried
+
+
+def tab4_7(per_row=5, seed=SEED_TAB4_7, T=T_CASE1, steps=MAX_ITER, tol=TOL, rows=TAB4_7_ROWS) -> dict:
+    """Tab. 4.7 as the thesis sets it up: per row `per_row` starts matched to the row's initial errors
+    (`matched_configurations`), γ = 1/T, iterations to ‖e‖ < tol within `steps` (−1: not within the
+    cap) for Euler and RK4, beside the thesis's; the pattern: where RK4 needs fewer iterations."""
+    q0, e0, tried = matched_configurations(rows, per_row, seed)
+    R = len(rows)
+    out = dict(T=T, gamma=1 / T, tol=tol, steps=steps, seed=seed, per_row=per_row, iterations={})
+    out["thesis"] = dict(
+        e_p0=[x[0] for x in rows], e_o0=[x[1] for x in rows], euler=[x[2] for x in rows], rk4=[x[3] for x in rows]
+    )
+    out["e_p0"] = np.linalg.norm(e0[..., :3], axis=-1).tolist()
+    out["e_o0"] = np.linalg.norm(e0[..., 3:], axis=-1).tolist()
+    out["q0"] = q0.tolist()
+    out["candidates_tried"] = tried.tolist()
+    for integ in INTEGRATORS:
+        log = _clik("case1", integ).batch(q0.reshape(-1, 7), 1 / T, T, steps=steps)
+        out["iterations"][integ] = iterations_to_converge(np.asarray(log.e_norm), tol).reshape(R, per_row).tolist()
+    eu, rk = (np.asarray(out["iterations"][i]) for i in INTEGRATORS)
+    both = (eu >= 0) & (rk >= 0)
+    out["rk4_faster"] = (both & (rk < eu)).sum(axis=1).tolist()
+    out["tie"] = (both & (rk == eu)).sum(axis=1).tolist()
+    out["never"] = dict(euler=(eu < 0).sum(axis=1).tolist(), rk4=(rk < 0).sum(axis=1).tolist())
+    return out
+
+
+def tab4_7_random(n=9, seed=0, T=T_CASE1, steps=MAX_ITER, tol=TOL) -> dict:
+    """The package's earlier Tab. 4.7: iterations from n random q0 (`random_configurations`, not
+    matched to the thesis's errors) towards p̄_d at γ = 1/T, sorted by ‖e_p0‖."""
     qs = random_configurations(n, seed)
     rows = None
     out = dict(T=T, gamma=1 / T, tol=tol, iterations={})
@@ -192,10 +307,23 @@ def _circle(p_start, radius, top: bool, duration=DURATION):
     )
 
 
+E_O0_CASE2 = np.array([0.0, -0.0050, 0.0])  # the thesis's printed e_o0 of case 2 (and case 3 below)
+E_O0_CASE3 = np.array([0.0, -0.4816e-4, 0.0])
+
+
+def offset_orientation(quat0, e_o0):
+    """The held goal orientation whose error rows at quat0 are e_o0: (√(1 − ‖e_o0‖²), −e_o0) ⊗ quat0
+    (world frame; `kin.pose_error`'s −e_o convention)."""
+    e_o0 = np.asarray(e_o0, float)
+    r = np.concatenate([[np.sqrt(1 - e_o0 @ e_o0)], -e_o0])
+    return np.asarray(kin.quat_mul(jnp.asarray(r), jnp.asarray(quat0)))
+
+
 def case2_task(duration=DURATION):
     p0, _ = pose0(Q0_CASE2)
     path = _circle(p0, R_CASE2, top=True, duration=duration)
-    return _pose_task(lambda t: path(t)[0], lambda t: jnp.asarray(QUAT_DOWN))
+    quat_d = offset_orientation(QUAT_DOWN, E_O0_CASE2)
+    return _pose_task(lambda t: path(t)[0], lambda t: jnp.asarray(quat_d))
 
 
 def fig4_26(Ts=T_FIG426, duration=DURATION) -> dict:
@@ -247,7 +375,8 @@ def case3_task(duration=DURATION):
     p0, quat0 = pose0(Q0_CASE3)
     radius, _ = singular_radius()
     path = _circle(p0, radius, top=False, duration=duration)
-    return _pose_task(lambda t: path(t)[0], lambda t: jnp.asarray(quat0))
+    quat_d = offset_orientation(quat0, E_O0_CASE3)
+    return _pose_task(lambda t: path(t)[0], lambda t: jnp.asarray(quat_d))
 
 
 E_FAIL = 0.02  # [m | -] Case 3: a run whose tracking error exceeds this has lost the path (unstable)

@@ -21,10 +21,12 @@ def check_fig4_24(rep):
 
 def check_tab4_7(rep):
     it = {k: np.asarray(v) for k, v in rep["iterations"].items()}
-    assert set(it) == {"euler", "rk4"} and len(it["euler"]) == len(it["rk4"]) == len(rep["e_p0"]) == len(rep["q0"])
-    assert np.all(np.diff(rep["e_p0"]) >= 0)  # rows sorted by the initial position error
+    th = rep["thesis"]
+    assert set(it) == {"euler", "rk4"} and it["euler"].shape == it["rk4"].shape == (len(th["e_p0"]), rep["per_row"])
+    np.testing.assert_allclose(rep["e_p0"], np.repeat(np.asarray(th["e_p0"])[:, None], rep["per_row"], 1), atol=1e-9)
     assert np.all(it["euler"] > 0) and np.all(it["rk4"] > 0)  # every start converges at γ = 1/T with both
-    assert rep["gamma"] == pytest.approx(1 / rep["T"])
+    assert np.all(it["euler"][0] < it["rk4"][0])  # Euler faster at the smallest error, as in the thesis
+    assert rep["gamma"] == pytest.approx(1 / rep["T"]) and f"at most {rep['steps']}" in rep["table"]
     big = max(rep["spread"], key=float)
     assert rep["spread"][big]["rk4_faster"] >= 1  # at a large q0 spread RK4 needs fewer iterations for some starts
 

@@ -138,14 +138,23 @@ def test_fig4_24_iterations_follow_the_orientation_rate_at_small_gain(fig424):
             assert abs(fig424["iterations"][integ][k] - want) <= 3, (integ, gT)
 
 
-def test_tab4_7_iterations_from_random_q0():
-    """Thesis: Euler 19–31, RK4 25–33 iterations; Euler needs fewer except at very large initial
-    errors. Ours (the geometric law, 6 of the 9 starts): both in the teens to thirties, Euler fewer."""
-    r = studies.tab4_7(n=6, steps=STEPS1)
+def test_tab4_7_starts_match_the_thesis_rows_and_euler_is_faster_at_small_error():
+    """Tab. 4.7 as the thesis sets it up: starts whose initial errors are a row's (‖e_p0‖, ‖e_o0‖);
+    Euler needs fewer iterations than RK4 at the small errors (thesis 19 vs 25 at 0.100 m). Two rows,
+    two starts each (the full 9 × 5 table: `jcbp reproduce tab4.7`)."""
+    rows = (studies.TAB4_7_ROWS[0], studies.TAB4_7_ROWS[6])
+    r = studies.tab4_7(per_row=2, steps=STEPS1, rows=rows)
+    np.testing.assert_allclose(r["e_p0"], [[rows[0][0]] * 2, [rows[1][0]] * 2], atol=1e-9)
+    np.testing.assert_allclose(r["e_o0"], [[rows[0][1]] * 2, [rows[1][1]] * 2], atol=1e-9)
     eu, rk = np.asarray(r["iterations"]["euler"]), np.asarray(r["iterations"]["rk4"])
-    assert np.all((eu >= 12) & (eu <= 35)) and np.all((rk >= 17) & (rk <= 40))
-    assert np.all(eu < rk)
-    assert np.all(np.diff(r["e_p0"]) >= 0) and r["e_p0"][-1] > 0.2
+    assert np.all(eu > 0) and np.all(rk > 0)  # every start converges within the cap
+    assert np.all(eu[0] < rk[0]) and r["rk4_faster"][0] == 0
+    assert np.all(rk[0] < rk[1])  # more iterations from the larger error
+
+
+def test_matched_starts_raise_when_a_row_is_out_of_reach():
+    with pytest.raises(RuntimeError, match="row 0"):
+        studies.matched_configurations(rows=((3.0, 0.1, 0, 0),), per_row=1, chunk=4, max_rounds=1)
 
 
 def test_tab4_7_rk4_is_sometimes_faster_at_large_q0_spread():
