@@ -1,9 +1,10 @@
 """jcbp.analysis — discrete-time studies of thesis Sec. 4.4: Euler vs RK4 CLIK (4.58)-(4.60) with the
 thesis's geometric law or the J_c law for any equality task, the 4.4.1 case studies on the iiwa7,
-Theorem 1's constants (sampled, and certified by branch-and-bound) and admissible sets (4.62)-(4.75)
+Theorem 1's constants (sampled, certified by branch-and-bound in float64 Taylor models (`certify`) or
+in outward-rounded interval arithmetic (`rigorous`)) and admissible sets (4.62)-(4.75)
 against vmapped rollouts, Theorem 1 for prioritised levels, gain sweeps and gradient-based tuning."""
 
-from . import certify, clik, reproduce, studies, sweep, theorem1
+from . import certify, clik, interval, reproduce, rigorous, studies, sweep, theorem1
 from .clik import (
     INTEGRATORS,
     LAWS,
@@ -28,10 +29,12 @@ __all__ = [
     "certify",
     "clik",
     "diverged",
+    "interval",
     "iterations_to_converge",
     "stable_gamma_T",
     "studies",
     "reproduce",
+    "rigorous",
     "sweep",
     "theorem1",
 ]
