@@ -201,11 +201,23 @@ class RigorousCertifier(Certifier):
 
             self._bar = tqdm(total=kw.get("max_cells", 20000), desc="cells", unit="cell")
         try:
-            return super().constants(region, **kw)
+            return self._finish(super().constants(region, **kw))
         finally:
             if self._bar is not None:
                 self._bar.close()
             self._bar = None
+
+    def _finish(self, cert):
+        """δ′ = δ/σ* and ν = √m μ / 2 rounded up (the base class computes them in float)."""
+        from .theorem1 import OK
+
+        c = cert.constants
+        if c.status == OK:
+            dp = (iv.Interval.point(np.array([c.delta])) / iv.Interval.point(np.array([c.sigma_star]))).hi[0]
+            c.delta_prime = float(dp)
+        m = iv.Interval.point(np.array([float(c.m)]))
+        c.nu = float((m.sqrt() * c.mu * 0.5).hi[0])
+        return cert
 
     def refuted(self, points, *, sigma_star=None, delta=None, mu_q=None) -> dict:
         """Which claimed constants the enclosures at the points (N, n) prove false: σ* claimed ≤
@@ -236,3 +248,45 @@ class RigorousCertifier(Certifier):
             low = np.maximum(top.lo, -bot.hi)  # |λ| ≥ these, rigorously
             out["mu_q"] = bool(np.any(low > mu_q))
         return out
+
+
+def priority_constants(c, dims):
+    """`theorem1.priority_constants` with outward rounding: A = η (1 + δη)^{L−1} (η = 1/√σ*),
+    Ω/A and ν̄ = Σ_l √m_l μ / 2 as upper bounds (σ* of c a certified lower bound, δ, μ, ω upper)."""
+    from . import theorem1
+
+    out = theorem1.priority_constants(c, dims)
+    if out.status != theorem1.OK:
+        return out
+    P = iv.Interval.point
+    eta = P(np.array([1.0])) / P(np.array([c.sigma_star])).sqrt()
+    L = len(dims)
+    a = []
+    for j in range(L):
+        x = eta
+        for _ in range(L - 1 - j):
+            x = x * (P(np.array([1.0])) + eta * c.delta)
+        a.append(x)
+    A = max(float(x.hi[0]) for x in a)
+    tot = a[0]
+    for x in a[1:]:
+        tot = tot + x
+    nu = P(np.array([0.0]))
+    for m in dims:
+        nu = nu + P(np.array([float(m)])).sqrt()
+    out.delta_prime = A
+    out.omega = float((tot * c.omega / P(np.array([A]))).hi[0]) if c.omega > 0 else 0.0
+    out.nu = float((nu * c.mu * 0.5).hi[0])
+    out.sampled = dict(levels=list(dims), a=[float(x.hi[0]) for x in a])
+    return out
+
+
+def sinusoid_reference_bounds(amplitude: float, period: float):
+    """Upper bounds (sup_t ‖ṗ_d‖, sup_t max_i |p̈_d,i|) of p_d(t) = p* + A sin(2πt/P) u (u a unit
+    vector): A·2π/P and A·(2π/P)², evaluated in arb and rounded up (the closed form's bound, not the
+    enclosure of an arbitrary reference function)."""
+    from flint import arb
+
+    w = 2 * arb.pi() / arb(float(period))
+    v, acc = arb(float(amplitude)) * w, arb(float(amplitude)) * w * w
+    return float(np.nextafter(float(v.upper()), np.inf)), float(np.nextafter(float(acc.upper()), np.inf))

@@ -461,21 +461,32 @@ def level_constraints(target):
 
 @functools.lru_cache(maxsize=1)
 def certifier():
-    """The certifier of case 1's pose task (compiled once; the moving goal has the same f(q))."""
+    """The float64 Taylor-model certifier of case 1's pose task (compiled once; the moving goal has
+    the same f(q))."""
     from . import certify
 
     return certify.Certifier(system(), case1_task(), chunk=64)
+
+
+@functools.lru_cache(maxsize=1)
+def rigorous_certifier():
+    """The interval-arithmetic certifier of case 1's pose task (`rigorous`): the study's constants."""
+    from . import rigorous
+
+    return rigorous.RigorousCertifier(system(), case1_task())
 
 
 def theorem1_study(short=False, direction_seed=1) -> dict:
     """Theorem 1 on the iiwa pose task over Q = q* ± R_T1, T = T_T1, J_c law (4.62), rollouts from
     q* + s d (d a seeded unit direction, s up to R_T1 so q0 ∈ Q) over γT:
 
-    - constant: case 1's goal; the admissible sets from the sampled and from the certified constants;
+    - constant: case 1's goal; the admissible sets from the sampled and from the certified constants
+      (`rigorous.RigorousCertifier`: interval enclosures; ω and sup |p̈_d| of the moving goal are its
+      closed forms A 2π/P, A (2π/P)² rounded up in arb);
     - time_varying: the moving goal (ω = A 2π/P > 0) over Q × [0, steps T], certified constants;
     - levels: `PriorityClik` position over orientation, the two-level condition with the certified
       stacked constants (jcbp/analysis/README.md)."""
-    from . import theorem1
+    from . import rigorous, theorem1
     from .clik import PriorityClik
 
     qs, T = q_star(), T_T1
@@ -487,7 +498,7 @@ def theorem1_study(short=False, direction_seed=1) -> dict:
     out = {}
     tg = case1_task()
     reg = theorem1.Region.around(qs, R_T1)
-    cert = certifier()
+    cert = rigorous_certifier()  # every certified constant from outward-rounded interval enclosures
     cc = cert.constants(reg, tol=0.02, max_cells=cells)
     b = theorem1.Bounds(system(), tg)
     for name, const in (("sampled", None), ("certified", cc.constants)):
@@ -507,7 +518,8 @@ def theorem1_study(short=False, direction_seed=1) -> dict:
         )
         out.setdefault("constant", {})[name] = r
     out["certificate"] = cc
-    tv, speed, accel = moving_target()
+    tv, _, _ = moving_target()
+    speed, accel = rigorous.sinusoid_reference_bounds(A_TV, P_TV)  # the closed forms, rounded up in arb
     reg_tv = theorem1.Region.around(qs, R_T1, 0.0, steps * T)
     cc_tv = cert.constants(reg_tv, ref_speed=speed, ref_accel=accel, tol=0.02, max_cells=cells)
     out["time_varying"] = theorem1.study(
@@ -525,5 +537,7 @@ def theorem1_study(short=False, direction_seed=1) -> dict:
     )
     out["time_varying"]["reference"] = dict(amplitude=A_TV, period=P_TV, speed=speed, accel=accel)
     pc = PriorityClik(system(), level_constraints(tg))
-    out["levels"] = theorem1.study_levels(pc, cc.constants, reg, qs, d, scales, gT, T, steps)
+    out["levels"] = theorem1.study_levels(
+        pc, cc.constants, reg, qs, d, scales, gT, T, steps, combine=rigorous.priority_constants
+    )
     return out

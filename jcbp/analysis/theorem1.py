@@ -505,13 +505,25 @@ def priority_constants(c: Constants, dims) -> Constants:
 
 
 def study_levels(
-    pclik, constants: Constants, region: Region, q_ref, direction, scales, gamma_T, T, steps, *, abs_tol=1e-6
+    pclik,
+    constants: Constants,
+    region: Region,
+    q_ref,
+    direction,
+    scales,
+    gamma_T,
+    T,
+    steps,
+    *,
+    abs_tol=1e-6,
+    combine=None,
 ) -> dict:
     """The L-level condition against `PriorityClik` rollouts (Euler) from q_ref + s d over γ = γT/T:
     s_0 = Σ_l ‖e_l,0‖ per start, the sets of `admissible` with `priority_constants`, the envelope
     (4.72) against s_k, and the counts (as `study`: where it admits and the run stays in Q, the run
-    must converge and s_k stay under the envelope)."""
-    ce = priority_constants(constants, pclik.dims)
+    must converge and s_k stay under the envelope). combine: the map to the effective constants
+    (default `priority_constants`; `rigorous.priority_constants` rounds it up)."""
+    ce = (combine or priority_constants)(constants, pclik.dims)
     gammas = np.asarray(gamma_T, float) / T
     q0s = grid_start_configurations(q_ref, direction, scales)
     emp = empirical(pclik, q0s, gammas, T, steps, t0=region.t_lo, abs_tol=abs_tol)

@@ -221,3 +221,19 @@ def test_certified_constants_hold_and_a_wrong_constant_is_refuted(rc):
     cen, _ = rc._cells(centre[None], np.full((1, 7), 1e-6))  # the values at the centre
     wrong = dict(sigma_star=cen[0, 0] * 1.01, delta=cen[0, 1] * 0.99, mu_q=cen[0, 2] * 0.99)  # 1 % too optimistic
     assert rc.refuted(centre[None], **wrong) == dict(sigma_star=True, delta=True, mu_q=True)
+
+
+def test_rounded_up_levels_and_reference_bounds_cover_the_float_ones():
+    c = T1.Constants(sigma_star=0.0342, delta=1.1134, delta_prime=32.6, omega=0.0063, mu=1.0053, nu=1.2312, m=6,
+                     status="ok", samples=0)  # fmt: skip
+    fl, rg = T1.priority_constants(c, (3, 3)), rigorous.priority_constants(c, (3, 3))
+    for k in ("delta_prime", "omega", "nu"):
+        a, b = getattr(rg, k), getattr(fl, k)
+        assert b <= a <= b * (1 + 1e-13), k
+    v, acc = rigorous.sinusoid_reference_bounds(studies.A_TV, studies.P_TV)
+    _, speed, accel = studies.moving_target()
+    assert speed <= v <= speed * (1 + 1e-15) and accel <= acc <= accel * (1 + 1e-15)
+    flint.ctx.prec = 200
+    w = 2 * arb.pi() / arb(studies.P_TV)
+    assert arb(studies.A_TV) * w < v and arb(studies.A_TV) * w * w < acc  # above the exact values
+    flint.ctx.prec = 53
