@@ -15,9 +15,10 @@ are rigorous, and widened to floats outward. An `Interval` holds lo ≤ hi array
 f(q) = [p(q) − p_d; −e_o(q)] on a revolute chain, by the closed forms of `certify`'s docstring:
 for sorted joint indices i₁ ≤ … ≤ i_k, ∂ᵏp = a_{i₁} × (… (a_{i_k} × (p − o_{i_k}))) and
 ∂ᵏp_o = 2⁻ᵏ (0, a_{i₁}) ⊗ … ⊗ (0, a_{i_k}) ⊗ p_o (world axes a_j, anchors o_j, the flange's unit
-quaternion p_o); e_o is linear in p_o. The kinematics enclosed is the model's in exact
-arithmetic with its quaternions and joint axes normalised exactly (jcbp's float64 FK equals it to
-rounding, ~1e-16; the tests compare the enclosures with jax's autodiff and with arb).
+quaternion p_o); e_o is linear in p_o, with the goal quaternion's float coefficients as given.
+The kinematics enclosed is the model's in exact arithmetic with its quaternions and joint axes
+normalised exactly (jcbp normalises the quaternions too, not the axes, which are unit to rounding;
+its float64 FK equals the enclosed one to ~1e-16; the tests compare with jax's autodiff and arb).
 """
 
 from __future__ import annotations
@@ -251,7 +252,7 @@ def pose_jets(robot, frame: str, quat_d, c, pos_d=None, order: int = 3):
     p = P + qrot(Q, Interval.point(np.broadcast_to(robot.frame_pos[fi], (N, 3))))
     po = qmul(Q, normalise(np.broadcast_to(robot.frame_quat[fi], (N, 4))))
     qd = np.asarray(quat_d, float)
-    qd_i = normalise(qd)  # jcbp takes the goal quaternion as given; a unit one is exact to rounding
+    qd_i = Interval.point(qd)  # as jcbp takes it: e_o is linear in p_o with these exact coefficients
     dot = (po * Interval.point(np.broadcast_to(qd, (N, 4)))).sum(-1)
     if np.any((dot.lo <= 0) & (dot.hi >= 0)):
         raise ValueError("pose_jets: ⟨p_o, p_o,d⟩ may be 0 at a point: the quaternion error is not smooth there")
