@@ -287,28 +287,15 @@ def solve(
                     f"warm start: {name} has shape {got}, this problem needs {shape} (batch + (levels, "
                     f"inequality rows)); it comes from a problem of another shape"
                 )
+    opts = dict(
+        method=method, max_iter=max_iter, reduce=reduce, pass_saturation=pass_saturation, per_level_qp=per_level_qp
+    )
     if backend == "pallas":
         from . import kernel
 
-        sol = kernel.solve(
-            problem,
-            warm,
-            method=method,
-            max_iter=max_iter,
-            reduce=reduce,
-            pass_saturation=pass_saturation,
-            per_level_qp=per_level_qp,
-        )
+        sol = kernel.solve(problem, warm, **opts)
     elif nb == 0:
-        sol = _solve(
-            problem,
-            warm,
-            method=method,
-            max_iter=max_iter,
-            reduce=reduce,
-            pass_saturation=pass_saturation,
-            per_level_qp=per_level_qp,
-        )
+        sol = _solve(problem, warm, **opts)
     elif _chunked(problem):
         sol = _solve_in_chunks(problem, warm, method, max_iter, reduce, pass_saturation, per_level_qp)
     else:

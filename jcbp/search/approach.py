@@ -27,6 +27,7 @@ import numpy as np
 
 from .. import _lanes, _shard, esns, kin, task
 from ..task.levels import Gains
+from .ik.step import _inward
 
 CENTRING = "approach_centring"
 
@@ -229,7 +230,7 @@ class Approach:
         ends after `iters`, or (until="any") as soon as one start has converged. until="all":
         every start's own loop (`_one_start`), vmapped or as one Pallas kernel."""
         solver, own = self._task(params)
-        lo, hi = _inward(*self.box, q0s.dtype)
+        lo, hi = map(jnp.asarray, _inward(*self.box, q0s.dtype))
         if self.backend == "pallas":
             q, err, it = self._kernel(q0s, params)
         elif self.until == "all":
@@ -287,7 +288,7 @@ class Approach:
         is the batched loop with a done mask): q, error, iterations."""
         solver, own = self._task(params)
         rows = _rows(own)
-        lo, hi = _inward(*self.box, q0.dtype)
+        lo, hi = map(jnp.asarray, _inward(*self.box, q0.dtype))
         step = self._stepper(solver, lo, hi, jnp.zeros_like(q0))
 
         def cond(c):
@@ -397,16 +398,6 @@ class Approach:
         return dataclasses.replace(
             out, min_distance=dmin, collision_free=free, valid=out.converged & out.in_limits & free
         )
-
-
-def _inward(lo, hi, dtype):
-    """The joint box in the working dtype, rounded inwards (a float32 q_max rounded up would let a
-    clipped q exceed the float64 limit by an ulp)."""
-    dt = np.dtype(dtype)
-    lo_c, hi_c = lo.astype(dt), hi.astype(dt)
-    lo_c = np.where(lo_c.astype(np.float64) < lo, np.nextafter(lo_c, np.asarray(np.inf, dt)), lo_c)
-    hi_c = np.where(hi_c.astype(np.float64) > hi, np.nextafter(hi_c, np.asarray(-np.inf, dt)), hi_c)
-    return jnp.asarray(lo_c), jnp.asarray(hi_c)
 
 
 def approach(system: kin.System, levels, starts, **options) -> ApproachResult:
