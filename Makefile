@@ -56,6 +56,7 @@ RUN_DIRS = printf '%s\n' $(TEST_DIRS) | xargs -P $(JOBS) -I{} sh -c \
 test: $(STAMP_TEST)
 	@$(call RUN_DIRS,-m "not slow")
 
+test-all: export JCBP_TEST_XLA_DEFAULT = 1
 test-all: $(STAMP_TEST)
 	@$(call RUN_DIRS,)
 

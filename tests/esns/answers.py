@@ -59,8 +59,12 @@ def _draw(n, shape=None):
     return out
 
 
+def problem_sets_small():
+    return pr.stacked_problem(_draw(200, SMALL_SHAPE), SMALL_SHAPE)
+
+
 def problem_sets():
-    return {"hyp": pr.stacked_problem(_draw(250)), "small": pr.stacked_problem(_draw(200, SMALL_SHAPE), SMALL_SHAPE)}
+    return {"hyp": pr.stacked_problem(_draw(250)), "small": problem_sets_small()}
 
 
 def key(cfg) -> str:
