@@ -145,6 +145,14 @@ class RigorousCertifier(Certifier):
 
     def _cells(self, c, h):
         """(centre values (N, 3) floats, bounds (N, 3): σ* lower, δ upper, μ_q upper — rigorous)."""
+        parts = self.cell_parts(c, h)
+        return parts["centre"], np.stack([parts["sigma"], parts["delta"], parts["mu"]], -1)
+
+    def cell_parts(self, c, h) -> dict:
+        """The cell bounds of `_cells` (sigma, delta, mu (N,), rigorous) with two more, for
+        `attraction`: sigma_weyl (N,) a second lower bound of λ_min(J Jᵀ) on the cell, (σ_min(J(c)) −
+        sup ‖J(c + d) − J(c)‖₂)², the sup ≤ max_s ‖DJ(c)[s ∘ h]‖₂ + ½ D₂ (Weyl for singular values);
+        centre (N, 3) the float values at c."""
         _, J, H, D3 = self.jets(c)
         d = self.derivs
         P = iv.Interval.point
@@ -180,7 +188,11 @@ class RigorousCertifier(Certifier):
         lam = np.linalg.eigvalsh(Jm @ np.swapaxes(Jm, -1, -2))
         ev = np.linalg.eigvalsh(0.5 * (Hm + np.swapaxes(Hm, -1, -2)))
         centre = np.stack([lam[:, 0], np.sqrt(lam[:, -1]), np.abs(ev).max(-1).max(-1)], -1)
-        return centre, np.stack([sigma.lo, delta.hi, mu.hi], -1)
+        s_c = iv.Interval.point(np.maximum(eig_bounds(M, "min"), 0.0)).sqrt()  # σ_min(J(c)) ≥ this
+        move = iv.Interval.point(gmax).sqrt() + d2J * 0.5  # ≥ sup_d ‖J(c + d) − J(c)‖₂
+        weyl = s_c - move
+        sigma_weyl = np.where(weyl.lo > 0, weyl.sqr().lo, -np.inf)
+        return dict(centre=centre, sigma=sigma.lo, delta=delta.hi, mu=mu.hi, sigma_weyl=sigma_weyl)
 
     def _evaluate(self, C, Hw):
         cen, bnd = [], []
