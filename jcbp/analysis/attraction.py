@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 import numpy as np
 
@@ -110,7 +111,7 @@ class RegionCertificate:
             return 0.0
         centre = np.asarray(centre, float)
         o = self._owner
-        dist = np.minimum(centre - self.box_lo, self.box_hi - centre).min()
+        dist = np.nextafter(np.minimum(centre - self.box_lo, self.box_hi - centre), -np.inf).min()
         if dist <= 0:
             return 0.0
         e0 = o.norm_e(centre[None]).hi[0]
@@ -172,9 +173,12 @@ class _Region:
 
     def cell_bounds(self, C, Hw, a, integrator, level, infl):
         """Per cell (c ± h, inflation h̃ (N,)): (state, s_lo, s_hi, ρ_B, τ_B, needed inflation)."""
-        C, Hw = np.asarray(C, float), np.asarray(Hw, float)
+        C = np.asarray(C, float)
+        # a cell is c ± h; widened by a relative 1e-10 so that the float centres and half-widths of a
+        # split still cover their parent (the gaps are an ulp of |c| ≲ 4e-16 rad)
+        Hw = np.asarray(Hw, float) * (1 + 1e-10) + 1e-14
         N, n = C.shape
-        Hp = Hw + infl[:, None]
+        Hp = np.nextafter(Hw + infl[:, None], np.inf)
         parts = self.rc.cell_parts(C, Hp)
         sigma = np.maximum(parts["sigma"], parts["sigma_weyl"])  # both rigorous lower bounds of λ_min(J_c J_cᵀ)
         delta, mu = parts["delta"], parts["mu"]
@@ -194,10 +198,12 @@ class _Region:
         eta2 = P(1.0) / P(sig)
         eta = eta2.sqrt()
         K = P(np.sqrt(6.0) * (1 + 1e-15)) * P(mu)  # √m μ, √6 rounded up
-        Po = iv.Interval(po.lo - h1[:, None], po.hi + h1[:, None])
+        Po = po + iv.Interval(-h1[:, None], h1[:, None])
         Lo = self.L_o(Po)
         aI = P(np.full(N, a))
         cs, ws = TABLEAU[integrator]
+        ws = [P(float(Fraction(w).limit_denominator(100).numerator)) / P(float(Fraction(w).limit_denominator(100).denominator))
+              for w in ws]  # the exact weights 1/6, 1/3 enclosed (the floats are not) # fmt: skip
         I3 = P(np.broadcast_to(np.eye(3), (N, 3, 3)))
         sI = P(np.full(N, s_hi))
 

@@ -1,4 +1,4 @@
-"""`jcbp reproduce fig4.24 | tab4.7 | fig4.26 | fig4.29 … fig4.32 | theorem1`: figures (PNG) and JSON of Sec. 4.4.
+"""`jcbp reproduce fig4.24 | tab4.7 | fig4.26 | fig4.29 … fig4.32 | theorem1 | region`: figures (PNG) and JSON of Sec. 4.4.
 
 The CLIK studies use the thesis's law (4.58) with the geometric Jacobian (`Clik` law "geometric");
 Theorem 1 is stated for (4.62) and runs the J_c law ("task")."""
@@ -19,6 +19,7 @@ TITLES = {
     "fig4.31": "Fig. 4.31: case 3 without feed-forward, joint velocities, Euler vs RK4",
     "fig4.32": "Fig. 4.32: case 3 without feed-forward, tracking error, Euler vs RK4",
     "theorem1": "Theorem 1: certified convergence constants and admissible (γ, ‖e₀‖) sets vs rollouts (4.4.2)",
+    "region": "Region of attraction: certified invariant set vs Theorem 1 vs simulated, (q2, q4) slice (issue 33)",
 }
 KEYS = tuple(TITLES)
 CASE3 = {
@@ -130,6 +131,34 @@ def run(key: str, out: Path, short: bool = False) -> dict:
             axs[0, j].set_title(f"{integ}, {ff.replace('_', ' ')}")
             axs[-1, j].set_xlabel("t [s]")
         axs[0, 0].legend(fontsize=6)
+    elif key == "region":
+        from . import attraction
+
+        small = dict(gamma_T=(0.1, 0.9), max_cells=200, cert_points=41, sim_points=9, steps=300)
+        r = attraction.study(**(small if short else dict(theorem1_cells=256)), progress=not short)
+        r["table"] = attraction.table(r)
+        fig, axs = plt.subplots(1, 2, figsize=(12, 5))
+        qs, (i, j), R = r["q_star"], r["slice"], r["radius"]
+        c0, c1 = np.meshgrid(*(np.asarray(a) - qs[k] for a, k in zip(r["_axes"]["cert"], (i, j))), indexing="ij")
+        for row in r["rows"]:
+            ins = row["_inside"].reshape(c0.shape)
+            axs[0].plot(
+                c0[ins],
+                c1[ins],
+                "o",
+                ms=3,
+                mfc="none",
+                label=f"certified: {row['integrator']}, γT = {row['gamma_T']:g}",
+            )
+            adm = row["_theorem1"].reshape(c0.shape)
+            axs[1].plot(c0[adm], c1[adm], ".", ms=2, label=f"Theorem 1 admits: γT = {row['gamma_T']:g}")
+        for ax, title in zip(axs, ("certified invariant set S (grid points)", "Theorem 1 (J_c law, Euler, T = 5 ms)")):
+            ax.set_xlim(-R, R)
+            ax.set_ylim(-R, R)
+            ax.set_xlabel(f"q{i + 1} − q*{i + 1} [rad]")
+            ax.set_ylabel(f"q{j + 1} − q*{j + 1} [rad]")
+            ax.set_title(title, fontsize=9)
+            ax.legend(fontsize=6)
     else:
         res = studies.theorem1_study(short=short)
         fig, axs = plt.subplots(1, 3, figsize=(15, 4.5))

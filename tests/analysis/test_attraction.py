@@ -10,6 +10,7 @@ one Clik per integrator (the full study: `jcbp reproduce region`).
 
 import functools
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -31,15 +32,24 @@ def reg():
     return A._Region(studies.system(), studies.case1_task(), chunk=8)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def clik(integrator):
     return Clik(studies.system(), studies.case1_task(), integrator=integrator)
 
 
-def _lin(q):
+@functools.cache
+def _lin_jit():
     c = clik("euler")
-    lin = task.linearise(c.system, c.constraints, jnp.asarray(q), 0.0)
-    return np.asarray(lin.e), np.asarray(lin.J_c), np.asarray(lin.J)
+    return jax.jit(lambda q: (lambda lin: (lin.e, lin.J_c, lin.J))(task.linearise(c.system, c.constraints, q, 0.0)))
+
+
+def _lin(q):
+    return tuple(np.asarray(x) for x in _lin_jit()(jnp.asarray(q, float)))
+
+
+@functools.cache
+def _step(integrator):
+    return jax.jit(lambda q: q + clik(integrator).step(q, 0.0, A_T / 0.01, 0.01) * 0.01)
 
 
 def test_norm_e_encloses_arb_fk(reg):
@@ -82,7 +92,6 @@ def test_cell_bounds_hold_for_the_clik_map_at_random_points(reg, integrator):
     H = np.full((2, 7), 0.002)
     st, s_lo, s_hi, rho, tau, need = reg.cell_bounds(C, H, A_T, integrator, level, np.full(2, 0.015))
     assert np.all(st == A.CERTIFIED) and np.all(rho < 1)
-    step = clik(integrator).step
     worst = 0.0
     for k in range(2):
         for q in C[k] + H[k] * rng.uniform(-1, 1, size=(12, 7)):
@@ -90,7 +99,7 @@ def test_cell_bounds_hold_for_the_clik_map_at_random_points(reg, integrator):
             assert s_lo[k] <= e0 and (e0 <= s_hi[k] or s_hi[k] == level)
             if e0 > level:
                 continue
-            q1 = q + np.asarray(step(jnp.asarray(q), 0.0, A_T / 0.01, 0.01)) * 0.01
+            q1 = np.asarray(_step(integrator)(jnp.asarray(q)))
             e1 = np.linalg.norm(_lin(q1)[0])
             assert e1 <= rho[k] * e0 * (1 + 1e-12) + 1e-15
             assert np.linalg.norm(q1 - q) <= tau[k] * e0 * (1 + 1e-12) + 1e-15
@@ -105,8 +114,8 @@ def test_wrong_claims_are_refused(reg):
     assert ok.certified and ok.rho < 1
     # a ρ below the linear rate 1 − γT/2 cannot hold near the goal: no cell is certified
     assert not A.certify_region(None, None, level=0.0005, rho_max=1 - A_T / 2 - 0.01, **kw).certified
-    # a level where the quadratic term wins (ρ_B ≥ 1 on every cell the search can afford): refused
-    assert not A.certify_region(None, None, level=0.5, **kw).certified
+    # a cell budget too small to resolve the box: open cells remain, nothing is claimed
+    assert not A.certify_region(None, None, level=0.0005, **{**kw, "radius": 0.05, "max_cells": 2}).certified
     # membership: q* is in S; a point near the box's face with ‖e‖ > d/κ is not, nor one outside
     assert ok.contains(qs[None])[0]
     near_face = qs.copy()

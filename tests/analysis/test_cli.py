@@ -71,6 +71,14 @@ def check_theorem1(rep):
     assert omega > 0 and omega == pytest.approx(rep["time_varying"]["reference"]["speed"])  # the moving goal's ω
 
 
+def check_region(rep):
+    assert rep["rows"] and "| integrator |" in rep["table"]
+    for row in rep["rows"]:
+        assert row["certificate"]["certified"] and row["certificate"]["rho"] < 1
+        assert row["certified_points"] >= 1 and row["certified_points_converged"] == row["certified_points"]
+        assert 0 < row["certified_area"] <= row["simulated_area"]
+
+
 CHECKS = {
     "fig4.24": check_fig4_24,
     "tab4.7": check_tab4_7,
@@ -80,6 +88,7 @@ CHECKS = {
     "fig4.31": check_fig4_30_to_32,
     "fig4.32": check_fig4_30_to_32,
     "theorem1": check_theorem1,
+    "region": check_region,
 }
 
 
@@ -87,7 +96,10 @@ def test_every_reproduce_key_has_a_check():
     assert set(CHECKS) == set(reproduce.KEYS)
 
 
-SLOW = ("theorem1",)  # ~2 min (the certifier's compile); its claims also run in CI through convergence_bounds.ipynb
+SLOW = (
+    "theorem1",
+    "region",
+)  # ~2 min each (certifiers, rollouts); their claims also run in CI through convergence_bounds.ipynb
 
 
 @pytest.mark.parametrize("key", [pytest.param(k, marks=pytest.mark.slow) if k in SLOW else k for k in reproduce.KEYS])

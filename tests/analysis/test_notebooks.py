@@ -58,6 +58,11 @@ def check_convergence_bounds(r):
     )
     assert r["counts"]["certified"]["admissible"] <= r["counts"]["sampled"]["admissible"]
     assert r["constants"]["time_varying"]["omega"] > 0 and r["constants"]["sampled"]["omega"] == 0
+    for name, row in r["region"].items():  # issue 33 item 2: the region-of-attraction certificate
+        assert row["certificate"]["certified"] and row["certificate"]["rho"] < 1, name
+        assert row["certified_points"] >= 1 and row["certified_points_converged"] == row["certified_points"], name
+        assert 0 < row["certified_area"] <= row["simulated_area"], name  # S lies in the simulated set
+        assert 0 < row["half_width"] < row["certificate"]["box_hi"][0] - row["certificate"]["box_lo"][0], name
 
 
 def check_esns_tour(r):
@@ -120,7 +125,7 @@ CHECKS = {
 }
 NOTEBOOKS = tuple(CHECKS)
 # the inline PNG figures each notebook must show (at least the one its first cell promises)
-FIGURES = {**dict.fromkeys(NOTEBOOKS, 1), "euler_vs_rk4.ipynb": 5, "convergence_bounds.ipynb": 4}
+FIGURES = {**dict.fromkeys(NOTEBOOKS, 1), "euler_vs_rk4.ipynb": 5, "convergence_bounds.ipynb": 5}
 
 
 def images(nb) -> int:
