@@ -2,9 +2,11 @@
 thesis's geometric law or the J_c law for any equality task, the 4.4.1 case studies on the iiwa7,
 Theorem 1's constants (sampled, certified by branch-and-bound in float64 Taylor models (`certify`) or
 in outward-rounded interval arithmetic (`rigorous`)) and admissible sets (4.62)-(4.75)
-against vmapped rollouts, Theorem 1 for prioritised levels, gain sweeps and gradient-based tuning."""
+against vmapped rollouts, a certified invariant set of the CLIK map (`attraction.certify_region`),
+Theorem 1 for prioritised levels, gain sweeps and gradient-based tuning."""
 
-from . import certify, clik, interval, reproduce, rigorous, studies, sweep, theorem1
+from . import attraction, certify, clik, interval, reproduce, rigorous, studies, sweep, theorem1
+from .attraction import RegionCertificate, certify_region
 from .clik import (
     INTEGRATORS,
     LAWS,
@@ -25,8 +27,11 @@ __all__ = [
     "ClikLog",
     "PoseTarget",
     "PriorityClik",
+    "RegionCertificate",
     "amplification",
+    "attraction",
     "certify",
+    "certify_region",
     "clik",
     "diverged",
     "interval",

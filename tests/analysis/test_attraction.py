@@ -49,7 +49,8 @@ def _lin(q):
 
 @functools.cache
 def _step(integrator):
-    return jax.jit(lambda q: q + clik(integrator).step(q, 0.0, A_T / 0.01, 0.01) * 0.01)
+    c = clik(integrator)
+    return jax.jit(lambda q: q + c.step(q, 0.0, A_T / 0.01, 0.01) * 0.01)
 
 
 def test_norm_e_encloses_arb_fk(reg):
