@@ -389,8 +389,9 @@ def study(
     gamma_T=GAMMA_T,
     radius: float = R_PLUS,
     max_cells: int = 3000,
-    cert_points: int = 61,
-    sim_half: float = 1.0,
+    cert_points: int = 161,
+    fine_half: float | None = None,
+    sim_half: float = 1.5,
     sim_points: int = 41,
     steps: int = 500,
     tol: float = 1e-6,
@@ -402,9 +403,11 @@ def study(
     per (integrator, γT) the certificate of `certify_region` on q* ± radius at `guess_level` (halved
     once if not certified), its 7-D half-width, and in the slice of `SLICE` (others at q*):
 
-    - certified: rigorous membership of the points of a cert_points² grid over q* ± radius, area [rad²]
-      (points × grid cell), and whether each such point converges when rolled out;
-    - theorem1: the points of that grid inside Q = q* ± studies.R_T1 that (4.69) ∪ (4.70) admits with
+    - certified: rigorous membership of the points of a cert_points² grid over q* ± fine_half (default
+      radius), area [rad²] (points × grid cell: S is a thin band along the slice's soft direction, so
+      the grid must be fine across it), and whether each such point converges when rolled out;
+    - theorem1: the points of a cert_points² grid over q* ± radius inside Q = q* ± studies.R_T1 that
+      (4.69) ∪ (4.70) admits with
       certified constants over Q (`rigorous`; J_c law and Euler, T = studies.T_T1 — Theorem 1's own setting);
     - simulated: `Clik` (thesis law) rollouts from a sim_points² grid over q* ± sim_half, `steps` samples
       at T_SIM, converged = ‖e‖ < tol (studies.TOL) — area [rad²] and the certified / simulated ratio."""
@@ -420,6 +423,9 @@ def study(
     eta0 = 1.0 / np.sqrt(np.linalg.eigvalsh(J0.mid[0] @ J0.mid[0].T)[0])
     Qc, axc = slice_grid(qs, radius, cert_points)
     dA_c = (axc[0][1] - axc[0][0]) * (axc[1][1] - axc[1][0])
+    Qf, axf = slice_grid(qs, radius if fine_half is None else fine_half, cert_points)
+    dA_f = (axf[0][1] - axf[0][0]) * (axf[1][1] - axf[1][0])
+    norm_f = reg.norm_e(Qf)
     Qs, axs = slice_grid(qs, sim_half, sim_points)
     dA_s = (axs[0][1] - axs[0][0]) * (axs[1][1] - axs[1][0])
     norm_c = reg.norm_e(Qc)
@@ -441,15 +447,15 @@ def study(
                 if cert.certified:
                     break
                 lev *= 0.5
-            inside = cert.contains(Qc)
+            inside = cert.contains(Qf)
             sim = clik.batch(jnp.asarray(Qs), a / T_SIM, T_SIM, steps=steps)
             conv_s = iterations_to_converge(np.asarray(sim.e_norm), tol) >= 0
-            conv_c = np.zeros(len(Qc), bool)
+            conv_c = np.zeros(len(Qf), bool)
             if inside.any():
-                rc_ = clik.batch(jnp.asarray(Qc[inside]), a / T_SIM, T_SIM, steps=steps)
+                rc_ = clik.batch(jnp.asarray(Qf[inside]), a / T_SIM, T_SIM, steps=steps)
                 conv_c[inside] = iterations_to_converge(np.asarray(rc_.e_norm), tol) >= 0
             adm = theorem1.admissible(a / studies.T_T1, norm_c.hi, studies.T_T1, theorem1_constants)["any"] & in_Q
-            area_c, area_s = float(inside.sum() * dA_c), float(conv_s.sum() * dA_s)
+            area_c, area_s = float(inside.sum() * dA_f), float(conv_s.sum() * dA_s)
             rows.append(
                 dict(
                     integrator=integ,
@@ -459,7 +465,7 @@ def study(
                     certified_area=area_c,
                     certified_points=int(inside.sum()),
                     certified_points_converged=int(conv_c[inside].sum()),
-                    max_certified_e=float(norm_c.hi[inside].max()) if inside.any() else 0.0,
+                    max_certified_e=float(norm_f.hi[inside].max()) if inside.any() else 0.0,
                     theorem1_area=float(adm.sum() * dA_c),
                     theorem1_points=int(adm.sum()),
                     max_theorem1_e=float(norm_c.hi[adm].max()) if adm.any() else 0.0,
@@ -488,7 +494,7 @@ def study(
             region=studies.R_T1,
         ),  # fmt: skip
         rows=rows,
-        _axes=dict(cert=[a.tolist() for a in axc], sim=[a.tolist() for a in axs]),
+        _axes=dict(cert=[a.tolist() for a in axc], fine=[a.tolist() for a in axf], sim=[a.tolist() for a in axs]),
     )
 
 

@@ -134,27 +134,23 @@ def run(key: str, out: Path, short: bool = False) -> dict:
     elif key == "region":
         from . import attraction
 
-        small = dict(gamma_T=(0.1, 0.9), max_cells=200, cert_points=41, sim_points=9, steps=300)
+        small = dict(gamma_T=(0.1, 0.9), max_cells=200, cert_points=81, sim_points=9, steps=300)
         r = attraction.study(**(small if short else dict(theorem1_cells=256)), progress=not short)
         r["table"] = attraction.table(r)
         fig, axs = plt.subplots(1, 2, figsize=(12, 5))
         qs, (i, j), R = r["q_star"], r["slice"], r["radius"]
         c0, c1 = np.meshgrid(*(np.asarray(a) - qs[k] for a, k in zip(r["_axes"]["cert"], (i, j))), indexing="ij")
+        f0, f1 = np.meshgrid(*(np.asarray(a) - qs[k] for a, k in zip(r["_axes"]["fine"], (i, j))), indexing="ij")
         for row in r["rows"]:
-            ins = row["_inside"].reshape(c0.shape)
-            axs[0].plot(
-                c0[ins],
-                c1[ins],
-                "o",
-                ms=3,
-                mfc="none",
-                label=f"certified: {row['integrator']}, γT = {row['gamma_T']:g}",
-            )
+            ins = row["_inside"].reshape(f0.shape)
+            lab = f"certified: {row['integrator']}, γT = {row['gamma_T']:g}"
+            axs[0].plot(f0[ins], f1[ins], "o", ms=3, mfc="none", label=lab)
             adm = row["_theorem1"].reshape(c0.shape)
             axs[1].plot(c0[adm], c1[adm], ".", ms=2, label=f"Theorem 1 admits: γT = {row['gamma_T']:g}")
-        for ax, title in zip(axs, ("certified invariant set S (grid points)", "Theorem 1 (J_c law, Euler, T = 5 ms)")):
-            ax.set_xlim(-R, R)
-            ax.set_ylim(-R, R)
+        titles = ("certified invariant set S (grid points)", "Theorem 1 (J_c law, Euler, T = 5 ms)")
+        for ax, w, title in zip(axs, (f0.max(), R), titles):
+            ax.set_xlim(-w, w)
+            ax.set_ylim(-w, w)
             ax.set_xlabel(f"q{i + 1} − q*{i + 1} [rad]")
             ax.set_ylabel(f"q{j + 1} − q*{j + 1} [rad]")
             ax.set_title(title, fontsize=9)
