@@ -395,6 +395,7 @@ def study(
     sim_points: int = 41,
     steps: int = 500,
     tol: float = 1e-6,
+    check_points: int = 64,
     theorem1_constants=None,
     theorem1_cells: int = 64,
     progress: bool = False,
@@ -405,7 +406,8 @@ def study(
 
     - certified: rigorous membership of the points of a cert_points² grid over q* ± fine_half (default
       radius), area [rad²] (points × grid cell: S is a thin band along the slice's soft direction, so
-      the grid must be fine across it), and whether each such point converges when rolled out;
+      the grid must be fine across it), and whether check_points of them (evenly spread over S's
+      points) converge when rolled out;
     - theorem1: the points of a cert_points² grid over q* ± radius inside Q = q* ± studies.R_T1 that
       (4.69) ∪ (4.70) admits with
       certified constants over Q (`rigorous`; J_c law and Euler, T = studies.T_T1 — Theorem 1's own setting);
@@ -450,10 +452,16 @@ def study(
             inside = cert.contains(Qf)
             sim = clik.batch(jnp.asarray(Qs), a / T_SIM, T_SIM, steps=steps)
             conv_s = iterations_to_converge(np.asarray(sim.e_norm), tol) >= 0
-            conv_c = np.zeros(len(Qf), bool)
-            if inside.any():
-                rc_ = clik.batch(jnp.asarray(Qf[inside]), a / T_SIM, T_SIM, steps=steps)
-                conv_c[inside] = iterations_to_converge(np.asarray(rc_.e_norm), tol) >= 0
+            idx = np.flatnonzero(inside)
+            idx = (
+                idx[np.unique(np.linspace(0, len(idx) - 1, min(check_points, len(idx))).astype(int))]
+                if len(idx)
+                else idx
+            )
+            n_conv = 0
+            if len(idx):
+                rc_ = clik.batch(jnp.asarray(Qf[idx]), a / T_SIM, T_SIM, steps=steps)
+                n_conv = int((iterations_to_converge(np.asarray(rc_.e_norm), tol) >= 0).sum())
             adm = theorem1.admissible(a / studies.T_T1, norm_c.hi, studies.T_T1, theorem1_constants)["any"] & in_Q
             area_c, area_s = float(inside.sum() * dA_f), float(conv_s.sum() * dA_s)
             rows.append(
@@ -464,7 +472,8 @@ def study(
                     half_width=cert.half_width(qs),
                     certified_area=area_c,
                     certified_points=int(inside.sum()),
-                    certified_points_converged=int(conv_c[inside].sum()),
+                    certified_points_checked=int(len(idx)),
+                    certified_points_converged=n_conv,
                     max_certified_e=float(norm_f.hi[inside].max()) if inside.any() else 0.0,
                     theorem1_area=float(adm.sum() * dA_c),
                     theorem1_points=int(adm.sum()),

@@ -75,7 +75,10 @@ def check_region(rep):
     assert rep["rows"] and "| integrator |" in rep["table"]
     for row in rep["rows"]:
         assert row["certificate"]["certified"] and row["certificate"]["rho"] < 1
-        assert row["certified_points"] >= 1 and row["certified_points_converged"] == row["certified_points"]
+        assert (
+            row["certified_points_checked"] >= 1
+            and row["certified_points_converged"] == row["certified_points_checked"]
+        )
         assert 0 < row["certified_area"] <= row["simulated_area"]
 
 

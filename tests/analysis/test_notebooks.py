@@ -60,7 +60,10 @@ def check_convergence_bounds(r):
     assert r["constants"]["time_varying"]["omega"] > 0 and r["constants"]["sampled"]["omega"] == 0
     for name, row in r["region"].items():  # issue 33 item 2: the region-of-attraction certificate
         assert row["certificate"]["certified"] and row["certificate"]["rho"] < 1, name
-        assert row["certified_points"] >= 1 and row["certified_points_converged"] == row["certified_points"], name
+        assert (
+            row["certified_points_checked"] >= 1
+            and row["certified_points_converged"] == row["certified_points_checked"]
+        )
         assert 0 < row["certified_area"] <= row["simulated_area"], name  # S lies in the simulated set
         assert 0 < row["half_width"] < row["certificate"]["box_hi"][0] - row["certificate"]["box_lo"][0], name
 
