@@ -13,7 +13,7 @@ ALL_DIRS   := $(sort $(dir $(wildcard tests/*/test_*.py)))
 FIRST_DIRS := $(foreach d,$(LONG_DIRS),$(filter tests/$(d)/,$(ALL_DIRS)))
 TEST_DIRS  := $(FIRST_DIRS) $(filter-out $(FIRST_DIRS),$(ALL_DIRS))
 
-.PHONY: demo test test-all bench lint install install-test clean gpu-bundle docs notebooks c-example
+.PHONY: demo test test-all coverage bench lint install install-test clean gpu-bundle docs notebooks c-example
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -50,8 +50,9 @@ demo: $(STAMP_CORE)
 # which dominates, is mostly single-threaded): each folder's output is printed when it ends, and
 # the target fails if any folder fails.
 JOBS ?= 2
+PYTEST ?= $(BIN)/python -m pytest
 RUN_DIRS = printf '%s\n' $(TEST_DIRS) | xargs -P $(JOBS) -I{} sh -c \
-	'log=$$(mktemp); $(BIN)/python -m pytest $(1) -q {} > $$log 2>&1; rc=$$?; echo "== {} (exit $$rc)"; cat $$log; rm -f $$log; exit $$rc'
+	'log=$$(mktemp); $(PYTEST) $(1) -q {} > $$log 2>&1; rc=$$?; echo "== {} (exit $$rc)"; cat $$log; rm -f $$log; exit $$rc'
 
 test: $(STAMP_TEST)
 	@$(call RUN_DIRS,-m "not slow")
@@ -59,6 +60,15 @@ test: $(STAMP_TEST)
 test-all: export JCBP_TEST_XLA_DEFAULT = 1
 test-all: $(STAMP_TEST)
 	@$(call RUN_DIRS,)
+
+# Line coverage of `make test` ([tool.coverage] in pyproject.toml; child processes included):
+# the total is printed, the per-file table is build/coverage/report.txt
+coverage: export COVERAGE_FILE = $(abspath build/coverage/.coverage)
+coverage: $(STAMP_TEST)
+	rm -rf build/coverage && mkdir -p build/coverage
+	-@$(MAKE) --no-print-directory test PYTEST="$(abspath $(BIN))/python -m coverage run -m pytest"
+	$(BIN)/python -m coverage combine -q
+	$(BIN)/python -m coverage report > build/coverage/report.txt; tail -n 1 build/coverage/report.txt
 
 # ruff check and ruff format --check over the tree ([tool.ruff] in pyproject.toml)
 lint: $(STAMP_TEST)

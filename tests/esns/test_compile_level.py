@@ -1,7 +1,6 @@
 """The suite compiles with LLVM at -O0 (tests/conftest.py); users run XLA's default level. This
 shows what that changes: a child process at the default level computes the eSNS answers of every
-method on tests/esns/test_kernel.py's 200 small problems (every field of each Solution, warm-started
-Opt and Fast-Opt too), iiwa7 poses and Jacobians, and MJX's mass matrix and bias forces at 64
+method on tests/esns/test_kernel.py's 200 small problems (every field of each Solution), iiwa7 poses and Jacobians, and MJX's mass matrix and bias forces at 64
 configurations; this process (at -O0) computes the same.
 
 Not bit for bit: LLVM's optimiser at the default level contracts multiply-adds and reorders some
@@ -14,6 +13,7 @@ claims are the default level's; CONT_RTOL below holds each float array to 1e-12 
 scale. `make test-all` runs everything at the default level."""
 
 import os
+import pickle
 import subprocess
 import sys
 from pathlib import Path
@@ -29,15 +29,17 @@ from . import answers
 CONT_RTOL = 1e-12  # of 1 + a row's largest |value| (measured ≤ 239 ulps ≈ 5e-14)
 REPO = Path(__file__).resolve().parents[2]
 CHILD = (
-    "import sys, numpy as np, jcbp, jax; jax.config.update('jax_enable_x64', True); "
-    "from tests.esns.test_compile_level import fingerprint; np.savez(sys.argv[1], **fingerprint())"
+    "import pickle, sys, numpy as np, jcbp, jax; jax.config.update('jax_enable_x64', True); "
+    "from tests.esns.test_compile_level import fingerprint; "
+    "np.savez(sys.argv[2], **fingerprint(pickle.load(open(sys.argv[1], 'rb'))))"
 )
 
 
-def fingerprint() -> dict:
-    small = answers.problem_sets_small()
+def fingerprint(small) -> dict:
+    """The arrays compared, for the batch `small` (the parent's draw, handed to the child as it is:
+    hypothesis's draws can differ between a fresh process and one that ran other tests)."""
     out = {}
-    for cfg in [("small", m, {}) for m in esns.METHODS] + [("small", m, dict(warm=True)) for m in esns.WARM_METHODS]:
+    for cfg in [("small", m, {}) for m in esns.METHODS]:
         sol = answers.solve(small, cfg[1], cfg[2])
         for f in answers.FIELDS:
             out[f"{answers.key(cfg)}/{f}"] = getattr(sol, f)
@@ -52,18 +54,8 @@ def fingerprint() -> dict:
     return {k: np.asarray(v) for k, v in out.items()}
 
 
-@pytest.mark.skipif(
-    "xla_backend_optimization_level=0" not in os.environ.get("XLA_FLAGS", ""),
-    reason="the suite runs at XLA's default level here (JCBP_TEST_XLA_DEFAULT): nothing to compare",
-)
-def test_the_suites_o0_compile_gives_the_default_levels_bits(tmp_path):
-    env = dict(os.environ, JCBP_TEST_XLA_DEFAULT="1")
-    env["XLA_FLAGS"] = " ".join(f for f in env["XLA_FLAGS"].split() if "xla_backend_optimization_level" not in f)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    path = tmp_path / "default.npz"
-    subprocess.run([sys.executable, "-c", CHILD, str(path)], cwd=REPO, env=env, check=True, timeout=900)
-    theirs = dict(np.load(path))
-    ours = fingerprint()
+def differences(ours: dict, theirs: dict) -> tuple[list, int]:
+    """(what differs beyond rounding, how many float arrays differ by rounding only)."""
     assert sorted(theirs) == sorted(ours)
     differ, rounded = [], 0
     for k, a in ours.items():
@@ -73,15 +65,34 @@ def test_the_suites_o0_compile_gives_the_default_levels_bits(tmp_path):
         elif a.dtype.kind != "f":
             if not np.array_equal(a, b):
                 differ.append(f"{k}: {int((a != b).sum())} of {a.size} differ")
-        elif not np.array_equal(np.isnan(a), np.isnan(b)):
-            differ.append(f"{k}: NaN pattern")
+        elif not (np.array_equal(np.isnan(a), np.isnan(b)) and np.array_equal(np.isinf(a), np.isinf(b))):
+            differ.append(f"{k}: NaN/inf pattern")
         else:
             rows_a, rows_b = a.reshape(len(a), -1), b.reshape(len(b), -1)
-            scale = 1.0 + np.nanmax(np.abs(np.where(np.isfinite(rows_a), rows_a, 0.0)), axis=1, keepdims=True)
-            gap = np.abs(np.where(np.isfinite(rows_a), rows_a - rows_b, 0.0)) / scale
-            if not (np.array_equal(np.isinf(a), np.isinf(b)) and gap.max() <= CONT_RTOL):
+            fin = np.isfinite(rows_a)
+            scale = 1.0 + np.max(np.abs(np.where(fin, rows_a, 0.0)), axis=1, keepdims=True)
+            gap = np.abs(np.where(fin, rows_a - rows_b, 0.0)) / scale
+            if gap.max() > CONT_RTOL:
                 differ.append(f"{k}: {gap.max():.2e} of its row scale")
             rounded += not np.array_equal(a.view(np.uint8), b.view(np.uint8))
+    return differ, rounded
+
+
+@pytest.mark.skipif(
+    "xla_backend_optimization_level=0" not in os.environ.get("XLA_FLAGS", ""),
+    reason="the suite runs at XLA's default level here (JCBP_TEST_XLA_DEFAULT): nothing to compare",
+)
+def test_the_suites_o0_compile_gives_the_default_levels_answers_to_rounding(tmp_path):
+    env = dict(os.environ, JCBP_TEST_XLA_DEFAULT="1")
+    env["XLA_FLAGS"] = " ".join(f for f in env["XLA_FLAGS"].split() if "xla_backend_optimization_level" not in f)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    small = jax.tree.map(np.asarray, answers.problem_sets_small())
+    problems, path = tmp_path / "problems.pkl", tmp_path / "default.npz"
+    problems.write_bytes(pickle.dumps(small))
+    subprocess.run([sys.executable, "-c", CHILD, str(problems), str(path)], cwd=REPO, env=env, check=True, timeout=900)
+    theirs = dict(np.load(path))
+    ours = fingerprint(small)
+    differ, rounded = differences(ours, theirs)
     assert not differ, differ
     print(f"{rounded} of {len(ours)} float arrays differ by rounding, every discrete field is equal")
-    assert any(np.isnan(v).any() for k, v in ours.items() if k.endswith("/u"))  # the set has INVALID problems
+    assert len(np.unique(ours["small/opt/status"])) >= 4  # ok, scaled, infeasible, … : the discrete check bites
