@@ -5,9 +5,9 @@ BIN     := $(VENV)/bin
 PIP     := $(BIN)/python -m pip
 STAMP_CORE := $(VENV)/.stamp-core
 STAMP_TEST := $(VENV)/.stamp-test
-# Test folders, the longest first (serial minutes on the 2-core VM, 2026-12-20: esns 13, analysis
-# 8, ksmg 7, search 6, kin 6, cases 5, task 3, the rest ≤ 2), so that two at a time do not end
-# with one long folder running alone.
+# Test folders, the longest first (seconds on the quiet 2-core VM, two at a time, 2026-12-25:
+# esns 772, analysis 624, ksmg 370, search 342, codegen 255, kin 206, cases 187, task 106, the rest
+# ≤ 100), so that two at a time do not end with one long folder running alone.
 LONG_DIRS  := esns analysis ksmg search kin cases task
 ALL_DIRS   := $(sort $(dir $(wildcard tests/*/test_*.py)))
 FIRST_DIRS := $(foreach d,$(LONG_DIRS),$(filter tests/$(d)/,$(ALL_DIRS)))
