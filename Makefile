@@ -7,7 +7,8 @@ STAMP_CORE := $(VENV)/.stamp-core
 STAMP_TEST := $(VENV)/.stamp-test
 # Test folders, the longest first (seconds on the quiet 2-core VM, two at a time, 2026-12-25:
 # esns 772, analysis 624, ksmg 370, search 342, codegen 255, kin 206, cases 187, task 106, the rest
-# ≤ 100), so that two at a time do not end with one long folder running alone.
+# ≤ 100), so that two at a time do not end with one long folder running alone (the schedule of
+# these times ends at 1628 s, as measured: 1629 s; moving codegen up would not shorten it).
 LONG_DIRS  := esns analysis ksmg search kin cases task
 ALL_DIRS   := $(sort $(dir $(wildcard tests/*/test_*.py)))
 FIRST_DIRS := $(foreach d,$(LONG_DIRS),$(filter tests/$(d)/,$(ALL_DIRS)))
