@@ -71,15 +71,19 @@ def check_theorem1(rep):
     assert omega > 0 and omega == pytest.approx(rep["time_varying"]["reference"]["speed"])  # the moving goal's ω
 
 
+def check_region_row(row, name=""):
+    """One (integrator, γT) row of `attraction.study`: certified with ρ < 1, every certified grid
+    point that was rolled out converged, and S inside the simulated set (also the notebook's check)."""
+    assert row["certificate"]["certified"] and row["certificate"]["rho"] < 1, name
+    assert row["certified_points_checked"] >= 1, name
+    assert row["certified_points_converged"] == row["certified_points_checked"], name
+    assert 0 < row["certified_area"] <= row["simulated_area"], name
+
+
 def check_region(rep):
     assert rep["rows"] and "| integrator |" in rep["table"]
     for row in rep["rows"]:
-        assert row["certificate"]["certified"] and row["certificate"]["rho"] < 1
-        assert (
-            row["certified_points_checked"] >= 1
-            and row["certified_points_converged"] == row["certified_points_checked"]
-        )
-        assert 0 < row["certified_area"] <= row["simulated_area"]
+        check_region_row(row)
 
 
 CHECKS = {

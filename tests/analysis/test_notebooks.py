@@ -21,6 +21,8 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "docs"))
 from execute_notebooks import execute, shape  # noqa: E402  (one way to run a notebook, shared with `make notebooks`)
 
+from .test_cli import check_region_row  # noqa: E402  (the region rows are checked alike in both)
+
 ROOT = REPO / "notebooks"
 EXACT = 1e-9  # fast vs basic, batched vs single, Opt vs QP (4.46): rounding only (measured ≤ 1e-13)
 
@@ -59,12 +61,7 @@ def check_convergence_bounds(r):
     assert r["counts"]["certified"]["admissible"] <= r["counts"]["sampled"]["admissible"]
     assert r["constants"]["time_varying"]["omega"] > 0 and r["constants"]["sampled"]["omega"] == 0
     for name, row in r["region"].items():  # issue 33 item 2: the region-of-attraction certificate
-        assert row["certificate"]["certified"] and row["certificate"]["rho"] < 1, name
-        assert (
-            row["certified_points_checked"] >= 1
-            and row["certified_points_converged"] == row["certified_points_checked"]
-        )
-        assert 0 < row["certified_area"] <= row["simulated_area"], name  # S lies in the simulated set
+        check_region_row(row, name)
         assert 0 < row["half_width"] < row["certificate"]["box_hi"][0] - row["certificate"]["box_lo"][0], name
 
 
